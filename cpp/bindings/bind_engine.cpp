@@ -1,0 +1,151 @@
+// Bindings of the engine (cpp/seepdem/engine.hpp): state arrays as zero-copy numpy views,
+// set-up calls, and cycling with the GIL released.
+#include "../seepdem/engine.hpp"
+#include "common.hpp"
+
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/string.h>
+
+#include <stdexcept>
+
+namespace seepdem::bind {
+
+namespace {
+
+using Arr3 = nb::ndarray<const double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+using Arr1 = nb::ndarray<const double, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using ArrI = nb::ndarray<const std::int32_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using ArrL = nb::ndarray<const std::int64_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+
+Wall& wall_at(Engine& e, std::int64_t i) {
+    if (i < 0 || i >= static_cast<std::int64_t>(e.walls.size())) throw nb::index_error("wall index out of range");
+    return e.walls[i];
+}
+std::array<double, 3> arr(Vec3 v) { return {v.x, v.y, v.z}; }
+Vec3 vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
+
+}  // namespace
+
+void bind_engine(nb::module_& m) {
+    nb::class_<Engine>(m, "Engine")
+        .def(nb::init<>())
+        // --- state views (valid until balls are added or removed, or the engine re-sorts) ---
+        .def_prop_ro("pos", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.pos, {static_cast<size_t>(e.balls.size()), 3}, h); })
+        .def_prop_ro("vel", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.vel, {static_cast<size_t>(e.balls.size()), 3}, h); })
+        .def_prop_ro("omega", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.omega, {static_cast<size_t>(e.balls.size()), 3}, h); })
+        .def_prop_ro("force", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.force, {static_cast<size_t>(e.balls.size()), 3}, h); })
+        .def_prop_ro("torque", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.torque, {static_cast<size_t>(e.balls.size()), 3}, h); })
+        .def_prop_ro("applied_force", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.applied_force, {static_cast<size_t>(e.balls.size()), 3}, h); })
+        .def_prop_ro("radius", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.radius, {static_cast<size_t>(e.balls.size())}, h); })
+        .def_prop_ro("mass", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.mass, {static_cast<size_t>(e.balls.size())}, h); })
+        .def_prop_ro("id", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.id, {static_cast<size_t>(e.balls.size())}, h); })
+        .def_prop_ro("group", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.group, {static_cast<size_t>(e.balls.size())}, h); })
+        .def_prop_ro("fixed", [](nb::handle_t<Engine> h) {
+            Engine& e = nb::cast<Engine&>(h);
+            return view(e.balls.fixed, {static_cast<size_t>(e.balls.size())}, h); })
+        .def_prop_ro("size", [](const Engine& e) { return e.balls.size(); })
+        // --- scalars ---
+        .def_rw("dt", &Engine::dt)
+        .def_rw("time", &Engine::time)
+        .def_rw("step", &Engine::step)
+        .def_rw("local_damping", &Engine::local_damping)
+        .def_rw("nthreads", &Engine::nthreads)
+        .def_rw("sort_interval", &Engine::sort_interval)
+        .def_prop_rw("skin", &Engine::skin, &Engine::set_skin)
+        .def_prop_rw("gravity", [](const Engine& e) { return arr(e.gravity); },
+                     [](Engine& e, std::array<double, 3> g) { e.gravity = vec(g); })
+        .def_prop_ro("next_id", &Engine::next_id)
+        .def_prop_ro("num_pairs", [](const Engine& e) { return e.nl.num_pairs(); })
+        .def_prop_ro("num_wall_candidates", [](const Engine& e) { return static_cast<std::int64_t>(e.nl.wc_ball.size()); })
+        .def_prop_ro("builds", [](const Engine& e) { return e.nl.builds; })
+        .def_prop_ro("bytes", &Engine::bytes)
+        .def_prop_ro("timers", [](const Engine& e) {
+            nb::dict d;
+            d["build"] = e.t_build; d["force"] = e.t_force; d["integrate"] = e.t_integrate;
+            return d; })
+        // --- set-up ---
+        .def("set_groups", &Engine::set_groups, nb::arg("ngroups"))
+        .def("set_contact", [](Engine& e, int ga, int gb, const LinearParams& p) { e.table.set(ga, gb, p); e.invalidate(); },
+             nb::arg("ga"), nb::arg("gb"), nb::arg("params"))
+        .def("clear_contacts", [](Engine& e) {
+            e.table.models.clear();
+            std::fill(e.table.pair.begin(), e.table.pair.end(), -1);
+            e.invalidate(); })
+        .def("set_body_accel", [](Engine& e, int g, std::array<double, 3> a) {
+            if (g < 0 || g >= e.table.ngroups) throw nb::index_error("group index out of range");
+            for (int c = 0; c < 3; ++c) e.body_accel[3 * g + c] = a[c];
+            e.invalidate(); }, nb::arg("group"), nb::arg("accel"))
+        .def("add_balls", [](Engine& e, Arr3 pos, Arr1 radius, Arr1 mass, ArrI group) {
+            const size_t n = pos.shape(0);
+            if (radius.shape(0) != n || mass.shape(0) != n || group.shape(0) != n)
+                throw std::invalid_argument("add_balls: arrays of different lengths");
+            return e.add_balls(static_cast<std::int64_t>(n), pos.data(), radius.data(), mass.data(), group.data());
+        }, nb::arg("pos"), nb::arg("radius"), nb::arg("mass"), nb::arg("group"))
+        .def("remove_indices", [](Engine& e, ArrL idx) {
+            std::vector<std::int64_t> v(idx.data(), idx.data() + idx.shape(0));
+            e.remove_indices(v);
+        }, nb::arg("indices"))
+        .def("add_wall", &Engine::add_wall, nb::arg("wall"))
+        .def_prop_ro("num_walls", [](const Engine& e) { return static_cast<std::int64_t>(e.walls.size()); })
+        .def("get_wall", [](Engine& e, std::int64_t i) { return wall_at(e, i); }, nb::arg("index"))
+        .def("set_wall_pos", [](Engine& e, std::int64_t i, std::array<double, 3> p) {
+            wall_at(e, i).pos = vec(p); e.invalidate(); }, nb::arg("index"), nb::arg("pos"))
+        .def("set_wall_vel", [](Engine& e, std::int64_t i, std::array<double, 3> v) {
+            wall_at(e, i).vel = vec(v); }, nb::arg("index"), nb::arg("vel"))
+        .def("invalidate", &Engine::invalidate)
+        .def("sort_now", &Engine::sort_now)
+        // --- running ---
+        .def("cycle", &Engine::cycle, nb::arg("n"), nb::call_guard<nb::gil_scoped_release>())
+        .def("ensure_forces", &Engine::ensure_forces)
+        .def("critical_timestep", &Engine::critical_timestep)
+        .def("contacts", [](Engine& e) {
+            ContactRecords c = e.contacts();
+            const size_t k = c.i1.size();
+            nb::dict d;
+            d["i1"] = owned_array(std::move(c.i1), {k});
+            d["i2"] = owned_array(std::move(c.i2), {k});
+            d["id1"] = owned_array(std::move(c.id1), {k});
+            d["id2"] = owned_array(std::move(c.id2), {k});
+            d["fn"] = owned_array(std::move(c.fn), {k, 3});
+            d["fs"] = owned_array(std::move(c.fs), {k, 3});
+            d["normal"] = owned_array(std::move(c.normal), {k, 3});
+            d["point"] = owned_array(std::move(c.point), {k, 3});
+            d["overlap"] = owned_array(std::move(c.overlap), {k});
+            d["kn"] = owned_array(std::move(c.kn), {k});
+            d["ks"] = owned_array(std::move(c.ks), {k});
+            return d;
+        })
+        .def("neighbor_pairs", [](Engine& e) {
+            e.ensure_forces();
+            const size_t k = e.nl.nbr.size();
+            std::vector<std::int64_t> a(k), b(k);
+            for (std::int64_t i = 0; i < e.balls.size(); ++i)
+                for (std::int64_t q = e.nl.row_start[i]; q < e.nl.row_start[i + 1]; ++q) {
+                    a[q] = i;
+                    b[q] = e.nl.nbr[q];
+                }
+            return nb::make_tuple(owned_array(std::move(a), {k}), owned_array(std::move(b), {k}));
+        }, "Index pairs (i, j) of the neighbour list (each pair once).");
+}
+
+}  // namespace seepdem::bind

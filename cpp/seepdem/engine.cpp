@@ -1,0 +1,464 @@
+#include "engine.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "integrate/leapfrog.hpp"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace seepdem {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) {
+    return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+int thread_id() {
+#ifdef _OPENMP
+    return omp_get_thread_num();
+#else
+    return 0;
+#endif
+}
+
+// Dashpot correction of the time-step stiffness (METHOD.md): k / (sqrt(1 + b^2) - b)^2.
+double damped_stiffness(double k, double beta) {
+    double s = std::sqrt(1.0 + beta * beta) - beta;
+    return k / (s * s);
+}
+
+}  // namespace
+
+void ContactTable::resize(int n) {
+    std::vector<std::int32_t> np(static_cast<std::size_t>(n) * n, -1);
+    for (int a = 0; a < std::min(n, ngroups); ++a)
+        for (int b = 0; b < std::min(n, ngroups); ++b) np[a * n + b] = pair[a * ngroups + b];
+    pair.swap(np);
+    ngroups = n;
+}
+
+void ContactTable::set(int ga, int gb, const LinearParams& p) {
+    if (ga < 0 || gb < 0 || ga >= ngroups || gb >= ngroups) throw std::out_of_range("group index");
+    int k = static_cast<int>(models.size());
+    models.push_back(p);
+    pair[ga * ngroups + gb] = k;
+    pair[gb * ngroups + ga] = k;
+}
+
+Engine::Engine() {
+    table.pair.assign(1, -1);
+    body_accel.assign(3, 0.0);
+    nl.hist_sign.assign(kLinearHistory, -1.0);
+    nl.stride = kLinearHistory;
+}
+
+void Engine::set_groups(int ngroups) {
+    if (ngroups < table.ngroups) throw std::invalid_argument("groups can only be added");
+    table.resize(ngroups);
+    body_accel.resize(3 * static_cast<std::size_t>(ngroups), 0.0);
+}
+
+void Engine::set_skin(double skin) {
+    nl.skin = skin;
+    invalidate();
+}
+
+std::int64_t Engine::add_balls(std::int64_t n, const double* pos, const double* radius, const double* mass,
+                               const std::int32_t* group) {
+    const std::int64_t first = next_id_;
+    balls.reserve(balls.size() + n);
+    for (std::int64_t k = 0; k < n; ++k) balls.push_back(pos + 3 * k, radius[k], mass[k], next_id_++, group[k]);
+    // existing history keeps its indices; the new balls have none
+    rebuild(nullptr);
+    forces_valid_ = false;
+    return first;
+}
+
+void Engine::remove_indices(const std::vector<std::int64_t>& idx) {
+    const std::int64_t n = balls.size();
+    std::vector<char> gone(n, 0);
+    for (auto i : idx) {
+        if (i < 0 || i >= n) throw std::out_of_range("ball index");
+        gone[i] = 1;
+    }
+    std::vector<std::int64_t> order, old_to_new(n, -1);
+    order.reserve(n);
+    for (std::int64_t i = 0; i < n; ++i)
+        if (!gone[i]) {
+            old_to_new[i] = static_cast<std::int64_t>(order.size());
+            order.push_back(i);
+        }
+    balls.permute(order);
+    rebuild(&old_to_new);
+    forces_valid_ = false;
+}
+
+std::int64_t Engine::add_wall(const Wall& w) {
+    walls.push_back(w);
+    invalidate();
+    return static_cast<std::int64_t>(walls.size()) - 1;
+}
+
+void Engine::rebuild(const std::vector<std::int64_t>* old_to_new) {
+    auto t0 = Clock::now();
+    nl.build(balls, walls, nthreads, old_to_new);
+    dirty_ = false;
+    t_build += seconds_since(t0);
+}
+
+void Engine::sort_now() {
+    const std::int64_t n = balls.size();
+    if (n == 0) return;
+    double rmin = *std::min_element(balls.radius.begin(), balls.radius.end());
+    auto order = NeighborList::spatial_order(balls, 2.0 * rmin + nl.skin);
+    std::vector<std::int64_t> old_to_new(n);
+    for (std::int64_t k = 0; k < n; ++k) old_to_new[order[k]] = k;
+    balls.permute(order);
+    rebuild(&old_to_new);
+    forces_valid_ = false;
+}
+
+void Engine::check_ready() const {
+    const std::int64_t n = balls.size();
+    for (std::int64_t i = 0; i < n; ++i) {
+        int g = balls.group[i];
+        if (g < 1 || g >= table.ngroups) throw std::runtime_error("ball with an unknown group index");
+        if (table.index(g, g) < 0 && n > 1) {
+            // only an error if some ball of this group can meet another: checked lazily below
+        }
+    }
+}
+
+void Engine::ensure_forces() {
+    if (dirty_) rebuild(nullptr);
+    if (!forces_valid_) compute_forces();
+}
+
+void Engine::compute_forces() {
+    auto t0 = Clock::now();
+    const std::int64_t n = balls.size();
+    const int nt = std::max(1, nthreads);
+    const int nw = static_cast<int>(walls.size());
+    double* F = balls.force.data();
+    double* T = balls.torque.data();
+    const double* x = balls.pos.data();
+    const double* v = balls.vel.data();
+    const double* w = balls.omega.data();
+    const double* r = balls.radius.data();
+    const double* m = balls.mass.data();
+    const std::int32_t* grp = balls.group.data();
+    const std::int64_t* rs = nl.row_start.data();
+    const std::int32_t* nb = nl.nbr.data();
+    double* hist = nl.hist.data();
+    const int H = nl.stride;
+    const LinearParams* models = table.models.data();
+    const std::int32_t* pair = table.pair.data();
+    const int ng = table.ngroups;
+    const double h = dt;
+
+    if (nt > 1) tbuf_.assign(static_cast<std::size_t>(nt - 1) * n * 6, 0.0);
+    wbuf_.assign(static_cast<std::size_t>(nt) * nw * 8, 0.0);
+    const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
+    bool missing_model = false;
+
+#pragma omp parallel num_threads(nt) reduction(|| : missing_model)
+    {
+        const int t = thread_id();
+        double* Ft = t == 0 ? F : tbuf_.data() + static_cast<std::size_t>(t - 1) * n * 6;
+        double* Tt = t == 0 ? T : Ft + 3 * n;
+        const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
+        // thread 0 writes straight into the force arrays: clear its rows... all rows are
+        // cleared by thread 0 before any other row could be touched by it
+        if (t == 0) {
+            std::fill(F, F + 3 * n, 0.0);
+            std::fill(T, T + 3 * n, 0.0);
+        }
+#pragma omp barrier
+        for (std::int64_t i = i0; i < i1; ++i) {
+            const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
+            const double ri = r[i], mi = m[i];
+            const int gi = grp[i];
+            Vec3 fi{0, 0, 0}, ti{0, 0, 0};
+            for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
+                const std::int32_t j = nb[e];
+                const Vec3 d = xi - load3(x, j);
+                const double rsum = ri + r[j];
+                const double d2 = norm2(d);
+                double* he = hist + e * H;
+                if (d2 >= rsum * rsum) {
+                    if (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0)
+                        for (int s = 0; s < H; ++s) he[s] = 0.0;
+                    continue;
+                }
+                const int k = pair[gi * ng + grp[j]];
+                if (k < 0) {
+                    missing_model = true;
+                    continue;
+                }
+                const LinearParams& p = models[k];
+                const double dist = std::sqrt(d2);
+                const Vec3 nrm = (1.0 / dist) * d;
+                const double ov = rsum - dist;
+                const double cri = ri - 0.5 * ov, crj = r[j] - 0.5 * ov;
+                const Vec3 vrel = vi - load3(v, j) - cross(cri * wi + crj * load3(w, j), nrm);
+                double kn, ks;
+                linear_stiffness(p, ri, r[j], kn, ks);
+                const double mc = mi * m[j] / (mi + m[j]);
+                const ContactForce cf = linear_force(p, kn, ks, mc, nrm, ov, vrel, he, h, 1);
+                const Vec3 nxs = cross(nrm, cf.fs);
+                fi = fi + cf.f;
+                ti = ti - cri * nxs;
+                add3(Ft, j, -cf.f);
+                add3(Tt, j, -crj * nxs);
+            }
+            add3(Ft, i, fi);
+            add3(Tt, i, ti);
+        }
+        // ball-wall candidates: a contiguous block of entries per thread
+        double* wb = wbuf_.data() + static_cast<std::size_t>(t) * nw * 8;
+        const std::int64_t e0 = nwc * t / nt, e1 = nwc * (t + 1) / nt;
+        for (std::int64_t e = e0; e < e1; ++e) {
+            const std::int64_t i = nl.wc_ball[e];
+            const int iw = nl.wc_wall[e];
+            const Wall& wl = walls[iw];
+            double* he = nl.wc_hist.data() + e * H;
+            const double ri = r[i];
+            Vec3 nrm;
+            double ov;
+            if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
+                if (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0)
+                    for (int s = 0; s < H; ++s) he[s] = 0.0;
+                continue;
+            }
+            const int k = pair[grp[i] * ng + 0];
+            if (k < 0) {
+                missing_model = true;
+                continue;
+            }
+            const LinearParams& p = models[k];
+            const double cri = ri - 0.5 * ov;
+            const Vec3 vrel = load3(v, i) - cri * cross(load3(w, i), nrm) - wl.vel;
+            double kn, ks;
+            linear_stiffness(p, ri, 0.0, kn, ks);
+            const ContactForce cf = linear_force(p, kn, ks, m[i], nrm, ov, vrel, he, h, 1);
+            add3(Ft, i, cf.f);
+            add3(Tt, i, -cri * cross(nrm, cf.fs));
+            const Vec3 cp = load3(x, i) - cri * nrm;
+            const Vec3 mw = cross(cp - wl.pos, -cf.f);
+            double* a = wb + iw * 8;
+            a[0] -= cf.f.x; a[1] -= cf.f.y; a[2] -= cf.f.z;
+            a[3] += mw.x; a[4] += mw.y; a[5] += mw.z;
+            a[6] += kn; a[7] += 1.0;
+        }
+#pragma omp barrier
+        // reduce the per-thread buffers in thread order; add applied, gravity and body forces
+#pragma omp for schedule(static)
+        for (std::int64_t i = 0; i < n; ++i) {
+            for (int q = 1; q < nt; ++q) {
+                const double* B = tbuf_.data() + static_cast<std::size_t>(q - 1) * n * 6;
+                for (int c = 0; c < 3; ++c) {
+                    F[3 * i + c] += B[3 * i + c];
+                    T[3 * i + c] += B[3 * n + 3 * i + c];
+                }
+            }
+            const int g = grp[i];
+            const double mi = m[i];
+            F[3 * i] += balls.applied_force[3 * i] + mi * (gravity.x + body_accel[3 * g]);
+            F[3 * i + 1] += balls.applied_force[3 * i + 1] + mi * (gravity.y + body_accel[3 * g + 1]);
+            F[3 * i + 2] += balls.applied_force[3 * i + 2] + mi * (gravity.z + body_accel[3 * g + 2]);
+        }
+    }
+    for (int iw = 0; iw < nw; ++iw) {
+        Wall& wl = walls[iw];
+        double a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        for (int t = 0; t < nt; ++t)
+            for (int c = 0; c < 8; ++c) a[c] += wbuf_[(static_cast<std::size_t>(t) * nw + iw) * 8 + c];
+        wl.force = {a[0], a[1], a[2]};
+        wl.moment = {a[3], a[4], a[5]};
+        wl.kn_sum = a[6];
+        wl.contacts = static_cast<int>(a[7]);
+    }
+    forces_valid_ = true;
+    t_force += seconds_since(t0);
+    if (missing_model)
+        throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
+}
+
+void Engine::cycle(std::int64_t nsteps) {
+    ensure_forces();
+    const std::int64_t n = balls.size();
+    const int nt = std::max(1, nthreads);
+    const double h = dt;
+    const double skin = nl.skin;
+    for (std::int64_t s = 0; s < nsteps; ++s) {
+        auto t0 = Clock::now();
+        double maxd2 = 0.0;
+        double* x = balls.pos.data();
+        double* v = balls.vel.data();
+        double* w = balls.omega.data();
+        const double* F = balls.force.data();
+        const double* T = balls.torque.data();
+        const double* r = balls.radius.data();
+        const double* m = balls.mass.data();
+        const std::uint8_t* fx = balls.fixed.data();
+        const double* ref = nl.pos_at_build.data();
+        const double alpha = local_damping;
+#pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
+        for (std::int64_t i = 0; i < n; ++i) {
+            const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m, fx, ref, alpha, h);
+            maxd2 = d2 > maxd2 ? d2 : maxd2;
+        }
+        double maxw = 0.0;
+        for (auto& wl : walls) {
+            wl.pos = wl.pos + h * wl.vel;
+            maxw = std::max(maxw, std::sqrt(norm2(wl.pos - wl.pos_at_build)));
+        }
+        time += h;
+        ++step;
+        t_integrate += seconds_since(t0);
+        const double maxd = std::sqrt(maxd2);
+        if (2.0 * maxd > skin || maxd + maxw > skin) {
+            if (sort_interval > 0 && nl.builds % sort_interval == 0) {
+                sort_now();
+            } else {
+                rebuild(nullptr);
+            }
+        }
+        compute_forces();
+    }
+}
+
+double Engine::critical_timestep() {
+    ensure_forces();
+    const std::int64_t n = balls.size();
+    std::vector<double> kt(n, 0.0), kr(n, 0.0);
+    auto add = [&](std::int64_t i, const LinearParams& p, double kn, double ks, double arm) {
+        kt[i] += damped_stiffness(std::max(kn, ks), std::max(p.beta_n, p.beta_s));
+        kr[i] += damped_stiffness(ks, p.beta_s) * arm * arm;
+    };
+    for (std::int64_t i = 0; i < n; ++i)
+        for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e) {
+            const std::int64_t j = nl.nbr[e];
+            const double dist = std::sqrt(norm2(load3(balls.pos.data(), i) - load3(balls.pos.data(), j)));
+            const double ov = balls.radius[i] + balls.radius[j] - dist;
+            const int k = table.index(balls.group[i], balls.group[j]);
+            if (ov <= 0.0 || k < 0) continue;
+            const LinearParams& p = table.models[k];
+            double kn, ks;
+            linear_stiffness(p, balls.radius[i], balls.radius[j], kn, ks);
+            add(i, p, kn, ks, balls.radius[i] - 0.5 * ov);
+            add(j, p, kn, ks, balls.radius[j] - 0.5 * ov);
+        }
+    for (std::size_t e = 0; e < nl.wc_ball.size(); ++e) {
+        const std::int64_t i = nl.wc_ball[e];
+        Vec3 nrm;
+        double ov;
+        const int k = table.index(balls.group[i], 0);
+        if (k < 0 || !wall_contact(walls[nl.wc_wall[e]], load3(balls.pos.data(), i), balls.radius[i], 0.0, nrm, ov))
+            continue;
+        const LinearParams& p = table.models[k];
+        double kn, ks;
+        linear_stiffness(p, balls.radius[i], 0.0, kn, ks);
+        add(i, p, kn, ks, balls.radius[i] - 0.5 * ov);
+    }
+    double best = std::numeric_limits<double>::infinity();
+    for (std::int64_t i = 0; i < n; ++i) {
+        const double ri = balls.radius[i], mi = balls.mass[i];
+        if (kt[i] == 0.0) {
+            // no contact now: the stiffness of one contact with a ball of its own kind (or a wall)
+            int g = balls.group[i];
+            int k = table.index(g, g);
+            double r2 = ri;
+            if (k < 0) {
+                k = table.index(g, 0);
+                r2 = 0.0;
+            }
+            if (k < 0) continue;
+            const LinearParams& p = table.models[k];
+            double kn, ks;
+            linear_stiffness(p, ri, r2, kn, ks);
+            add(i, p, kn, ks, ri);
+        }
+        best = std::min(best, std::sqrt(mi / kt[i]));
+        if (kr[i] > 0.0) best = std::min(best, std::sqrt(Particles::inertia(mi, ri) / kr[i]));
+    }
+    return best;
+}
+
+ContactRecords Engine::contacts() {
+    ensure_forces();
+    ContactRecords out;
+    const std::int64_t n = balls.size();
+    const double* x = balls.pos.data();
+    const double* v = balls.vel.data();
+    const double* w = balls.omega.data();
+    auto push3 = [](std::vector<double>& a, Vec3 q) {
+        a.push_back(q.x); a.push_back(q.y); a.push_back(q.z);
+    };
+    auto record = [&](std::int64_t i, std::int64_t j, std::int64_t idj, const ContactForce& cf, Vec3 nrm,
+                      Vec3 cp, double ov, double kn, double ks) {
+        out.i1.push_back(i); out.i2.push_back(j);
+        out.id1.push_back(balls.id[i]); out.id2.push_back(idj);
+        push3(out.fn, cf.fn * nrm); push3(out.fs, cf.fs); push3(out.normal, nrm); push3(out.point, cp);
+        out.overlap.push_back(ov); out.kn.push_back(kn); out.ks.push_back(ks);
+    };
+    for (std::int64_t i = 0; i < n; ++i) {
+        const double ri = balls.radius[i];
+        for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e) {
+            const std::int64_t j = nl.nbr[e];
+            const Vec3 d = load3(x, i) - load3(x, j);
+            const double rsum = ri + balls.radius[j];
+            const double d2 = norm2(d);
+            const int k = table.index(balls.group[i], balls.group[j]);
+            if (d2 >= rsum * rsum || k < 0) continue;
+            const LinearParams& p = table.models[k];
+            const double dist = std::sqrt(d2);
+            const Vec3 nrm = (1.0 / dist) * d;
+            const double ov = rsum - dist;
+            const double cri = ri - 0.5 * ov, crj = balls.radius[j] - 0.5 * ov;
+            const Vec3 vrel = load3(v, i) - load3(v, j) - cross(cri * load3(w, i) + crj * load3(w, j), nrm);
+            double kn, ks;
+            linear_stiffness(p, ri, balls.radius[j], kn, ks);
+            const double mc = balls.mass[i] * balls.mass[j] / (balls.mass[i] + balls.mass[j]);
+            const ContactForce cf = linear_force(p, kn, ks, mc, nrm, ov, vrel, &nl.hist[e * nl.stride], dt, 0);
+            record(i, j, balls.id[j], cf, nrm, load3(x, i) - cri * nrm, ov, kn, ks);
+        }
+    }
+    for (std::size_t e = 0; e < nl.wc_ball.size(); ++e) {
+        const std::int64_t i = nl.wc_ball[e];
+        const int iw = nl.wc_wall[e];
+        Vec3 nrm;
+        double ov;
+        const int k = table.index(balls.group[i], 0);
+        if (k < 0 || !wall_contact(walls[iw], load3(x, i), balls.radius[i], 0.0, nrm, ov)) continue;
+        const LinearParams& p = table.models[k];
+        const double cri = balls.radius[i] - 0.5 * ov;
+        const Vec3 vrel = load3(v, i) - cri * cross(load3(w, i), nrm) - walls[iw].vel;
+        double kn, ks;
+        linear_stiffness(p, balls.radius[i], 0.0, kn, ks);
+        const ContactForce cf = linear_force(p, kn, ks, balls.mass[i], nrm, ov, vrel, &nl.wc_hist[e * nl.stride], dt, 0);
+        record(i, -1 - iw, -1 - iw, cf, nrm, load3(x, i) - cri * nrm, ov, kn, ks);
+    }
+    return out;
+}
+
+std::size_t Engine::bytes() const {
+    std::size_t b = 0;
+    for (auto* a : {&balls.pos, &balls.vel, &balls.omega, &balls.force, &balls.torque, &balls.applied_force,
+                    &balls.radius, &balls.mass})
+        b += a->capacity() * sizeof(double);
+    b += balls.id.capacity() * sizeof(std::int64_t) + balls.group.capacity() * sizeof(std::int32_t) +
+         balls.fixed.capacity();
+    b += nl.bytes() + tbuf_.capacity() * sizeof(double) + wbuf_.capacity() * sizeof(double) +
+         walls.capacity() * sizeof(Wall);
+    return b;
+}
+
+}  // namespace seepdem

@@ -1,0 +1,100 @@
+// The DEM engine: owns the particles, walls, contact table and neighbour list, and cycles.
+//
+// One cycle (PFC order): law of motion with the forces of the previous cycle (leapfrog,
+// integrate/leapfrog.hpp) -> walls move with their velocities -> time advances -> the
+// neighbour list is rebuilt if a ball moved more than half the skin (or a ball plus a wall
+// moved more than the skin), sorting the particles spatially every `sort_interval` builds ->
+// forces at the new positions (contact kernels, then applied force, gravity and body forces).
+// After cycle(n) the force arrays therefore belong to the current positions.
+//
+// Threads: every loop is an OpenMP loop over a fixed, contiguous partition of the particles
+// (or contacts).  Forces on the second ball of a pair go to a per-thread buffer, summed in
+// thread order afterwards, so a run with a given thread count is bit-identical every time.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "contact/linear.hpp"
+#include "neighbor/neighbor.hpp"
+#include "particles/particles.hpp"
+#include "walls/walls.hpp"
+
+namespace seepdem {
+
+// Material table: a contact model per pair of groups.  Group 0 is the walls.
+struct ContactTable {
+    int ngroups = 1;
+    std::vector<LinearParams> models;
+    std::vector<std::int32_t> pair;   // ngroups * ngroups, -1 = no model set
+
+    void resize(int n);
+    void set(int ga, int gb, const LinearParams& p);
+    int index(int ga, int gb) const { return pair[ga * ngroups + gb]; }
+};
+
+// One row per active contact (overlap > 0), for output and measurements.
+struct ContactRecords {
+    std::vector<std::int64_t> i1, i2;          // indices (i2 = -1 - wall for a wall)
+    std::vector<std::int64_t> id1, id2;        // ids (id2 = -1 - wall for a wall)
+    std::vector<double> fn, fs, normal, point; // (M, 3): normal force, shear force on 1, n (2 -> 1), contact point
+    std::vector<double> overlap, kn, ks;       // (M)
+};
+
+class Engine {
+public:
+    Particles balls;
+    std::vector<Wall> walls;
+    ContactTable table;
+    NeighborList nl;
+
+    Vec3 gravity{0.0, 0.0, 0.0};
+    std::vector<double> body_accel;  // body force per unit mass, per group (ngroups, 3) [N/kg]
+    double dt = 0.0;
+    double time = 0.0;
+    std::int64_t step = 0;
+    double local_damping = 0.0;
+    int nthreads = 1;
+    int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
+
+    Engine();
+
+    void set_groups(int ngroups);
+    void set_skin(double skin);
+    double skin() const { return nl.skin; }
+
+    // Append balls; returns the first new id (ids are consecutive).
+    std::int64_t add_balls(std::int64_t n, const double* pos, const double* radius, const double* mass,
+                           const std::int32_t* group);
+    // Delete the balls at the given indices (any order, duplicates allowed).
+    void remove_indices(const std::vector<std::int64_t>& idx);
+    std::int64_t add_wall(const Wall& w);
+
+    // Mark the state changed from outside (positions, radii, walls): rebuild before forces.
+    void invalidate() { dirty_ = true; forces_valid_ = false; }
+
+    void cycle(std::int64_t n);
+    void compute_forces();
+    void ensure_forces();              // rebuild / compute if the state changed since
+    double critical_timestep();
+    ContactRecords contacts();
+    void sort_now();
+
+    std::int64_t next_id() const { return next_id_; }
+    std::size_t bytes() const;
+
+    // profiling counters [s]
+    double t_build = 0.0, t_force = 0.0, t_integrate = 0.0;
+
+private:
+    void rebuild(const std::vector<std::int64_t>* old_to_new);
+    void check_ready() const;
+    std::int64_t next_id_ = 0;
+    bool dirty_ = true;
+    bool forces_valid_ = false;
+    std::vector<double> tbuf_;   // (nthreads - 1) * N * 6: per-thread force and torque
+    std::vector<double> wbuf_;   // nthreads * nwall * 8: per-thread wall force, moment, kn, count
+};
+
+}  // namespace seepdem

@@ -1,0 +1,40 @@
+// Central-difference (leapfrog) update of one ball, as PFC's law of motion:
+//   v(t + dt/2) = v(t - dt/2) + (F(t) + F_damp) / m dt,   x(t + dt) = x(t) + v(t + dt/2) dt,
+// and likewise for the angular velocity with I = 2/5 m r^2.  Local (non-viscous) damping
+// F_damp,i = -alpha |F_i| sign(v_i) per component (METHOD.md).  A fixed velocity component
+// keeps its value and the position still follows it.
+#pragma once
+
+#include <cstdint>
+
+#include "../common.hpp"
+#include "../particles/particles.hpp"
+
+namespace seepdem {
+
+SEEPDEM_HD double damped(double f, double v, double alpha) {
+    if (alpha == 0.0) return f;
+    double af = f < 0.0 ? -f : f;
+    return v > 0.0 ? f - alpha * af : (v < 0.0 ? f + alpha * af : f);
+}
+
+// Advance ball i; returns its squared displacement since `ref` (the last neighbour build).
+SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w, const double* f,
+                                const double* t, const double* r, const double* m,
+                                const std::uint8_t* fixed, const double* ref, double alpha, double dt) {
+    const double inv_m = 1.0 / m[i];
+    const double inv_i = 1.0 / (0.4 * m[i] * r[i] * r[i]);
+    const std::uint8_t fx = fixed[i];
+    double d2 = 0.0;
+    for (int c = 0; c < 3; ++c) {
+        const std::int64_t k = 3 * i + c;
+        if (!(fx & (1u << c))) v[k] += damped(f[k], v[k], alpha) * inv_m * dt;
+        if (!(fx & (8u << c))) w[k] += damped(t[k], w[k], alpha) * inv_i * dt;
+        x[k] += v[k] * dt;
+        const double dd = x[k] - ref[k];
+        d2 += dd * dd;
+    }
+    return d2;
+}
+
+}  // namespace seepdem

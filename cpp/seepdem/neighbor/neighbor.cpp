@@ -1,0 +1,272 @@
+#include "neighbor.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace seepdem {
+
+namespace {
+
+struct Grid {
+    double lo[3];
+    double h;
+    std::int64_t n[3];
+    std::vector<std::int64_t> cell_start;   // ncell + 1
+    std::vector<std::int32_t> items;        // particle indices, by cell
+
+    std::int64_t coord(double x, int a) const {
+        auto c = static_cast<std::int64_t>(std::floor((x - lo[a]) / h));
+        return c < 0 ? 0 : (c >= n[a] ? n[a] - 1 : c);
+    }
+};
+
+bool any_nonzero(const double* h, int n) {
+    for (int k = 0; k < n; ++k)
+        if (h[k] != 0.0) return true;
+    return false;
+}
+
+}  // namespace
+
+void NeighborList::set_history_layout(int nslots, const std::vector<double>& sign) {
+    stride = nslots;
+    hist_sign = sign;
+    hist.assign(nbr.size() * stride, 0.0);
+    wc_hist.assign(wc_ball.size() * stride, 0.0);
+}
+
+std::size_t NeighborList::bytes() const {
+    return row_start.capacity() * sizeof(std::int64_t) + nbr.capacity() * sizeof(std::int32_t) +
+           hist.capacity() * sizeof(double) +
+           (wc_ball.capacity() + wc_wall.capacity()) * sizeof(std::int32_t) +
+           wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(double);
+}
+
+void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthreads,
+                         const std::vector<std::int64_t>* old_to_new) {
+    const std::int64_t n = p.size();
+    const double* x = p.pos.data();
+    const double* r = p.radius.data();
+    ++builds;
+
+    std::vector<std::int64_t> old_start;
+    std::vector<std::int32_t> old_nbr, old_wc_ball, old_wc_wall;
+    std::vector<double> old_hist, old_wc_hist;
+    old_start.swap(row_start);
+    old_nbr.swap(nbr);
+    old_hist.swap(hist);
+    old_wc_ball.swap(wc_ball);
+    old_wc_wall.swap(wc_wall);
+    old_wc_hist.swap(wc_hist);
+
+    row_start.assign(n + 1, 0);
+    pos_at_build.assign(p.pos.begin(), p.pos.end());
+    for (auto& w : walls) w.pos_at_build = w.pos;
+    if (n == 0) return;
+
+    // --- size levels -------------------------------------------------------------------
+    double lo[3], hi[3];
+    double rmin = std::numeric_limits<double>::max(), rmax = 0.0;
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = std::numeric_limits<double>::max();
+        hi[a] = -std::numeric_limits<double>::max();
+    }
+    for (std::int64_t i = 0; i < n; ++i) {
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], x[3 * i + a]);
+            hi[a] = std::max(hi[a], x[3 * i + a]);
+        }
+        rmin = std::min(rmin, r[i]);
+        rmax = std::max(rmax, r[i]);
+    }
+    const int nlev = std::min(8, 1 + static_cast<int>(std::floor(std::log2(rmax / rmin) + 1e-12)));
+    std::vector<std::int8_t> level(n);
+    std::vector<double> lev_rmax(nlev, 0.0);
+    std::vector<std::int64_t> lev_count(nlev, 0);
+    for (std::int64_t i = 0; i < n; ++i) {
+        int l = static_cast<int>(std::floor(std::log2(r[i] / rmin) + 1e-12));
+        l = std::max(0, std::min(nlev - 1, l));
+        level[i] = static_cast<std::int8_t>(l);
+        lev_rmax[l] = std::max(lev_rmax[l], r[i]);
+        ++lev_count[l];
+    }
+
+    // --- one grid per level (counting sort, stable in particle index) --------------------
+    std::vector<Grid> grids(nlev);
+    for (int l = 0; l < nlev; ++l) {
+        Grid& g = grids[l];
+        if (lev_count[l] == 0) continue;
+        g.h = 2.0 * lev_rmax[l] + skin;
+        // keep the number of cells proportional to the number of particles of the level
+        const double cap = 8.0 * static_cast<double>(lev_count[l]) + 64.0;
+        for (;;) {
+            double cells = 1.0;
+            for (int a = 0; a < 3; ++a) cells *= std::floor((hi[a] - lo[a]) / g.h) + 1.0;
+            if (cells <= cap) break;
+            g.h *= 1.25;
+        }
+        for (int a = 0; a < 3; ++a) {
+            g.lo[a] = lo[a];
+            g.n[a] = static_cast<std::int64_t>(std::floor((hi[a] - lo[a]) / g.h)) + 1;
+        }
+        const std::int64_t ncell = g.n[0] * g.n[1] * g.n[2];
+        g.cell_start.assign(ncell + 1, 0);
+        std::vector<std::int64_t> cell_of;
+        cell_of.reserve(lev_count[l]);
+        for (std::int64_t i = 0; i < n; ++i) {
+            if (level[i] != l) continue;
+            std::int64_t c = (g.coord(x[3 * i + 2], 2) * g.n[1] + g.coord(x[3 * i + 1], 1)) * g.n[0] +
+                             g.coord(x[3 * i], 0);
+            cell_of.push_back(c);
+            ++g.cell_start[c + 1];
+        }
+        for (std::int64_t c = 0; c < ncell; ++c) g.cell_start[c + 1] += g.cell_start[c];
+        g.items.resize(lev_count[l]);
+        std::vector<std::int64_t> fill(g.cell_start.begin(), g.cell_start.end() - 1);
+        std::int64_t k = 0;
+        for (std::int64_t i = 0; i < n; ++i) {
+            if (level[i] != l) continue;
+            g.items[fill[cell_of[k++]]++] = static_cast<std::int32_t>(i);
+        }
+    }
+
+    // --- search: each thread builds the rows of one contiguous block of particles ---------
+    const int nt = std::max(1, nthreads);
+    std::vector<std::vector<std::int32_t>> loc_nbr(nt), loc_wcb(nt), loc_wcw(nt);
+    const int nwall = static_cast<int>(walls.size());
+    const double sk = skin;
+#pragma omp parallel num_threads(nt)
+    {
+        int t = 0;
+#ifdef _OPENMP
+        t = omp_get_thread_num();
+#endif
+        const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
+        auto& my = loc_nbr[t];
+        my.reserve(static_cast<std::size_t>((i1 - i0) * 8));
+        for (std::int64_t i = i0; i < i1; ++i) {
+            const double xi = x[3 * i], yi = x[3 * i + 1], zi = x[3 * i + 2], ri = r[i];
+            const int li = level[i];
+            for (int l = li; l < nlev; ++l) {
+                const Grid& g = grids[l];
+                if (lev_count[l] == 0) continue;
+                const std::int64_t cx = g.coord(xi, 0), cy = g.coord(yi, 1), cz = g.coord(zi, 2);
+                for (std::int64_t z = std::max<std::int64_t>(0, cz - 1); z <= std::min(g.n[2] - 1, cz + 1); ++z)
+                    for (std::int64_t y = std::max<std::int64_t>(0, cy - 1); y <= std::min(g.n[1] - 1, cy + 1); ++y) {
+                        const std::int64_t row = (z * g.n[1] + y) * g.n[0];
+                        const std::int64_t c0 = row + std::max<std::int64_t>(0, cx - 1);
+                        const std::int64_t c1 = row + std::min(g.n[0] - 1, cx + 1);
+                        for (std::int64_t k = g.cell_start[c0]; k < g.cell_start[c1 + 1]; ++k) {
+                            const std::int32_t j = g.items[k];
+                            if (l == li && j <= i) continue;
+                            const double dx = xi - x[3 * j], dy = yi - x[3 * j + 1], dz = zi - x[3 * j + 2];
+                            const double cut = ri + r[j] + sk;
+                            if (dx * dx + dy * dy + dz * dz < cut * cut) my.push_back(j);
+                        }
+                    }
+            }
+            row_start[i + 1] = static_cast<std::int64_t>(my.size());   // local count, fixed below
+            Vec3 xv{xi, yi, zi}, nn;
+            double ov;
+            for (int w = 0; w < nwall; ++w) {
+                if (wall_contact(walls[w], xv, ri, sk, nn, ov)) {
+                    loc_wcb[t].push_back(static_cast<std::int32_t>(i));
+                    loc_wcw[t].push_back(w);
+                }
+            }
+        }
+    }
+    // local row ends -> global CSR offsets
+    std::int64_t base = 0;
+    for (int t = 0; t < nt; ++t) {
+        const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
+        for (std::int64_t i = i0; i < i1; ++i) row_start[i + 1] += base;
+        base += static_cast<std::int64_t>(loc_nbr[t].size());
+    }
+    nbr.resize(base);
+    for (int t = 0; t < nt; ++t) {
+        const std::int64_t i0 = n * t / nt;
+        std::copy(loc_nbr[t].begin(), loc_nbr[t].end(), nbr.begin() + row_start[i0]);
+        wc_ball.insert(wc_ball.end(), loc_wcb[t].begin(), loc_wcb[t].end());
+        wc_wall.insert(wc_wall.end(), loc_wcw[t].begin(), loc_wcw[t].end());
+    }
+    hist.assign(nbr.size() * stride, 0.0);
+    wc_hist.assign(wc_ball.size() * stride, 0.0);
+
+    // --- carry the history over ------------------------------------------------------------
+    const std::int64_t nold = static_cast<std::int64_t>(old_start.size()) - 1;
+    auto map = [&](std::int64_t i) -> std::int64_t {
+        if (old_to_new == nullptr) return i < n ? i : -1;
+        return (*old_to_new)[i];
+    };
+    for (std::int64_t oi = 0; oi < nold; ++oi) {
+        for (std::int64_t e = old_start[oi]; e < old_start[oi + 1]; ++e) {
+            const double* h = &old_hist[e * stride];
+            if (!any_nonzero(h, stride)) continue;
+            const std::int64_t a = map(oi), b = map(old_nbr[e]);
+            if (a < 0 || b < 0) continue;
+            bool done = false;
+            for (std::int64_t f = row_start[a]; f < row_start[a + 1] && !done; ++f)
+                if (nbr[f] == b) {
+                    std::copy(h, h + stride, &hist[f * stride]);
+                    done = true;
+                }
+            for (std::int64_t f = row_start[b]; f < row_start[b + 1] && !done; ++f)
+                if (nbr[f] == a) {
+                    for (int s = 0; s < stride; ++s) hist[f * stride + s] = hist_sign[s] * h[s];
+                    done = true;
+                }
+        }
+    }
+    for (std::size_t e = 0; e < old_wc_ball.size(); ++e) {
+        const double* h = &old_wc_hist[e * stride];
+        if (!any_nonzero(h, stride)) continue;
+        const std::int64_t a = map(old_wc_ball[e]);
+        if (a < 0) continue;
+        auto it = std::lower_bound(wc_ball.begin(), wc_ball.end(), static_cast<std::int32_t>(a));
+        for (; it != wc_ball.end() && *it == a; ++it) {
+            const std::size_t f = static_cast<std::size_t>(it - wc_ball.begin());
+            if (wc_wall[f] == old_wc_wall[e]) {
+                std::copy(h, h + stride, &wc_hist[f * stride]);
+                break;
+            }
+        }
+    }
+}
+
+std::vector<std::int64_t> NeighborList::spatial_order(const Particles& p, double cell) {
+    const std::int64_t n = p.size();
+    std::vector<std::int64_t> order(n);
+    if (n == 0) return order;
+    double lo[3] = {p.pos[0], p.pos[1], p.pos[2]};
+    for (std::int64_t i = 0; i < n; ++i)
+        for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p.pos[3 * i + a]);
+    auto spread = [](std::uint64_t v) {   // 21 bits -> every third bit
+        v &= 0x1fffff;
+        v = (v | v << 32) & 0x1f00000000ffffULL;
+        v = (v | v << 16) & 0x1f0000ff0000ffULL;
+        v = (v | v << 8) & 0x100f00f00f00f00fULL;
+        v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
+        v = (v | v << 2) & 0x1249249249249249ULL;
+        return v;
+    };
+    std::vector<std::pair<std::uint64_t, std::int64_t>> key(n);
+    for (std::int64_t i = 0; i < n; ++i) {
+        std::uint64_t c[3];
+        for (int a = 0; a < 3; ++a) {
+            double q = std::floor((p.pos[3 * i + a] - lo[a]) / cell);
+            c[a] = static_cast<std::uint64_t>(std::min(q, 2097151.0));
+        }
+        key[i] = {spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2, i};
+    }
+    std::sort(key.begin(), key.end());
+    for (std::int64_t i = 0; i < n; ++i) order[i] = key[i].second;
+    return order;
+}
+
+}  // namespace seepdem

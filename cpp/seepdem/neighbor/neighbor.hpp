@@ -1,0 +1,58 @@
+// Verlet neighbour list over a multi-level cell grid, with contact history stored beside it.
+//
+// Particles are split into size levels (radius bands a factor 2 wide).  Level L has its own
+// grid with cells of 2 r_max(L) + skin.  A particle searches the 27 cells around it in its
+// own level's grid (keeping j > i) and in every coarser level's grid; a pair of different
+// levels is therefore found once, by its smaller member, and no particle scans the huge
+// stencil a single grid sized by the largest sphere would need.
+//
+// The list is a half list in CSR form: row i holds the j with |xi - xj| < ri + rj + skin.
+// Each entry owns `stride` doubles of contact history (the shear spring, ...) oriented as
+// "on the row particle".  Ball-wall candidates (ball within skin of a wall) form a second,
+// flat list with its own history.  When the list is rebuilt — after motion, a spatial sort
+// or deletions — the history of every entry that is still a pair is carried over exactly,
+// through the old -> new index map; an entry found with its two ends swapped has its
+// vector history negated (hist_sign).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "../particles/particles.hpp"
+#include "../walls/walls.hpp"
+
+namespace seepdem {
+
+class NeighborList {
+public:
+    // ball-ball half list (CSR) and its history
+    std::vector<std::int64_t> row_start;   // N + 1
+    std::vector<std::int32_t> nbr;         // j per entry
+    std::vector<double> hist;              // stride doubles per entry
+    // ball-wall candidates and their history (sorted by ball, then wall)
+    std::vector<std::int32_t> wc_ball, wc_wall;
+    std::vector<double> wc_hist;
+    // reference positions for the rebuild criterion
+    std::vector<double> pos_at_build;      // (N, 3)
+
+    int stride = 3;                        // history doubles per contact
+    std::vector<double> hist_sign;         // per history slot: -1 vector (flips), +1 scalar
+    double skin = 0.0;
+    std::int64_t builds = 0;
+
+    void set_history_layout(int nslots, const std::vector<double>& sign);
+
+    // Rebuild.  old_to_new maps each particle index of the previous build to its index now
+    // (-1: deleted); nullptr means the order did not change.
+    void build(const Particles& p, std::vector<Wall>& walls, int nthreads,
+               const std::vector<std::int64_t>* old_to_new);
+
+    std::int64_t num_pairs() const { return static_cast<std::int64_t>(nbr.size()); }
+    std::size_t bytes() const;
+
+    // Spatial order for cache locality: particles sorted by the Morton code of their cell in
+    // a grid of the given cell size (ties by current index, so the order is deterministic).
+    static std::vector<std::int64_t> spatial_order(const Particles& p, double cell);
+};
+
+}  // namespace seepdem

@@ -1,0 +1,74 @@
+// Particle storage: a structure of arrays, one std::vector per quantity.
+//
+// Vector quantities are interleaved (N, 3) arrays so that Python sees them as zero-copy
+// (N, 3) numpy views.  The order of particles changes (spatial sorting, deletion); the
+// `id` array is the identity that survives it.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <vector>
+
+#include "../common.hpp"
+
+namespace seepdem {
+
+// Bits of Particles::fixed: a set bit holds that velocity component at its current value.
+enum FixBits : std::uint8_t {
+    kFixVx = 1, kFixVy = 2, kFixVz = 4, kFixWx = 8, kFixWy = 16, kFixWz = 32,
+};
+
+struct Particles {
+    std::vector<double> pos, vel, omega;      // [m], [m/s], [rad/s]        (N, 3)
+    std::vector<double> force, torque;        // unbalanced force [N] / moment [N m] (N, 3)
+    std::vector<double> applied_force;        // user/fluid force added every step [N] (N, 3)
+    std::vector<double> radius, mass;         // [m], [kg]                   (N)
+    std::vector<std::int64_t> id;             // stable identity             (N)
+    std::vector<std::int32_t> group;          // material/statistics group   (N)
+    std::vector<std::uint8_t> fixed;          // FixBits                     (N)
+
+    std::int64_t size() const { return static_cast<std::int64_t>(radius.size()); }
+
+    // Moment of inertia of a solid sphere.
+    static double inertia(double m, double r) { return 0.4 * m * r * r; }
+
+    void reserve(std::int64_t n) {
+        for (auto* v : {&pos, &vel, &omega, &force, &torque, &applied_force}) v->reserve(3 * n);
+        radius.reserve(n); mass.reserve(n); id.reserve(n); group.reserve(n); fixed.reserve(n);
+    }
+
+    void push_back(const double* x, double r, double m, std::int64_t pid, std::int32_t g) {
+        for (int k = 0; k < 3; ++k) {
+            pos.push_back(x[k]);
+            vel.push_back(0.0); omega.push_back(0.0); force.push_back(0.0);
+            torque.push_back(0.0); applied_force.push_back(0.0);
+        }
+        radius.push_back(r); mass.push_back(m); id.push_back(pid); group.push_back(g);
+        fixed.push_back(0);
+    }
+
+    // Reorder so that new index k holds old particle order[k] (order may be shorter:
+    // the particles not named are dropped).
+    void permute(const std::vector<std::int64_t>& order) {
+        permute3(pos, order); permute3(vel, order); permute3(omega, order);
+        permute3(force, order); permute3(torque, order); permute3(applied_force, order);
+        permute1(radius, order); permute1(mass, order); permute1(id, order);
+        permute1(group, order); permute1(fixed, order);
+    }
+
+private:
+    template <class T>
+    static void permute1(std::vector<T>& a, const std::vector<std::int64_t>& order) {
+        std::vector<T> b(order.size());
+        for (std::size_t k = 0; k < order.size(); ++k) b[k] = a[order[k]];
+        a.swap(b);
+    }
+    static void permute3(std::vector<double>& a, const std::vector<std::int64_t>& order) {
+        std::vector<double> b(3 * order.size());
+        for (std::size_t k = 0; k < order.size(); ++k)
+            for (int c = 0; c < 3; ++c) b[3 * k + c] = a[3 * order[k] + c];
+        a.swap(b);
+    }
+};
+
+}  // namespace seepdem

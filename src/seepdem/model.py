@@ -1,0 +1,564 @@
+"""The model: balls, walls, contact models and the cycle loop, over the C++ engine.
+
+Units are SI throughout.  The engine keeps PFC's cycle order and its leapfrog integration:
+``balls.velocity`` holds v(t - dt/2) relative to the positions and forces at time t.
+"""
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from . import _core
+from ._validate import finite_array, in_range, positive, vector3
+from .contact import LinearContact
+
+WALL_GROUP = "wall"
+_DOF_BITS = {"x": 1, "y": 2, "z": 4, "rx": 8, "ry": 16, "rz": 32}
+
+
+def default_threads() -> int:
+    """Threads from SEEPDEM_NUM_THREADS, else OMP_NUM_THREADS, else all cores."""
+    for var in ("SEEPDEM_NUM_THREADS", "OMP_NUM_THREADS"):
+        v = os.environ.get(var)
+        if v:
+            try:
+                n = int(v)
+            except ValueError as exc:
+                raise ValueError(f"{var} = {v!r}: must be a whole number >= 1") from exc
+            if n < 1:
+                raise ValueError(f"{var} = {v!r}: must be a whole number >= 1")
+            return n
+    return max(1, int(_core.num_procs()))
+
+
+class Balls:
+    """Zero-copy numpy views of the ball arrays, in the engine's current order.
+
+    The order changes when balls are added or deleted and when the engine re-sorts them
+    for cache locality: take a fresh view after ``cycle`` and use ``id`` to follow a ball.
+    Assigning a whole array (``balls.position = x``) copies into the engine and makes it
+    rebuild its contacts; writing into a view in place is allowed too, then call
+    ``model.invalidate()``.
+    """
+
+    def __init__(self, model: "Model"):
+        self._m = model
+        self._e = model._engine
+
+    def __len__(self) -> int:
+        return int(self._e.size)
+
+    def _set(self, name: str, attr: str, value, tail):
+        view = getattr(self._e, attr)
+        a = finite_array(name, value)
+        try:
+            view[...] = np.broadcast_to(a, view.shape)
+        except ValueError as exc:
+            raise ValueError(f"{name}: expected shape {view.shape}, got {a.shape}") from exc
+        self._e.invalidate()
+
+    @property
+    def position(self) -> np.ndarray:
+        """(N, 3) centres [m]."""
+        return self._e.pos
+
+    @position.setter
+    def position(self, v):
+        self._set("position", "pos", v, (3,))
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(N, 3) velocities [m/s] (half a step behind the positions, as PFC)."""
+        return self._e.vel
+
+    @velocity.setter
+    def velocity(self, v):
+        self._set("velocity", "vel", v, (3,))
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        """(N, 3) angular velocities [rad/s]."""
+        return self._e.omega
+
+    @angular_velocity.setter
+    def angular_velocity(self, v):
+        self._set("angular_velocity", "omega", v, (3,))
+
+    @property
+    def force(self) -> np.ndarray:
+        """(N, 3) unbalanced force at the current positions [N]: contacts + applied +
+        gravity + body force (local damping not included)."""
+        self._e.ensure_forces()
+        return self._e.force
+
+    @property
+    def torque(self) -> np.ndarray:
+        """(N, 3) moment about the centre [N m]."""
+        self._e.ensure_forces()
+        return self._e.torque
+
+    @property
+    def applied_force(self) -> np.ndarray:
+        """(N, 3) extra force applied every step [N] (user loads, fluid forces)."""
+        return self._e.applied_force
+
+    @applied_force.setter
+    def applied_force(self, v):
+        self._set("applied_force", "applied_force", v, (3,))
+
+    @property
+    def radius(self) -> np.ndarray:
+        """(N,) radii [m] (read only: the mass follows the radius)."""
+        r = self._e.radius
+        r.flags.writeable = False
+        return r
+
+    @property
+    def mass(self) -> np.ndarray:
+        """(N,) masses [kg]."""
+        m = self._e.mass
+        m.flags.writeable = False
+        return m
+
+    @property
+    def density(self) -> np.ndarray:
+        """(N,) densities [kg/m^3]."""
+        r = self._e.radius
+        return self._e.mass / (4.0 / 3.0 * np.pi * r**3)
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """(N,) moments of inertia 2/5 m r^2 [kg m^2]."""
+        return 0.4 * self._e.mass * self._e.radius**2
+
+    @property
+    def id(self) -> np.ndarray:
+        """(N,) ids, stable across reordering and deletion."""
+        a = self._e.id
+        a.flags.writeable = False
+        return a
+
+    @property
+    def group(self) -> np.ndarray:
+        """(N,) group index (``model.group_names[index]`` is its name)."""
+        a = self._e.group
+        a.flags.writeable = False
+        return a
+
+    @property
+    def fixed(self) -> np.ndarray:
+        """(N,) bit mask of fixed velocity components (x, y, z, rx, ry, rz = 1, 2, 4, 8, 16, 32)."""
+        return self._e.fixed
+
+
+class Wall:
+    """A named wall of the model (a handle: it always shows the engine's current state)."""
+
+    def __init__(self, model: "Model", name: str, index: int):
+        self._m, self.name, self.index = model, name, index
+
+    def _data(self):
+        return self._m._engine.get_wall(self.index)
+
+    @property
+    def kind(self) -> str:
+        return "plane" if self._data().kind == _core.WallKind.Plane else "rectangle"
+
+    @property
+    def position(self) -> np.ndarray:
+        """Reference point (plane) or centre (rectangle) [m]."""
+        return np.array(self._data().pos)
+
+    @position.setter
+    def position(self, p):
+        self._m._engine.set_wall_pos(self.index, vector3(f"walls[{self.name!r}].position", p))
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit normal (for a plane: towards the balls)."""
+        return np.array(self._data().normal)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Translational velocity [m/s]; set it to move the wall (or let a servo do it)."""
+        return np.array(self._data().vel)
+
+    @velocity.setter
+    def velocity(self, v):
+        self._m._engine.set_wall_vel(self.index, vector3(f"walls[{self.name!r}].velocity", v))
+
+    @property
+    def force(self) -> np.ndarray:
+        """Resultant force of the balls on the wall [N]."""
+        self._m._engine.ensure_forces()
+        return np.array(self._data().force)
+
+    @property
+    def moment(self) -> np.ndarray:
+        """Resultant moment about ``position`` [N m]."""
+        self._m._engine.ensure_forces()
+        return np.array(self._data().moment)
+
+    @property
+    def stiffness(self) -> float:
+        """Sum of the normal stiffnesses of the wall's contacts [N/m] (servo gain)."""
+        self._m._engine.ensure_forces()
+        return float(self._data().kn_sum)
+
+    @property
+    def num_contacts(self) -> int:
+        self._m._engine.ensure_forces()
+        return int(self._data().contacts)
+
+    def __repr__(self) -> str:
+        return f"Wall({self.name!r}, {self.kind}, position={self.position.tolist()}, normal={self.normal.tolist()})"
+
+
+class Model:
+    """A DEM model of spheres and walls.
+
+    Args:
+        threads (int): OpenMP threads (default: ``default_threads()``).
+        skin (float): neighbour-list skin [m] (default: half the smallest radius, fixed
+            when the first balls are added).
+    """
+
+    def __init__(self, threads: int | None = None, skin: float | None = None):
+        self._engine = _core.Engine()
+        self._groups: dict[str, int] = {WALL_GROUP: 0}
+        self._pair_models: dict[tuple[int, int], LinearContact] = {}
+        self._default_model: LinearContact | None = None
+        self._walls: dict[str, Wall] = {}
+        self._dt_checked = False
+        self.allow_large_timestep = False
+        self.threads = default_threads() if threads is None else threads
+        self._skin_set = skin is not None
+        if skin is not None:
+            self.skin = skin
+
+    # ------------------------------------------------------------------ settings
+    @property
+    def threads(self) -> int:
+        return int(self._engine.nthreads)
+
+    @threads.setter
+    def threads(self, n):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"threads = {n!r}: must be a whole number >= 1")
+        self._engine.nthreads = int(n)
+
+    @property
+    def skin(self) -> float:
+        """Neighbour-list skin [m]: pairs closer than r1 + r2 + skin are tracked."""
+        return float(self._engine.skin)
+
+    @skin.setter
+    def skin(self, s):
+        self._engine.skin = positive("skin", s)
+        self._skin_set = True
+
+    @property
+    def dt(self) -> float:
+        """Time step [s]."""
+        return float(self._engine.dt)
+
+    @dt.setter
+    def dt(self, value):
+        self._engine.dt = positive("dt", value)
+        self._dt_checked = False
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravitational acceleration [m/s^2]."""
+        return np.array(self._engine.gravity)
+
+    @gravity.setter
+    def gravity(self, g):
+        self._engine.gravity = vector3("gravity", g)
+        self._engine.invalidate()
+
+    @property
+    def local_damping(self) -> float:
+        """PFC local damping coefficient alpha in [0, 1): F_d = -alpha |F| sign(v)."""
+        return float(self._engine.local_damping)
+
+    @local_damping.setter
+    def local_damping(self, a):
+        self._engine.local_damping = in_range("local_damping", a, 0.0, 1.0, hi_open=True)
+
+    @property
+    def sort_interval(self) -> int:
+        """Neighbour rebuilds between spatial sorts of the balls (0: never sort)."""
+        return int(self._engine.sort_interval)
+
+    @sort_interval.setter
+    def sort_interval(self, n):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"sort_interval = {n!r}: must be a whole number >= 0")
+        self._engine.sort_interval = int(n)
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self._engine.time)
+
+    @property
+    def step(self) -> int:
+        """Cycles done."""
+        return int(self._engine.step)
+
+    # ------------------------------------------------------------------ groups
+    @property
+    def group_names(self) -> list[str]:
+        """Group names by index (index 0 is the walls)."""
+        return sorted(self._groups, key=self._groups.get)
+
+    def group_index(self, name: str) -> int:
+        if name not in self._groups:
+            raise KeyError(f"group {name!r} is unknown; groups are {self.group_names}")
+        return self._groups[name]
+
+    def _ensure_group(self, name: str) -> int:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"group = {name!r}: must be a non-empty string")
+        if name not in self._groups:
+            self._groups[name] = len(self._groups)
+            self._engine.set_groups(len(self._groups))
+            self._sync_contacts()
+        return self._groups[name]
+
+    # ------------------------------------------------------------------ balls
+    @property
+    def balls(self) -> Balls:
+        return Balls(self)
+
+    def add_balls(self, position, radius, density=2600.0, group: str = "default", velocity=None) -> np.ndarray:
+        """Add spheres; returns their ids.
+
+        Args:
+            position: (N, 3) centres [m].
+            radius: (N,) or scalar radius [m], > 0.
+            density: (N,) or scalar density [kg/m^3], > 0.
+            group (str): group name (``"wall"`` is reserved).
+            velocity: optional (N, 3) initial velocities [m/s].
+        """
+        pos = finite_array("position", position)
+        if pos.ndim == 1:
+            pos = pos.reshape(1, -1)
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            raise ValueError(f"position: expected shape (N, 3), got {np.shape(position)}")
+        n = pos.shape[0]
+        r = np.broadcast_to(finite_array("radius", radius), (n,)).astype(float)
+        rho = np.broadcast_to(finite_array("density", density), (n,)).astype(float)
+        if n and r.min() <= 0:
+            raise ValueError(f"radius = {r.min()!r}: every radius must be > 0")
+        if n and rho.min() <= 0:
+            raise ValueError(f"density = {rho.min()!r}: every density must be > 0")
+        if group == WALL_GROUP:
+            raise ValueError(f"group = {group!r}: the name is reserved for walls")
+        g = self._ensure_group(group)
+        if not self._skin_set and n:
+            self._engine.skin = 0.5 * float(r.min())
+            self._skin_set = True
+        mass = rho * (4.0 / 3.0) * np.pi * r**3
+        first = self._engine.add_balls(np.ascontiguousarray(pos), np.ascontiguousarray(r),
+                                       np.ascontiguousarray(mass), np.full(n, g, dtype=np.int32))
+        ids = np.arange(first, first + n, dtype=np.int64)
+        if velocity is not None:
+            vel = finite_array("velocity", velocity)
+            idx = self.index_of(ids)
+            self._engine.vel[idx] = np.broadcast_to(vel, (n, 3))
+        self._dt_checked = False
+        return ids
+
+    def index_of(self, ids) -> np.ndarray:
+        """Current indices of the balls with these ids (KeyError for an unknown id)."""
+        ids = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+        all_ids = self._engine.id
+        order = np.argsort(all_ids, kind="stable")
+        pos = np.searchsorted(all_ids, ids, sorter=order)
+        pos = np.clip(pos, 0, max(len(all_ids) - 1, 0))
+        if len(all_ids) == 0 or np.any(all_ids[order[pos]] != ids):
+            missing = ids[(len(all_ids) == 0) | (all_ids[order[pos]] != ids)] if len(all_ids) else ids
+            raise KeyError(f"ids not in the model: {missing[:5].tolist()}")
+        return order[pos]
+
+    def delete_balls(self, ids) -> None:
+        """Delete balls by id (their contacts go with them; other contacts are kept)."""
+        idx = self.index_of(ids)
+        self._engine.remove_indices(np.ascontiguousarray(idx, dtype=np.int64))
+
+    def fix(self, ids, dofs: Iterable[str] = ("x", "y", "z", "rx", "ry", "rz")) -> None:
+        """Hold velocity components of balls at their current values.
+
+        ``dofs`` names the components: "x", "y", "z" (translation), "rx", "ry", "rz"."""
+        mask = self._dof_mask(dofs)
+        idx = self.index_of(ids)
+        self._engine.fixed[idx] |= mask
+
+    def free(self, ids, dofs: Iterable[str] = ("x", "y", "z", "rx", "ry", "rz")) -> None:
+        mask = self._dof_mask(dofs)
+        idx = self.index_of(ids)
+        self._engine.fixed[idx] &= np.uint8(~mask & 0xFF)
+
+    @staticmethod
+    def _dof_mask(dofs) -> np.uint8:
+        if isinstance(dofs, str):
+            dofs = [dofs]
+        mask = 0
+        for d in dofs:
+            if d not in _DOF_BITS:
+                raise ValueError(f"dofs: {d!r} is not one of {list(_DOF_BITS)}")
+            mask |= _DOF_BITS[d]
+        return np.uint8(mask)
+
+    def set_body_force(self, group: str, accel) -> None:
+        """Body force per unit mass [N/kg] on every ball of a group, on top of gravity
+        (study I's axial load 'St')."""
+        g = self.group_index(group)
+        if g == 0:
+            raise ValueError("set_body_force: group 'wall' has no balls")
+        self._engine.set_body_accel(g, vector3("accel", accel))
+
+    # ------------------------------------------------------------------ walls
+    @property
+    def walls(self) -> Mapping[str, Wall]:
+        return dict(self._walls)
+
+    def add_wall(self, name: str, point, normal, *, size=None, axis=None) -> Wall:
+        """Add a wall.
+
+        Without ``size``: an infinite plane through ``point`` [m] whose ``normal`` points
+        towards the balls.  With ``size=(a, b)`` [m]: a finite rectangle centred on
+        ``point``, sides a along ``axis`` (a unit vector in the plane; default chosen) and b
+        along normal x axis; rectangles are two-sided.
+        """
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"name = {name!r}: must be a non-empty string")
+        if name in self._walls:
+            raise ValueError(f"name = {name!r}: a wall of that name exists")
+        w = _core.WallData()
+        w.pos = vector3("point", point)
+        n = vector3("normal", normal, unit=True)
+        w.normal = n
+        if size is not None:
+            a, b = (positive("size[0]", size[0]), positive("size[1]", size[1]))
+            if axis is None:
+                t = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            else:
+                t = vector3("axis", axis, unit=True)
+            u = t - np.dot(t, n) * n
+            if np.linalg.norm(u) < 1e-9:
+                raise ValueError(f"axis = {axis!r}: must not be parallel to the normal")
+            u /= np.linalg.norm(u)
+            w.kind = _core.WallKind.Rectangle
+            w.u, w.v = u, np.cross(n, u)
+            w.half_u, w.half_v = 0.5 * a, 0.5 * b
+        idx = self._engine.add_wall(w)
+        wall = Wall(self, name, idx)
+        self._walls[name] = wall
+        return wall
+
+    def add_box_walls(self, lo, hi, prefix: str = "") -> dict[str, Wall]:
+        """Six inward-facing planes on the faces of the box [lo, hi]: xmin, xmax, ymin,
+        ymax, zmin, zmax."""
+        lo, hi = vector3("lo", lo), vector3("hi", hi)
+        if np.any(hi <= lo):
+            raise ValueError(f"add_box_walls: hi {hi.tolist()} must exceed lo {lo.tolist()} on every axis")
+        out = {}
+        for ax, a in enumerate("xyz"):
+            e = np.zeros(3)
+            e[ax] = 1.0
+            p_lo, p_hi = lo.copy(), lo.copy()
+            p_hi[ax] = hi[ax]
+            out[a + "min"] = self.add_wall(prefix + a + "min", p_lo, e)
+            out[a + "max"] = self.add_wall(prefix + a + "max", p_hi, -e)
+        return out
+
+    # ------------------------------------------------------------------ contacts
+    def set_contact(self, model: LinearContact, between: tuple[str, str] | None = None) -> None:
+        """Use ``model`` for every pair of groups (``between=None``, also for groups added
+        later) or for one pair of group names (``"wall"`` for the walls)."""
+        if not isinstance(model, LinearContact):
+            raise TypeError(f"set_contact: model must be a LinearContact, got {type(model).__name__}")
+        if between is None:
+            self._default_model = model
+            self._pair_models.clear()
+        else:
+            if len(between) != 2:
+                raise ValueError(f"between = {between!r}: expected two group names")
+            ga, gb = (self._ensure_group(g) if g != WALL_GROUP else 0 for g in between)
+            self._pair_models[(min(ga, gb), max(ga, gb))] = model
+        self._sync_contacts()
+
+    def _sync_contacts(self) -> None:
+        e = self._engine
+        e.clear_contacts()
+        ng = len(self._groups)
+        for a in range(ng):
+            for b in range(a, ng):
+                m = self._pair_models.get((a, b), self._default_model)
+                if m is not None:
+                    e.set_contact(a, b, m._params())
+        self._dt_checked = False
+
+    def contacts(self) -> dict[str, np.ndarray]:
+        """Active contacts: id1, id2 (a wall is -1 - its index), i1, i2 (indices now), fn and fs
+        (normal and shear force on ball 1, (M, 3)) [N], normal (unit, 2 -> 1), point [m],
+        overlap [m], kn, ks [N/m]."""
+        return self._engine.contacts()
+
+    def critical_timestep(self) -> float:
+        """PFC's estimate: min over balls of sqrt(m / sum k) and sqrt(I / sum k_rot), with the
+        dashpot correction k / (sqrt(1 + beta^2) - beta)^2 [s].  A ball without contacts is
+        rated with one contact of its own kind."""
+        return float(self._engine.critical_timestep())
+
+    def invalidate(self) -> None:
+        """Tell the engine its state was edited in place (rebuild contacts before the next use)."""
+        self._engine.invalidate()
+
+    # ------------------------------------------------------------------ running
+    def cycle(self, n: int) -> None:
+        """Run n cycles of dt."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"cycle: n = {n!r}: must be a whole number >= 0")
+        if self._engine.dt <= 0:
+            raise ValueError("dt is not set: give model.dt a positive time step [s] "
+                             "(model.critical_timestep() estimates the largest stable one)")
+        if not self._dt_checked and len(self.balls) and not self.allow_large_timestep:
+            crit = self.critical_timestep()
+            if self._engine.dt > crit:
+                raise ValueError(f"dt = {self._engine.dt:.4g} s exceeds the critical time step "
+                                 f"{crit:.4g} s; lower dt or set model.allow_large_timestep = True")
+            self._dt_checked = True
+        try:
+            self._engine.cycle(int(n))
+        except RuntimeError as exc:
+            raise RuntimeError(f"cycle stopped at step {self.step}: {exc}") from exc
+
+    # ------------------------------------------------------------------ diagnostics
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy [J] (from the stored velocities)."""
+        e = self._engine
+        m, r = e.mass, e.radius
+        return float(0.5 * np.sum(m[:, None] * e.vel**2) + 0.5 * np.sum((0.4 * m * r**2)[:, None] * e.omega**2))
+
+    def strain_energy(self) -> float:
+        """Elastic energy stored in the contact springs [J]: 1/2 kn overlap^2 + 1/2 |Fs|^2/ks."""
+        c = self.contacts()
+        en = 0.5 * np.sum(c["kn"] * c["overlap"] ** 2)
+        ks = np.where(c["ks"] > 0, c["ks"], np.inf)
+        es = 0.5 * np.sum(np.sum(c["fs"] ** 2, axis=1) / ks)
+        return float(en + es)
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the engine (state, neighbour list, history, buffers)."""
+        return int(self._engine.bytes)
+
+    def stats(self) -> dict:
+        e = self._engine
+        return {"balls": len(self.balls), "pairs": int(e.num_pairs), "builds": int(e.builds),
+                "wall_candidates": int(e.num_wall_candidates), **e.timers}
