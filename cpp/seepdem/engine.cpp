@@ -77,6 +77,7 @@ std::int64_t Engine::add_balls(std::int64_t n, const double* pos, const double* 
     for (std::int64_t k = 0; k < n; ++k) balls.push_back(pos + 3 * k, radius[k], mass[k], next_id_++, group[k]);
     // existing history keeps its indices; the new balls have none
     rebuild(nullptr);
+    unsorted_ = true;
     forces_valid_ = false;
     return first;
 }
@@ -123,25 +124,15 @@ void Engine::sort_now() {
     balls.permute(order);
     rebuild(&old_to_new);
     forces_valid_ = false;
-}
-
-void Engine::check_ready() const {
-    const std::int64_t n = balls.size();
-    for (std::int64_t i = 0; i < n; ++i) {
-        int g = balls.group[i];
-        if (g < 1 || g >= table.ngroups) throw std::runtime_error("ball with an unknown group index");
-        if (table.index(g, g) < 0 && n > 1) {
-            // only an error if some ball of this group can meet another: checked lazily below
-        }
-    }
+    unsorted_ = false;
 }
 
 void Engine::ensure_forces() {
     if (dirty_) rebuild(nullptr);
-    if (!forces_valid_) compute_forces();
+    if (!forces_valid_) compute_forces(false);
 }
 
-void Engine::compute_forces() {
+void Engine::compute_forces(bool advance) {
     auto t0 = Clock::now();
     const std::int64_t n = balls.size();
     const int nt = std::max(1, nthreads);
@@ -162,8 +153,9 @@ void Engine::compute_forces() {
     const std::int32_t* pair = table.pair.data();
     const int ng = table.ngroups;
     const double h = dt;
+    const int upd = advance ? 1 : 0;
 
-    if (nt > 1) tbuf_.assign(static_cast<std::size_t>(nt - 1) * n * 6, 0.0);
+    if (nt > 1) tbuf_.resize(static_cast<std::size_t>(nt - 1) * n * 6);
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 8, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
@@ -174,13 +166,10 @@ void Engine::compute_forces() {
         double* Ft = t == 0 ? F : tbuf_.data() + static_cast<std::size_t>(t - 1) * n * 6;
         double* Tt = t == 0 ? T : Ft + 3 * n;
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
-        // thread 0 writes straight into the force arrays: clear its rows... all rows are
-        // cleared by thread 0 before any other row could be touched by it
-        if (t == 0) {
-            std::fill(F, F + 3 * n, 0.0);
-            std::fill(T, T + 3 * n, 0.0);
-        }
-#pragma omp barrier
+        // thread 0 accumulates straight into the force arrays, thread t > 0 into its own
+        // buffer; each clears only what it writes, so no barrier is needed before the loop
+        std::fill(Ft, Ft + 3 * n, 0.0);
+        std::fill(Tt, Tt + 3 * n, 0.0);
         for (std::int64_t i = i0; i < i1; ++i) {
             const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
             const double ri = r[i], mi = m[i];
@@ -193,7 +182,7 @@ void Engine::compute_forces() {
                 const double d2 = norm2(d);
                 double* he = hist + e * H;
                 if (d2 >= rsum * rsum) {
-                    if (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0)
+                    if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0))
                         for (int s = 0; s < H; ++s) he[s] = 0.0;
                     continue;
                 }
@@ -211,7 +200,7 @@ void Engine::compute_forces() {
                 double kn, ks;
                 linear_stiffness(p, ri, r[j], kn, ks);
                 const double mc = mi * m[j] / (mi + m[j]);
-                const ContactForce cf = linear_force(p, kn, ks, mc, nrm, ov, vrel, he, h, 1);
+                const ContactForce cf = linear_force(p, kn, ks, mc, nrm, ov, vrel, he, h, upd);
                 const Vec3 nxs = cross(nrm, cf.fs);
                 fi = fi + cf.f;
                 ti = ti - cri * nxs;
@@ -233,7 +222,7 @@ void Engine::compute_forces() {
             Vec3 nrm;
             double ov;
             if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
-                if (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0)
+                if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0))
                     for (int s = 0; s < H; ++s) he[s] = 0.0;
                 continue;
             }
@@ -247,7 +236,7 @@ void Engine::compute_forces() {
             const Vec3 vrel = load3(v, i) - cri * cross(load3(w, i), nrm) - wl.vel;
             double kn, ks;
             linear_stiffness(p, ri, 0.0, kn, ks);
-            const ContactForce cf = linear_force(p, kn, ks, m[i], nrm, ov, vrel, he, h, 1);
+            const ContactForce cf = linear_force(p, kn, ks, m[i], nrm, ov, vrel, he, h, upd);
             add3(Ft, i, cf.f);
             add3(Tt, i, -cri * cross(nrm, cf.fs));
             const Vec3 cp = load3(x, i) - cri * nrm;
@@ -292,6 +281,7 @@ void Engine::compute_forces() {
 }
 
 void Engine::cycle(std::int64_t nsteps) {
+    if (unsorted_ && sort_interval > 0) sort_now();
     ensure_forces();
     const std::int64_t n = balls.size();
     const int nt = std::max(1, nthreads);
@@ -331,7 +321,7 @@ void Engine::cycle(std::int64_t nsteps) {
                 rebuild(nullptr);
             }
         }
-        compute_forces();
+        compute_forces(true);
     }
 }
 

@@ -75,8 +75,11 @@ public:
     void invalidate() { dirty_ = true; forces_valid_ = false; }
 
     void cycle(std::int64_t n);
-    void compute_forces();
-    void ensure_forces();              // rebuild / compute if the state changed since
+    // Forces at the current state.  advance = true inside a cycle: the contact history
+    // (shear springs) takes this step's increment; false: a re-evaluation of the same state
+    // (after an edit from outside, or for output) that leaves the history as it is.
+    void compute_forces(bool advance);
+    void ensure_forces();              // rebuild / re-evaluate if the state changed since
     double critical_timestep();
     ContactRecords contacts();
     void sort_now();
@@ -89,10 +92,10 @@ public:
 
 private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);
-    void check_ready() const;
     std::int64_t next_id_ = 0;
     bool dirty_ = true;
     bool forces_valid_ = false;
+    bool unsorted_ = true;       // balls added since the last spatial sort
     std::vector<double> tbuf_;   // (nthreads - 1) * N * 6: per-thread force and torque
     std::vector<double> wbuf_;   // nthreads * nwall * 8: per-thread wall force, moment, kn, count
 };

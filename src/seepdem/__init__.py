@@ -1,9 +1,17 @@
 """seepdem: CFD-DEM simulation of water-driven particle migration in broken and crushed rock."""
 from __future__ import annotations
 
+import os
 from importlib.metadata import PackageNotFoundError, version
 
-from . import _core
+# Pin OpenMP threads to cores unless the user chose otherwise: on the virtual machines we
+# measured, letting threads migrate costs up to half the throughput.  Must happen before the
+# OpenMP runtime loads.  SEEPDEM_BIND=0 leaves the runtime's default (do that when several
+# seepdem processes share a machine; the sweep runner does it for its workers).
+if os.environ.get("SEEPDEM_BIND", "1") != "0":
+    os.environ.setdefault("OMP_PROC_BIND", "true")
+
+from . import _core  # noqa: E402
 from .contact import LinearContact
 from .model import Balls, Model, Wall, default_threads
 

@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""Throughput of the seepdem DEM core on the shared benchmark specimens.
+
+Same inputs as the LIGGGHTS decks (shared/bench/README.md): linear spring kn = 1e6 N/m,
+ks = 0.5e6 N/m, friction 0.5 (ball-ball and ball-wall), normal damping ratio 0.2155
+(restitution 0.5), no shear dashpot, density 2600 kg/m^3, gravity 9.81 m/s^2 along -z,
+dt = 1e-6 s, six box walls, skin 0.5 mm.  For each specimen: nwarm untimed steps, then
+`nsteps` timed steps (twice: windows A and B, as the LIGGGHTS decks), printing
+particle-steps per second, ball-ball contacts per particle and engine bytes per particle.
+
+    python benchmarks/bench_core.py                      # all three, all cores
+    python benchmarks/bench_core.py goaf_settled --threads 1 --json out.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import seepdem
+
+DEFAULT_BENCH_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "bench"
+SPECIMENS = ["goaf_settled", "mono_settled", "goaf"]
+
+
+def load(bench_dir: Path, name: str):
+    meta = json.loads((bench_dir / f"{name}.json").read_text())
+    data = np.loadtxt(bench_dir / meta["file"])
+    return meta, data[:, :3].copy(), data[:, 3].copy()
+
+
+def build(meta, pos, rad, threads: int, sort_interval: int | None = None) -> seepdem.Model:
+    m = seepdem.Model(threads=threads, skin=0.5e-3)
+    if sort_interval is not None:
+        m.sort_interval = sort_interval
+    m.add_balls(pos, rad, density=2600.0)
+    m.add_box_walls(meta["box_lo"], meta["box_hi"])
+    m.set_contact(seepdem.LinearContact(kn=1e6, ks=0.5e6, friction=0.5, damping_normal=0.2155))
+    m.gravity = (0.0, 0.0, -9.81)
+    m.dt = 1e-6
+    return m
+
+
+def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repeat: int) -> dict:
+    meta, pos, rad = load(bench_dir, name)
+    runs = []
+    for _ in range(repeat):
+        m = build(meta, pos, rad, threads)
+        m.cycle(nwarm)
+        for window in "AB":
+            s0 = m.stats()
+            t0 = time.perf_counter()
+            m.cycle(nsteps)
+            wall = time.perf_counter() - t0
+            s1 = m.stats()
+            c = m.contacts()
+            bb = int(np.sum(c["i2"] >= 0))
+            runs.append({
+                "window": window, "seconds": wall, "pps": len(rad) * nsteps / wall,
+                "contacts_per_particle": 2.0 * bb / len(rad),
+                "pairs_per_particle": s1["pairs"] / len(rad),
+                "builds": s1["builds"] - s0["builds"],
+                "build_s": s1["build"] - s0["build"], "force_s": s1["force"] - s0["force"],
+                "integrate_s": s1["integrate"] - s0["integrate"],
+                "bytes_per_particle": m.memory_bytes() / len(rad),
+            })
+    pps = statistics.median(r["pps"] for r in runs)
+    return {"specimen": name, "atoms": len(rad), "threads": threads, "nsteps": nsteps,
+            "particle_steps_per_s": pps, "runs": runs,
+            "contacts_per_particle": statistics.median(r["contacts_per_particle"] for r in runs),
+            "bytes_per_particle": max(r["bytes_per_particle"] for r in runs)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("specimens", nargs="*", default=SPECIMENS)
+    ap.add_argument("--bench-dir", type=Path, default=DEFAULT_BENCH_DIR)
+    ap.add_argument("--threads", type=int, default=seepdem.default_threads())
+    ap.add_argument("--nwarm", type=int, default=500)
+    ap.add_argument("--nsteps", type=int, default=3000)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+    results = {}
+    print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}")
+    print(f"{'specimen':14s} {'atoms':>7s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} "
+          f"{'builds':>6s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'bytes/p':>8s}")
+    for name in a.specimens:
+        r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat)
+        results[name] = r
+        for w in r["runs"]:
+            tot = w["seconds"]
+            print(f"{name + ' ' + w['window']:14s} {r['atoms']:7d} {w['pps']:10.3e} "
+                  f"{w['contacts_per_particle']:10.2f} {w['pairs_per_particle']:8.2f} {w['builds']:6d} "
+                  f"{100 * w['build_s'] / tot:6.1f} {100 * w['force_s'] / tot:6.1f} "
+                  f"{100 * w['integrate_s'] / tot:6.1f} {w['bytes_per_particle']:8.1f}")
+        print(f"{name + ' median':14s} {r['atoms']:7d} {r['particle_steps_per_s']:10.3e}")
+    print(f"peak RSS of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} MiB")
+    if a.json:
+        a.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
