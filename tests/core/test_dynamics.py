@@ -1,0 +1,166 @@
+"""Integration, energy, body forces, fixing and determinism."""
+import math
+
+import numpy as np
+import pytest
+
+import seepdem
+from seepdem import LinearContact
+
+
+def dense_elastic(threads=2, seed=11):
+    """A compressed random packing in a box, frictionless and undamped."""
+    rng = np.random.default_rng(seed)
+    n_side = 8
+    r0 = 0.002
+    g = (np.arange(n_side) + 0.5) * 2 * r0
+    pos = np.array([[x, y, z] for x in g for y in g for z in g]) + rng.uniform(-2e-4, 2e-4, (n_side**3, 3))
+    rad = r0 * rng.uniform(0.95, 1.1, len(pos))     # overlapping: the assembly is pre-stressed
+    m = seepdem.Model(threads=threads)
+    m.add_balls(pos, rad, 2600.0, velocity=rng.normal(0, 0.05, (len(pos), 3)))
+    L = n_side * 2 * r0
+    m.add_box_walls([0, 0, 0], [L, L, L])
+    m.set_contact(LinearContact(kn=1e5, ks=5e4, friction=0.0))
+    return m
+
+
+def total_energy(m, v_prev):
+    # leapfrog: kinetic energy at the positions' time from the mean of the half-step velocities
+    v = 0.5 * (v_prev + m.balls.velocity)
+    ke = 0.5 * float(np.sum(m.balls.mass[:, None] * v**2))
+    return ke + m.strain_energy()
+
+
+def test_energy_drift_undamped_dense_assembly():
+    m = dense_elastic()
+    m.dt = 0.1 * m.critical_timestep()
+    energies = []
+    for k in range(100):
+        m.cycle(999)
+        v_prev = m.balls.velocity.copy()
+        m.sort_interval = 0                        # keep the order for the one-step average
+        m.cycle(1)
+        m.sort_interval = 20
+        energies.append(total_energy(m, v_prev))
+    e = np.array(energies)
+    assert m.step == 100000
+    assert len(m.contacts()["overlap"]) > 500        # it is dense
+    # drift: the linear trend over the run (the leapfrog's bounded O(dt^2) oscillation of
+    # the measured energy, a few 1e-4 here, is not drift)
+    k = np.arange(len(e))
+    slope = np.polyfit(k, e / e[0], 1)[0]
+    assert abs(slope * (len(e) - 1)) < 1e-3
+    assert np.max(np.abs(e / e[0] - 1.0)) < 3e-3
+
+
+def test_free_fall_with_body_force():
+    m = seepdem.Model(threads=1)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4))
+    a = m.add_balls([[0, 0, 0]], 0.01, group="small")
+    b = m.add_balls([[1, 0, 0]], 0.01, group="big")
+    m.gravity = [0, 0, -9.81]
+    m.set_body_force("small", [2.0, 0, 0])
+    m.dt = 1e-4
+    m.cycle(1000)
+    t = m.time
+    x = m.balls.position[m.index_of([a[0], b[0]])]
+    # leapfrog is exact for constant acceleration up to the half-step offset: x = a t^2/2 + a dt t/2
+    assert x[0, 0] == pytest.approx(0.5 * 2.0 * t * (t + m.dt), rel=1e-9)
+    assert x[0, 2] == pytest.approx(-0.5 * 9.81 * t * (t + m.dt), rel=1e-9)
+    assert x[1, 0] == pytest.approx(1.0, abs=1e-15)
+
+
+def test_applied_force():
+    m = seepdem.Model(threads=1)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4))
+    ids = m.add_balls([[0, 0, 0], [1, 0, 0]], 0.01)
+    f = np.zeros((2, 3))
+    f[m.index_of(ids[1]), 1] = 0.5
+    m.balls.applied_force = f
+    m.dt = 1e-4
+    m.cycle(100)
+    mass = m.balls.mass[0]
+    v = m.balls.velocity[m.index_of(ids)]
+    assert v[1, 1] == pytest.approx(0.5 / mass * m.time, rel=1e-12)
+    assert v[0, 1] == 0.0
+
+
+def test_fixed_ball_keeps_velocity_and_free_releases():
+    m = seepdem.Model(threads=1)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4))
+    ids = m.add_balls([[0, 0, 0]], 0.01, velocity=[[0.1, 0, 0]])
+    m.gravity = [0, 0, -9.81]
+    m.fix(ids, ["z"])
+    m.dt = 1e-4
+    m.cycle(100)
+    assert m.balls.velocity[0].tolist() == [0.1, 0.0, 0.0]
+    assert m.balls.position[0, 0] == pytest.approx(0.1 * 100 * 1e-4, rel=1e-12)
+    m.free(ids, ["z"])
+    m.cycle(10)
+    assert m.balls.velocity[0, 2] == pytest.approx(-9.81 * 10 * 1e-4, rel=1e-12)
+
+
+def test_local_damping_formula():
+    """One step of a ball under gravity: the force is reduced by alpha |F| against v."""
+    m = seepdem.Model(threads=1)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4))
+    m.add_balls([[0, 0, 0]], 0.01, velocity=[[0, 0, -1.0]])
+    m.gravity = [0, 0, -9.81]
+    m.local_damping = 0.7
+    m.dt = 1e-4
+    m.cycle(1)
+    # F = -m g, v < 0 (same sign): F_d = +0.7 m g, net acceleration -0.3 g
+    assert m.balls.velocity[0, 2] == pytest.approx(-1.0 - 0.3 * 9.81 * 1e-4, rel=1e-12)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_bit_identical_reruns(threads):
+    runs = []
+    for _ in range(2):
+        m = dense_elastic(threads=threads)
+        m.set_contact(LinearContact(kn=1e5, ks=5e4, friction=0.5, damping_normal=0.1))
+        m.gravity = [0, 0, -9.81]
+        m.dt = 0.2 * m.critical_timestep()
+        m.cycle(3000)
+        order = np.argsort(m.balls.id)
+        runs.append((m.balls.position[order].copy(), m.balls.velocity[order].copy(),
+                     m.balls.angular_velocity[order].copy()))
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
+
+
+def test_thread_counts_agree_to_round_off():
+    out = []
+    for threads in (1, 2):
+        m = dense_elastic(threads=threads)
+        m.dt = 0.2 * m.critical_timestep()
+        m.cycle(500)
+        out.append(m.balls.position[np.argsort(m.balls.id)].copy())
+    assert np.allclose(out[0], out[1], rtol=0, atol=1e-9)
+
+
+def test_critical_timestep_single_contact():
+    m = seepdem.Model(threads=1)
+    m.add_wall("floor", [0, 0, 0], [0, 0, 1])
+    m.set_contact(LinearContact(kn=1e5, ks=5e4))
+    m.add_balls([[0, 0, 0.00999]], 0.01)
+    mass = m.balls.mass[0]
+    inertia = 0.4 * mass * 0.01**2
+    arm = 0.01 - 0.5e-5
+    expect = min(math.sqrt(mass / 1e5), math.sqrt(inertia / (5e4 * arm**2)))
+    assert m.critical_timestep() == pytest.approx(expect, rel=1e-12)
+    # with a dashpot the stiffness is raised by 1 / (sqrt(1 + b^2) - b)^2
+    m.set_contact(LinearContact(kn=1e5, ks=5e4, damping_normal=0.5, damping_shear=0.5))
+    f = (math.sqrt(1 + 0.25) - 0.5) ** 2
+    assert m.critical_timestep() == pytest.approx(expect * math.sqrt(f), rel=1e-12)
+
+
+def test_timestep_above_critical_is_refused():
+    m = seepdem.Model(threads=1)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4))
+    m.add_balls([[0, 0, 0], [0.0199, 0, 0]], 0.01)
+    m.dt = 2 * m.critical_timestep()
+    with pytest.raises(ValueError, match="exceeds the critical time step"):
+        m.cycle(1)
+    m.allow_large_timestep = True
+    m.cycle(1)
