@@ -15,7 +15,7 @@ def dense_elastic(threads=2, seed=11):
     r0 = 0.002
     g = (np.arange(n_side) + 0.5) * 2 * r0
     pos = np.array([[x, y, z] for x in g for y in g for z in g]) + rng.uniform(-2e-4, 2e-4, (n_side**3, 3))
-    rad = r0 * rng.uniform(0.95, 1.1, len(pos))     # overlapping: the assembly is pre-stressed
+    rad = r0 * rng.uniform(0.99, 1.03, len(pos))     # overlapping: the assembly is pre-stressed
     m = seepdem.Model(threads=threads)
     m.add_balls(pos, rad, 2600.0, velocity=rng.normal(0, 0.05, (len(pos), 3)))
     L = n_side * 2 * r0
@@ -24,11 +24,17 @@ def dense_elastic(threads=2, seed=11):
     return m
 
 
-def total_energy(m, v_prev):
-    # leapfrog: kinetic energy at the positions' time from the mean of the half-step velocities
+def energy_now(m):
+    """Total energy at the positions' time t.  After a cycle the velocities are v(t - dt/2)
+    (leapfrog); one more cycle gives v(t + dt/2), and their mean is v(t)."""
+    strain = m.strain_energy()
+    v_prev = m.balls.velocity.copy()
+    sort = m.sort_interval
+    m.sort_interval = 0                    # keep the order for the average
+    m.cycle(1)
+    m.sort_interval = sort
     v = 0.5 * (v_prev + m.balls.velocity)
-    ke = 0.5 * float(np.sum(m.balls.mass[:, None] * v**2))
-    return ke + m.strain_energy()
+    return 0.5 * float(np.sum(m.balls.mass[:, None] * v**2)) + strain
 
 
 def test_energy_drift_undamped_dense_assembly():
@@ -37,20 +43,16 @@ def test_energy_drift_undamped_dense_assembly():
     energies = []
     for k in range(100):
         m.cycle(999)
-        v_prev = m.balls.velocity.copy()
-        m.sort_interval = 0                        # keep the order for the one-step average
-        m.cycle(1)
-        m.sort_interval = 20
-        energies.append(total_energy(m, v_prev))
+        energies.append(energy_now(m))
     e = np.array(energies)
     assert m.step == 100000
     assert len(m.contacts()["overlap"]) > 500        # it is dense
     # drift: the linear trend over the run (the leapfrog's bounded O(dt^2) oscillation of
-    # the measured energy, a few 1e-4 here, is not drift)
+    # the measured energy, about 1e-4 here, is not drift)
     k = np.arange(len(e))
     slope = np.polyfit(k, e / e[0], 1)[0]
     assert abs(slope * (len(e) - 1)) < 1e-3
-    assert np.max(np.abs(e / e[0] - 1.0)) < 3e-3
+    assert np.max(np.abs(e / e[0] - 1.0)) < 1e-3
 
 
 def test_free_fall_with_body_force():
