@@ -47,6 +47,7 @@ void bind_engine(nb::module_& m) {
             return view(e.balls.torque, {static_cast<size_t>(e.balls.size()), 3}, h); })
         .def_prop_ro("applied_force", [](nb::handle_t<Engine> h) {
             Engine& e = nb::cast<Engine&>(h);
+            e.balls.enable_applied();
             return view(e.balls.applied_force, {static_cast<size_t>(e.balls.size()), 3}, h); })
         .def_prop_ro("radius", [](nb::handle_t<Engine> h) {
             Engine& e = nb::cast<Engine&>(h);
@@ -79,6 +80,10 @@ void bind_engine(nb::module_& m) {
         .def_prop_ro("num_wall_candidates", [](const Engine& e) { return static_cast<std::int64_t>(e.nl.wc_ball.size()); })
         .def_prop_ro("builds", [](const Engine& e) { return e.nl.builds; })
         .def_prop_ro("bytes", &Engine::bytes)
+        .def_prop_ro("memory", [](const Engine& e) {
+            nb::dict d;
+            for (const auto& kv : e.memory()) d[kv.first.c_str()] = kv.second;
+            return d; })
         .def_prop_ro("timers", [](const Engine& e) {
             nb::dict d;
             d["build"] = e.t_build; d["force"] = e.t_force; d["integrate"] = e.t_integrate;

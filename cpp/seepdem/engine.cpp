@@ -128,6 +128,7 @@ void Engine::sort_now() {
 }
 
 void Engine::ensure_forces() {
+    if (unsorted_ && sort_interval > 0) sort_now();
     if (dirty_) rebuild(nullptr);
     if (!forces_valid_) compute_forces(false);
 }
@@ -144,9 +145,11 @@ void Engine::compute_forces(bool advance) {
     const double* w = balls.omega.data();
     const double* r = balls.radius.data();
     const double* m = balls.mass.data();
+    const double* applied = balls.applied_force.empty() ? nullptr : balls.applied_force.data();
     const std::int32_t* grp = balls.group.data();
     const std::int64_t* rs = nl.row_start.data();
     const std::int32_t* nb = nl.nbr.data();
+    const std::int32_t* wcb = nl.wc_ball.data();
     double* hist = nl.hist.data();
     const int H = nl.stride;
     const LinearParams* models = table.models.data();
@@ -155,7 +158,7 @@ void Engine::compute_forces(bool advance) {
     const double h = dt;
     const int upd = advance ? 1 : 0;
 
-    if (nt > 1) tbuf_.resize(static_cast<std::size_t>(nt - 1) * n * 6);
+    foreign_.resize(nt);
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 8, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
@@ -163,13 +166,11 @@ void Engine::compute_forces(bool advance) {
 #pragma omp parallel num_threads(nt) reduction(|| : missing_model)
     {
         const int t = thread_id();
-        double* Ft = t == 0 ? F : tbuf_.data() + static_cast<std::size_t>(t - 1) * n * 6;
-        double* Tt = t == 0 ? T : Ft + 3 * n;
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
-        // thread 0 accumulates straight into the force arrays, thread t > 0 into its own
-        // buffer; each clears only what it writes, so no barrier is needed before the loop
-        std::fill(Ft, Ft + 3 * n, 0.0);
-        std::fill(Tt, Tt + 3 * n, 0.0);
+        auto& owed = foreign_[t];
+        owed.clear();
+        std::fill(F + 3 * i0, F + 3 * i1, 0.0);
+        std::fill(T + 3 * i0, T + 3 * i1, 0.0);
         for (std::int64_t i = i0; i < i1; ++i) {
             const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
             const double ri = r[i], mi = m[i];
@@ -204,17 +205,23 @@ void Engine::compute_forces(bool advance) {
                 const Vec3 nxs = cross(nrm, cf.fs);
                 fi = fi + cf.f;
                 ti = ti - cri * nxs;
-                add3(Ft, j, -cf.f);
-                add3(Tt, j, -crj * nxs);
+                const Vec3 tj = -crj * nxs;
+                if (j >= i0 && j < i1) {
+                    add3(F, j, -cf.f);
+                    add3(T, j, tj);
+                } else {
+                    owed.push_back({j, {-cf.f.x, -cf.f.y, -cf.f.z}, {tj.x, tj.y, tj.z}});
+                }
             }
-            add3(Ft, i, fi);
-            add3(Tt, i, ti);
+            add3(F, i, fi);
+            add3(T, i, ti);
         }
-        // ball-wall candidates: a contiguous block of entries per thread
+        // ball-wall candidates of the balls of this block (the list is sorted by ball)
         double* wb = wbuf_.data() + static_cast<std::size_t>(t) * nw * 8;
-        const std::int64_t e0 = nwc * t / nt, e1 = nwc * (t + 1) / nt;
+        const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
+        const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
         for (std::int64_t e = e0; e < e1; ++e) {
-            const std::int64_t i = nl.wc_ball[e];
+            const std::int64_t i = wcb[e];
             const int iw = nl.wc_wall[e];
             const Wall& wl = walls[iw];
             double* he = nl.wc_hist.data() + e * H;
@@ -237,8 +244,8 @@ void Engine::compute_forces(bool advance) {
             double kn, ks;
             linear_stiffness(p, ri, 0.0, kn, ks);
             const ContactForce cf = linear_force(p, kn, ks, m[i], nrm, ov, vrel, he, h, upd);
-            add3(Ft, i, cf.f);
-            add3(Tt, i, -cri * cross(nrm, cf.fs));
+            add3(F, i, cf.f);
+            add3(T, i, -cri * cross(nrm, cf.fs));
             const Vec3 cp = load3(x, i) - cri * nrm;
             const Vec3 mw = cross(cp - wl.pos, -cf.f);
             double* a = wb + iw * 8;
@@ -247,21 +254,24 @@ void Engine::compute_forces(bool advance) {
             a[6] += kn; a[7] += 1.0;
         }
 #pragma omp barrier
-        // reduce the per-thread buffers in thread order; add applied, gravity and body forces
-#pragma omp for schedule(static)
-        for (std::int64_t i = 0; i < n; ++i) {
-            for (int q = 1; q < nt; ++q) {
-                const double* B = tbuf_.data() + static_cast<std::size_t>(q - 1) * n * 6;
-                for (int c = 0; c < 3; ++c) {
-                    F[3 * i + c] += B[3 * i + c];
-                    T[3 * i + c] += B[3 * n + 3 * i + c];
+        // what the other threads owe this block, in thread order; then applied, gravity
+        // and body forces
+        for (int q = 0; q < nt; ++q)
+            for (const Foreign& o : foreign_[q])
+                if (o.k >= i0 && o.k < i1) {
+                    for (int c = 0; c < 3; ++c) {
+                        F[3 * o.k + c] += o.f[c];
+                        T[3 * o.k + c] += o.t[c];
+                    }
                 }
-            }
-            const int g = grp[i];
+        for (std::int64_t i = i0; i < i1; ++i) {
+            const double* b = &body_accel[3 * grp[i]];
             const double mi = m[i];
-            F[3 * i] += balls.applied_force[3 * i] + mi * (gravity.x + body_accel[3 * g]);
-            F[3 * i + 1] += balls.applied_force[3 * i + 1] + mi * (gravity.y + body_accel[3 * g + 1]);
-            F[3 * i + 2] += balls.applied_force[3 * i + 2] + mi * (gravity.z + body_accel[3 * g + 2]);
+            F[3 * i] += mi * (gravity.x + b[0]);
+            F[3 * i + 1] += mi * (gravity.y + b[1]);
+            F[3 * i + 2] += mi * (gravity.z + b[2]);
+            if (applied != nullptr)
+                for (int c = 0; c < 3; ++c) F[3 * i + c] += applied[3 * i + c];
         }
     }
     for (int iw = 0; iw < nw; ++iw) {
@@ -274,6 +284,8 @@ void Engine::compute_forces(bool advance) {
         wl.kn_sum = a[6];
         wl.contacts = static_cast<int>(a[7]);
     }
+    for (auto& f : foreign_)   // keep the records' memory in proportion to their use
+        if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
     forces_valid_ = true;
     t_force += seconds_since(t0);
     if (missing_model)
@@ -281,7 +293,6 @@ void Engine::compute_forces(bool advance) {
 }
 
 void Engine::cycle(std::int64_t nsteps) {
-    if (unsorted_ && sort_interval > 0) sort_now();
     ensure_forces();
     const std::int64_t n = balls.size();
     const int nt = std::max(1, nthreads);
@@ -298,7 +309,7 @@ void Engine::cycle(std::int64_t nsteps) {
         const double* r = balls.radius.data();
         const double* m = balls.mass.data();
         const std::uint8_t* fx = balls.fixed.data();
-        const double* ref = nl.pos_at_build.data();
+        const float* ref = nl.pos_at_build.data();
         const double alpha = local_damping;
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
         for (std::int64_t i = 0; i < n; ++i) {
@@ -313,7 +324,7 @@ void Engine::cycle(std::int64_t nsteps) {
         time += h;
         ++step;
         t_integrate += seconds_since(t0);
-        const double maxd = std::sqrt(maxd2);
+        const double maxd = std::sqrt(maxd2) + nl.ref_error;
         if (2.0 * maxd > skin || maxd + maxw > skin) {
             if (sort_interval > 0 && nl.builds % sort_interval == 0) {
                 sort_now();
@@ -439,15 +450,24 @@ ContactRecords Engine::contacts() {
     return out;
 }
 
+std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
+    auto cap = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+    std::size_t foreign = 0;
+    for (const auto& f : foreign_) foreign += cap(f);
+    return {
+        {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
+                      cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.id) +
+                      cap(balls.group) + cap(balls.fixed)},
+        {"neighbor_list", cap(nl.row_start) + cap(nl.nbr) + cap(nl.wc_ball) + cap(nl.wc_wall) + cap(nl.pos_at_build)},
+        {"contact_history", cap(nl.hist) + cap(nl.wc_hist)},
+        {"thread_buffers", foreign + cap(wbuf_)},
+        {"walls", cap(walls) + cap(table.models) + cap(table.pair) + cap(body_accel)},
+    };
+}
+
 std::size_t Engine::bytes() const {
     std::size_t b = 0;
-    for (auto* a : {&balls.pos, &balls.vel, &balls.omega, &balls.force, &balls.torque, &balls.applied_force,
-                    &balls.radius, &balls.mass})
-        b += a->capacity() * sizeof(double);
-    b += balls.id.capacity() * sizeof(std::int64_t) + balls.group.capacity() * sizeof(std::int32_t) +
-         balls.fixed.capacity();
-    b += nl.bytes() + tbuf_.capacity() * sizeof(double) + wbuf_.capacity() * sizeof(double) +
-         walls.capacity() * sizeof(Wall);
+    for (const auto& kv : memory()) b += kv.second;
     return b;
 }
 

@@ -7,9 +7,11 @@
 // forces at the new positions (contact kernels, then applied force, gravity and body forces).
 // After cycle(n) the force arrays therefore belong to the current positions.
 //
-// Threads: every loop is an OpenMP loop over a fixed, contiguous partition of the particles
-// (or contacts).  Forces on the second ball of a pair go to a per-thread buffer, summed in
-// thread order afterwards, so a run with a given thread count is bit-identical every time.
+// Threads: every loop runs over a fixed, contiguous partition of the (spatially sorted)
+// particles, one block per thread.  A thread writes the force of a ball in its own block
+// directly; what it owes a ball of another block (a pair straddling the border) it records,
+// and the owner adds those records after the loop, in thread order.  No atomics, no full
+// per-thread copies, and a run with a given thread count is bit-identical every time.
 #pragma once
 
 #include <cstdint>
@@ -86,6 +88,7 @@ public:
 
     std::int64_t next_id() const { return next_id_; }
     std::size_t bytes() const;
+    std::vector<std::pair<std::string, std::size_t>> memory() const;   // bytes by part
 
     // profiling counters [s]
     double t_build = 0.0, t_force = 0.0, t_integrate = 0.0;
@@ -96,7 +99,13 @@ private:
     bool dirty_ = true;
     bool forces_valid_ = false;
     bool unsorted_ = true;       // balls added since the last spatial sort
-    std::vector<double> tbuf_;   // (nthreads - 1) * N * 6: per-thread force and torque
+    // Force and torque that a thread owes a ball outside its own block, applied by the
+    // owner after the contact loop in thread order (deterministic, race free).
+    struct Foreign {
+        std::int64_t k;
+        double f[3], t[3];
+    };
+    std::vector<std::vector<Foreign>> foreign_;
     std::vector<double> wbuf_;   // nthreads * nwall * 8: per-thread wall force, moment, kn, count
 };
 

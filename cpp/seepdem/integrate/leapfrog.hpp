@@ -21,7 +21,7 @@ SEEPDEM_HD double damped(double f, double v, double alpha) {
 // Advance ball i; returns its squared displacement since `ref` (the last neighbour build).
 SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w, const double* f,
                                 const double* t, const double* r, const double* m,
-                                const std::uint8_t* fixed, const double* ref, double alpha, double dt) {
+                                const std::uint8_t* fixed, const float* ref, double alpha, double dt) {
     const double inv_m = 1.0 / m[i];
     const double inv_i = 1.0 / (0.4 * m[i] * r[i] * r[i]);
     const std::uint8_t fx = fixed[i];

@@ -44,7 +44,7 @@ std::size_t NeighborList::bytes() const {
     return row_start.capacity() * sizeof(std::int64_t) + nbr.capacity() * sizeof(std::int32_t) +
            hist.capacity() * sizeof(double) +
            (wc_ball.capacity() + wc_wall.capacity()) * sizeof(std::int32_t) +
-           wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(double);
+           wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(float);
 }
 
 void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthreads,
@@ -65,7 +65,13 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     old_wc_hist.swap(wc_hist);
 
     row_start.assign(n + 1, 0);
-    pos_at_build.assign(p.pos.begin(), p.pos.end());
+    pos_at_build.resize(p.pos.size());
+    double xmax = 0.0;
+    for (std::size_t k = 0; k < p.pos.size(); ++k) {
+        pos_at_build[k] = static_cast<float>(p.pos[k]);
+        xmax = std::max(xmax, std::abs(p.pos[k]));
+    }
+    ref_error = 2.0 * xmax * 6.0e-8 + 1e-300;   // |x - float(x)| <= |x| 2^-24 per component
     for (auto& w : walls) w.pos_at_build = w.pos;
     if (n == 0) return;
 

@@ -33,7 +33,10 @@ public:
     std::vector<std::int32_t> wc_ball, wc_wall;
     std::vector<double> wc_hist;
     // reference positions for the rebuild criterion
-    std::vector<double> pos_at_build;      // (N, 3)
+    // (N, 3) positions at the last build, in single precision (12 bytes a ball instead of
+    // 24); ref_error bounds the rounding, and the rebuild test adds it to the displacement
+    std::vector<float> pos_at_build;
+    double ref_error = 0.0;
 
     int stride = 3;                        // history doubles per contact
     std::vector<double> hist_sign;         // per history slot: -1 vector (flips), +1 scalar

@@ -21,19 +21,27 @@ enum FixBits : std::uint8_t {
 struct Particles {
     std::vector<double> pos, vel, omega;      // [m], [m/s], [rad/s]        (N, 3)
     std::vector<double> force, torque;        // unbalanced force [N] / moment [N m] (N, 3)
-    std::vector<double> applied_force;        // user/fluid force added every step [N] (N, 3)
+    std::vector<double> applied_force;        // user/fluid force added every step [N] (N, 3);
+                                              // empty until enabled (saves 24 bytes a ball)
     std::vector<double> radius, mass;         // [m], [kg]                   (N)
     std::vector<std::int64_t> id;             // stable identity             (N)
     std::vector<std::int32_t> group;          // material/statistics group   (N)
     std::vector<std::uint8_t> fixed;          // FixBits                     (N)
 
     std::int64_t size() const { return static_cast<std::int64_t>(radius.size()); }
+    bool has_applied() const { return !applied_force.empty() || applied_enabled; }
+    void enable_applied() {
+        applied_enabled = true;
+        applied_force.resize(3 * radius.size(), 0.0);
+    }
+    bool applied_enabled = false;
 
     // Moment of inertia of a solid sphere.
     static double inertia(double m, double r) { return 0.4 * m * r * r; }
 
     void reserve(std::int64_t n) {
-        for (auto* v : {&pos, &vel, &omega, &force, &torque, &applied_force}) v->reserve(3 * n);
+        for (auto* v : {&pos, &vel, &omega, &force, &torque}) v->reserve(3 * n);
+        if (has_applied()) applied_force.reserve(3 * n);
         radius.reserve(n); mass.reserve(n); id.reserve(n); group.reserve(n); fixed.reserve(n);
     }
 
@@ -41,8 +49,9 @@ struct Particles {
         for (int k = 0; k < 3; ++k) {
             pos.push_back(x[k]);
             vel.push_back(0.0); omega.push_back(0.0); force.push_back(0.0);
-            torque.push_back(0.0); applied_force.push_back(0.0);
+            torque.push_back(0.0);
         }
+        if (has_applied()) applied_force.insert(applied_force.end(), 3, 0.0);
         radius.push_back(r); mass.push_back(m); id.push_back(pid); group.push_back(g);
         fixed.push_back(0);
     }
@@ -51,7 +60,8 @@ struct Particles {
     // the particles not named are dropped).
     void permute(const std::vector<std::int64_t>& order) {
         permute3(pos, order); permute3(vel, order); permute3(omega, order);
-        permute3(force, order); permute3(torque, order); permute3(applied_force, order);
+        permute3(force, order); permute3(torque, order);
+        if (has_applied()) permute3(applied_force, order);
         permute1(radius, order); permute1(mass, order); permute1(id, order);
         permute1(group, order); permute1(fixed, order);
     }
