@@ -353,9 +353,9 @@ class Model:
         r = np.broadcast_to(finite_array("radius", radius), (n,)).astype(float)
         rho = np.broadcast_to(finite_array("density", density), (n,)).astype(float)
         if n and r.min() <= 0:
-            raise ValueError(f"radius = {r.min()!r}: every radius must be > 0")
+            raise ValueError(f"radius = {float(r.min())!r}: every radius must be > 0")
         if n and rho.min() <= 0:
-            raise ValueError(f"density = {rho.min()!r}: every density must be > 0")
+            raise ValueError(f"density = {float(rho.min())!r}: every density must be > 0")
         if group == WALL_GROUP:
             raise ValueError(f"group = {group!r}: the name is reserved for walls")
         g = self._ensure_group(group)
