@@ -90,12 +90,33 @@ void bind_engine(nb::module_& m) {
             return d; })
         // --- set-up ---
         .def("set_groups", &Engine::set_groups, nb::arg("ngroups"))
-        .def("set_contact", [](Engine& e, int ga, int gb, const LinearParams& p) { e.table.set(ga, gb, p); e.invalidate(); },
-             nb::arg("ga"), nb::arg("gb"), nb::arg("params"))
-        .def("clear_contacts", [](Engine& e) {
-            e.table.models.clear();
-            std::fill(e.table.pair.begin(), e.table.pair.end(), -1);
-            e.invalidate(); })
+        .def("set_contact", &Engine::set_contact, nb::arg("ga"), nb::arg("gb"), nb::arg("params"))
+        .def("clear_contacts", &Engine::clear_contacts)
+        .def_prop_ro("history_stride", [](const Engine& e) { return e.nl.stride; })
+        .def("bond_pairs", [](Engine& e, nb::ndarray<const std::uint8_t, nb::shape<-1>, nb::c_contig, nb::device::cpu> mask,
+                              double gap) {
+            std::vector<std::uint8_t> v(mask.data(), mask.data() + mask.shape(0));
+            return e.bond_pairs(v, gap);
+        }, nb::arg("mask"), nb::arg("gap"))
+        .def_prop_ro("bonds_intact", &Engine::bonds_intact)
+        .def("breaks", [](const Engine& e) {
+            const size_t k = e.breaks.size();
+            std::vector<double> t(k), p(3 * k);
+            std::vector<std::int64_t> a(k), b(k);
+            std::vector<std::int32_t> mode(k);
+            for (size_t q = 0; q < k; ++q) {
+                const BondBreak& x = e.breaks[q];
+                t[q] = x.time; a[q] = x.id1; b[q] = x.id2; mode[q] = x.mode;
+                p[3 * q] = x.x; p[3 * q + 1] = x.y; p[3 * q + 2] = x.z;
+            }
+            nb::dict d;
+            d["time"] = owned_array(std::move(t), {k});
+            d["id1"] = owned_array(std::move(a), {k});
+            d["id2"] = owned_array(std::move(b), {k});
+            d["mode"] = owned_array(std::move(mode), {k});
+            d["point"] = owned_array(std::move(p), {k, 3});
+            return d;
+        }, "Bond breaks so far: time [s], id1, id2, mode (1 tension, 2 shear, 3 separated), point [m].")
         .def("set_body_accel", [](Engine& e, int g, std::array<double, 3> a) {
             if (g < 0 || g >= e.table.ngroups) throw nb::index_error("group index out of range");
             for (int c = 0; c < 3; ++c) e.body_accel[3 * g + c] = a[c];
@@ -138,6 +159,7 @@ void bind_engine(nb::module_& m) {
             d["overlap"] = owned_array(std::move(c.overlap), {k});
             d["kn"] = owned_array(std::move(c.kn), {k});
             d["ks"] = owned_array(std::move(c.ks), {k});
+            d["bonded"] = owned_array(std::move(c.bonded), {k});
             return d;
         })
         .def("neighbor_pairs", [](Engine& e) {

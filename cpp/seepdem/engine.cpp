@@ -44,7 +44,7 @@ void ContactTable::resize(int n) {
     ngroups = n;
 }
 
-void ContactTable::set(int ga, int gb, const LinearParams& p) {
+void ContactTable::set(int ga, int gb, const ContactParams& p) {
     if (ga < 0 || gb < 0 || ga >= ngroups || gb >= ngroups) throw std::out_of_range("group index");
     int k = static_cast<int>(models.size());
     models.push_back(p);
@@ -52,11 +52,31 @@ void ContactTable::set(int ga, int gb, const LinearParams& p) {
     pair[gb * ngroups + ga] = k;
 }
 
+int ContactTable::history_size() const {
+    int h = 3;
+    for (const auto& m : models) h = std::max(h, seepdem::history_size(m));
+    return h;
+}
+
+bool ContactTable::has_bonds() const {
+    for (const auto& m : models)
+        if (m.bond != kBondNone) return true;
+    return false;
+}
+
 Engine::Engine() {
     table.pair.assign(1, -1);
     body_accel.assign(3, 0.0);
-    nl.hist_sign.assign(kLinearHistory, -1.0);
-    nl.stride = kLinearHistory;
+    nl.stride = 3;
+    nl.hist_sign.assign(3, -1.0);
+}
+
+void Engine::sync_history_layout() {
+    const int h = table.history_size();
+    if (h == nl.stride) return;
+    std::vector<double> sign(h);
+    for (int s = 0; s < h; ++s) sign[s] = history_sign(s);
+    nl.set_history_layout(h, sign);
 }
 
 void Engine::set_groups(int ngroups) {
@@ -110,8 +130,26 @@ std::int64_t Engine::add_wall(const Wall& w) {
 void Engine::rebuild(const std::vector<std::int64_t>* old_to_new) {
     auto t0 = Clock::now();
     nl.build(balls, walls, nthreads, old_to_new);
+    // a bonded pair that drifted out of the neighbour cutoff cannot be followed: it is
+    // recorded as a break (mode 3) rather than dropped silently
+    for (const auto& ab : nl.lost_bonds) {
+        const Vec3 cp = 0.5 * (load3(balls.pos.data(), ab.first) + load3(balls.pos.data(), ab.second));
+        breaks.push_back({time, balls.id[ab.first], balls.id[ab.second], 3, cp.x, cp.y, cp.z});
+    }
     dirty_ = false;
     t_build += seconds_since(t0);
+}
+
+void Engine::set_contact(int ga, int gb, const ContactParams& p) {
+    table.set(ga, gb, p);
+    sync_history_layout();
+    invalidate();
+}
+
+void Engine::clear_contacts() {
+    table.models.clear();
+    std::fill(table.pair.begin(), table.pair.end(), -1);
+    invalidate();
 }
 
 void Engine::sort_now() {
@@ -145,6 +183,7 @@ void Engine::compute_forces(bool advance) {
     const double* w = balls.omega.data();
     const double* r = balls.radius.data();
     const double* m = balls.mass.data();
+    const std::int64_t* ids = balls.id.data();
     const double* applied = balls.applied_force.empty() ? nullptr : balls.applied_force.data();
     const std::int32_t* grp = balls.group.data();
     const std::int64_t* rs = nl.row_start.data();
@@ -152,13 +191,16 @@ void Engine::compute_forces(bool advance) {
     const std::int32_t* wcb = nl.wc_ball.data();
     double* hist = nl.hist.data();
     const int H = nl.stride;
-    const LinearParams* models = table.models.data();
+    const ContactParams* models = table.models.data();
     const std::int32_t* pair = table.pair.data();
     const int ng = table.ngroups;
+    const bool bonds = table.has_bonds();
     const double h = dt;
+    const double now = time;
     const int upd = advance ? 1 : 0;
 
     foreign_.resize(nt);
+    tbreaks_.resize(nt);
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 8, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
@@ -168,7 +210,9 @@ void Engine::compute_forces(bool advance) {
         const int t = thread_id();
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         auto& owed = foreign_[t];
+        auto& broke = tbreaks_[t];
         owed.clear();
+        broke.clear();
         std::fill(F + 3 * i0, F + 3 * i1, 0.0);
         std::fill(T + 3 * i0, T + 3 * i1, 0.0);
         for (std::int64_t i = i0; i < i1; ++i) {
@@ -182,8 +226,8 @@ void Engine::compute_forces(bool advance) {
                 const double rsum = ri + r[j];
                 const double d2 = norm2(d);
                 double* he = hist + e * H;
-                if (d2 >= rsum * rsum) {
-                    if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0))
+                if (d2 >= rsum * rsum && !(bonds && he[kHistBond] == 1.0)) {
+                    if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0 || (H > 3 && he[3] != 0.0)))
                         for (int s = 0; s < H; ++s) he[s] = 0.0;
                     continue;
                 }
@@ -192,25 +236,28 @@ void Engine::compute_forces(bool advance) {
                     missing_model = true;
                     continue;
                 }
-                const LinearParams& p = models[k];
                 const double dist = std::sqrt(d2);
-                const Vec3 nrm = (1.0 / dist) * d;
-                const double ov = rsum - dist;
-                const double cri = ri - 0.5 * ov, crj = r[j] - 0.5 * ov;
-                const Vec3 vrel = vi - load3(v, j) - cross(cri * wi + crj * load3(w, j), nrm);
-                double kn, ks;
-                linear_stiffness(p, ri, r[j], kn, ks);
-                const double mc = mi * m[j] / (mi + m[j]);
-                const ContactForce cf = linear_force(p, kn, ks, mc, nrm, ov, vrel, he, h, upd);
-                const Vec3 nxs = cross(nrm, cf.fs);
-                fi = fi + cf.f;
-                ti = ti - cri * nxs;
-                const Vec3 tj = -crj * nxs;
+                ContactGeom g;
+                g.n = (1.0 / dist) * d;
+                g.overlap = rsum - dist;
+                g.r1 = ri; g.r2 = r[j]; g.m1 = mi; g.m2 = m[j];
+                g.cr1 = ri - 0.5 * g.overlap;
+                g.cr2 = r[j] - 0.5 * g.overlap;
+                const Vec3 wj = load3(w, j);
+                g.vrel = vi - load3(v, j) - cross(g.cr1 * wi + g.cr2 * wj, g.n);
+                g.wrel = wi - wj;
+                const ContactResult c = evaluate_contact(models[k], g, he, h, upd);
+                fi = fi + c.f;
+                ti = ti + c.t1;
                 if (j >= i0 && j < i1) {
-                    add3(F, j, -cf.f);
-                    add3(T, j, tj);
+                    add3(F, j, -c.f);
+                    add3(T, j, c.t2);
                 } else {
-                    owed.push_back({j, {-cf.f.x, -cf.f.y, -cf.f.z}, {tj.x, tj.y, tj.z}});
+                    owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
+                }
+                if (c.broke && upd) {
+                    const Vec3 cp = xi - g.cr1 * g.n;
+                    broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
                 }
             }
             add3(F, i, fi);
@@ -226,10 +273,9 @@ void Engine::compute_forces(bool advance) {
             const Wall& wl = walls[iw];
             double* he = nl.wc_hist.data() + e * H;
             const double ri = r[i];
-            Vec3 nrm;
-            double ov;
-            if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
-                if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0))
+            ContactGeom g;
+            if (!wall_contact(wl, load3(x, i), ri, 0.0, g.n, g.overlap)) {
+                if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0 || (H > 3 && he[3] != 0.0)))
                     for (int s = 0; s < H; ++s) he[s] = 0.0;
                 continue;
             }
@@ -238,20 +284,21 @@ void Engine::compute_forces(bool advance) {
                 missing_model = true;
                 continue;
             }
-            const LinearParams& p = models[k];
-            const double cri = ri - 0.5 * ov;
-            const Vec3 vrel = load3(v, i) - cri * cross(load3(w, i), nrm) - wl.vel;
-            double kn, ks;
-            linear_stiffness(p, ri, 0.0, kn, ks);
-            const ContactForce cf = linear_force(p, kn, ks, m[i], nrm, ov, vrel, he, h, upd);
-            add3(F, i, cf.f);
-            add3(T, i, -cri * cross(nrm, cf.fs));
-            const Vec3 cp = load3(x, i) - cri * nrm;
-            const Vec3 mw = cross(cp - wl.pos, -cf.f);
+            g.r1 = ri; g.r2 = 0.0; g.m1 = m[i]; g.m2 = 0.0;
+            g.cr1 = ri - 0.5 * g.overlap;
+            g.cr2 = 0.0;
+            const Vec3 wi = load3(w, i);
+            g.vrel = load3(v, i) - g.cr1 * cross(wi, g.n) - wl.vel;
+            g.wrel = wi;
+            const ContactResult c = evaluate_contact(models[k], g, he, h, upd);
+            add3(F, i, c.f);
+            add3(T, i, c.t1);
+            const Vec3 cp = load3(x, i) - g.cr1 * g.n;
+            const Vec3 mw = cross(cp - wl.pos, -c.f) + c.t2;
             double* a = wb + iw * 8;
-            a[0] -= cf.f.x; a[1] -= cf.f.y; a[2] -= cf.f.z;
+            a[0] -= c.f.x; a[1] -= c.f.y; a[2] -= c.f.z;
             a[3] += mw.x; a[4] += mw.y; a[5] += mw.z;
-            a[6] += kn; a[7] += 1.0;
+            a[6] += c.kn; a[7] += 1.0;
         }
 #pragma omp barrier
         // what the other threads owe this block, in thread order; then applied, gravity
@@ -286,6 +333,7 @@ void Engine::compute_forces(bool advance) {
     }
     for (auto& f : foreign_)   // keep the records' memory in proportion to their use
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
+    for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
     forces_valid_ = true;
     t_force += seconds_since(t0);
     if (missing_model)
@@ -340,40 +388,60 @@ double Engine::critical_timestep() {
     ensure_forces();
     const std::int64_t n = balls.size();
     std::vector<double> kt(n, 0.0), kr(n, 0.0);
-    auto add = [&](std::int64_t i, const LinearParams& p, double kn, double ks, double arm) {
-        kt[i] += damped_stiffness(std::max(kn, ks), std::max(p.beta_n, p.beta_s));
-        kr[i] += damped_stiffness(ks, p.beta_s) * arm * arm;
+    auto beta_of = [](const ContactParams& p) {
+        if (p.damping == kDampViscous) return std::max(p.beta_n, p.beta_s);
+        if (p.damping == kDampTsuji) {
+            const double le = std::log(p.restitution);
+            return std::sqrt(5.0 / 6.0) * -le / std::sqrt(le * le + kPi * kPi);
+        }
+        return 0.0;
     };
+    auto add = [&](std::int64_t i, const ContactParams& p, double kn, double ks, double arm, double reff) {
+        const double beta = beta_of(p);
+        kt[i] += damped_stiffness(std::max(kn, ks), beta);
+        double krot = ks * arm * arm;
+        if (p.rolling == kRollRRLinear) krot += ks * reff * reff;
+        kr[i] += damped_stiffness(krot, beta);
+    };
+    const double* x = balls.pos.data();
     for (std::int64_t i = 0; i < n; ++i)
         for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e) {
             const std::int64_t j = nl.nbr[e];
-            const double dist = std::sqrt(norm2(load3(balls.pos.data(), i) - load3(balls.pos.data(), j)));
+            const double dist = std::sqrt(norm2(load3(x, i) - load3(x, j)));
             const double ov = balls.radius[i] + balls.radius[j] - dist;
             const int k = table.index(balls.group[i], balls.group[j]);
-            if (ov <= 0.0 || k < 0) continue;
-            const LinearParams& p = table.models[k];
+            const bool bonded = table.models.size() && k >= 0 && table.models[k].bond != kBondNone &&
+                                nl.hist[e * nl.stride + kHistBond] == 1.0;
+            if ((ov <= 0.0 && !bonded) || k < 0) continue;
+            const ContactParams& p = table.models[k];
             double kn, ks;
-            linear_stiffness(p, balls.radius[i], balls.radius[j], kn, ks);
-            add(i, p, kn, ks, balls.radius[i] - 0.5 * ov);
-            add(j, p, kn, ks, balls.radius[j] - 0.5 * ov);
+            contact_stiffness(p, balls.radius[i], balls.radius[j], ov, kn, ks);
+            if (bonded && p.bond == kBondParallel) {
+                const double rb = p.pb_radmult * std::min(balls.radius[i], balls.radius[j]);
+                kn += p.pb_kn * kPi * rb * rb;
+                ks += p.pb_ks * kPi * rb * rb;
+            }
+            const double reff = effective_radius(balls.radius[i], balls.radius[j]);
+            add(i, p, kn, ks, balls.radius[i] - 0.5 * ov, reff);
+            add(j, p, kn, ks, balls.radius[j] - 0.5 * ov, reff);
         }
     for (std::size_t e = 0; e < nl.wc_ball.size(); ++e) {
         const std::int64_t i = nl.wc_ball[e];
         Vec3 nrm;
         double ov;
         const int k = table.index(balls.group[i], 0);
-        if (k < 0 || !wall_contact(walls[nl.wc_wall[e]], load3(balls.pos.data(), i), balls.radius[i], 0.0, nrm, ov))
-            continue;
-        const LinearParams& p = table.models[k];
+        if (k < 0 || !wall_contact(walls[nl.wc_wall[e]], load3(x, i), balls.radius[i], 0.0, nrm, ov)) continue;
+        const ContactParams& p = table.models[k];
         double kn, ks;
-        linear_stiffness(p, balls.radius[i], 0.0, kn, ks);
-        add(i, p, kn, ks, balls.radius[i] - 0.5 * ov);
+        contact_stiffness(p, balls.radius[i], 0.0, ov, kn, ks);
+        add(i, p, kn, ks, balls.radius[i] - 0.5 * ov, balls.radius[i]);
     }
     double best = std::numeric_limits<double>::infinity();
     for (std::int64_t i = 0; i < n; ++i) {
         const double ri = balls.radius[i], mi = balls.mass[i];
         if (kt[i] == 0.0) {
-            // no contact now: the stiffness of one contact with a ball of its own kind (or a wall)
+            // no contact now: one contact with a ball of its own kind (or a wall); a Hertz
+            // contact is rated at an overlap of 1 % of the radius
             int g = balls.group[i];
             int k = table.index(g, g);
             double r2 = ri;
@@ -382,12 +450,12 @@ double Engine::critical_timestep() {
                 r2 = 0.0;
             }
             if (k < 0) continue;
-            const LinearParams& p = table.models[k];
+            const ContactParams& p = table.models[k];
             double kn, ks;
-            linear_stiffness(p, ri, r2, kn, ks);
-            add(i, p, kn, ks, ri);
+            contact_stiffness(p, ri, r2, 0.01 * ri, kn, ks);
+            add(i, p, kn, ks, ri, effective_radius(ri, r2));
         }
-        best = std::min(best, std::sqrt(mi / kt[i]));
+        if (kt[i] > 0.0) best = std::min(best, std::sqrt(mi / kt[i]));
         if (kr[i] > 0.0) best = std::min(best, std::sqrt(Particles::inertia(mi, ri) / kr[i]));
     }
     return best;
@@ -400,15 +468,18 @@ ContactRecords Engine::contacts() {
     const double* x = balls.pos.data();
     const double* v = balls.vel.data();
     const double* w = balls.omega.data();
+    const bool bonds = table.has_bonds();
     auto push3 = [](std::vector<double>& a, Vec3 q) {
         a.push_back(q.x); a.push_back(q.y); a.push_back(q.z);
     };
-    auto record = [&](std::int64_t i, std::int64_t j, std::int64_t idj, const ContactForce& cf, Vec3 nrm,
-                      Vec3 cp, double ov, double kn, double ks) {
+    auto record = [&](std::int64_t i, std::int64_t j, std::int64_t idj, const ContactResult& c, const ContactGeom& g,
+                      bool bonded) {
         out.i1.push_back(i); out.i2.push_back(j);
         out.id1.push_back(balls.id[i]); out.id2.push_back(idj);
-        push3(out.fn, cf.fn * nrm); push3(out.fs, cf.fs); push3(out.normal, nrm); push3(out.point, cp);
-        out.overlap.push_back(ov); out.kn.push_back(kn); out.ks.push_back(ks);
+        push3(out.fn, c.fn * g.n); push3(out.fs, c.fs); push3(out.normal, g.n);
+        push3(out.point, load3(x, i) - g.cr1 * g.n);
+        out.overlap.push_back(g.overlap); out.kn.push_back(c.kn); out.ks.push_back(c.ks);
+        out.bonded.push_back(bonded ? 1 : 0);
     };
     for (std::int64_t i = 0; i < n; ++i) {
         const double ri = balls.radius[i];
@@ -418,36 +489,70 @@ ContactRecords Engine::contacts() {
             const double rsum = ri + balls.radius[j];
             const double d2 = norm2(d);
             const int k = table.index(balls.group[i], balls.group[j]);
-            if (d2 >= rsum * rsum || k < 0) continue;
-            const LinearParams& p = table.models[k];
+            double* he = &nl.hist[e * nl.stride];
+            const bool bonded = bonds && he[kHistBond] == 1.0;
+            if ((d2 >= rsum * rsum && !bonded) || k < 0) continue;
             const double dist = std::sqrt(d2);
-            const Vec3 nrm = (1.0 / dist) * d;
-            const double ov = rsum - dist;
-            const double cri = ri - 0.5 * ov, crj = balls.radius[j] - 0.5 * ov;
-            const Vec3 vrel = load3(v, i) - load3(v, j) - cross(cri * load3(w, i) + crj * load3(w, j), nrm);
-            double kn, ks;
-            linear_stiffness(p, ri, balls.radius[j], kn, ks);
-            const double mc = balls.mass[i] * balls.mass[j] / (balls.mass[i] + balls.mass[j]);
-            const ContactForce cf = linear_force(p, kn, ks, mc, nrm, ov, vrel, &nl.hist[e * nl.stride], dt, 0);
-            record(i, j, balls.id[j], cf, nrm, load3(x, i) - cri * nrm, ov, kn, ks);
+            ContactGeom g;
+            g.n = (1.0 / dist) * d;
+            g.overlap = rsum - dist;
+            g.r1 = ri; g.r2 = balls.radius[j]; g.m1 = balls.mass[i]; g.m2 = balls.mass[j];
+            g.cr1 = ri - 0.5 * g.overlap;
+            g.cr2 = balls.radius[j] - 0.5 * g.overlap;
+            g.vrel = load3(v, i) - load3(v, j) - cross(g.cr1 * load3(w, i) + g.cr2 * load3(w, j), g.n);
+            g.wrel = load3(w, i) - load3(w, j);
+            const ContactResult c = evaluate_contact(table.models[k], g, he, dt, 0);
+            record(i, j, balls.id[j], c, g, bonded);
         }
     }
     for (std::size_t e = 0; e < nl.wc_ball.size(); ++e) {
         const std::int64_t i = nl.wc_ball[e];
         const int iw = nl.wc_wall[e];
-        Vec3 nrm;
-        double ov;
+        ContactGeom g;
         const int k = table.index(balls.group[i], 0);
-        if (k < 0 || !wall_contact(walls[iw], load3(x, i), balls.radius[i], 0.0, nrm, ov)) continue;
-        const LinearParams& p = table.models[k];
-        const double cri = balls.radius[i] - 0.5 * ov;
-        const Vec3 vrel = load3(v, i) - cri * cross(load3(w, i), nrm) - walls[iw].vel;
-        double kn, ks;
-        linear_stiffness(p, balls.radius[i], 0.0, kn, ks);
-        const ContactForce cf = linear_force(p, kn, ks, balls.mass[i], nrm, ov, vrel, &nl.wc_hist[e * nl.stride], dt, 0);
-        record(i, -1 - iw, -1 - iw, cf, nrm, load3(x, i) - cri * nrm, ov, kn, ks);
+        if (k < 0 || !wall_contact(walls[iw], load3(x, i), balls.radius[i], 0.0, g.n, g.overlap)) continue;
+        g.r1 = balls.radius[i]; g.r2 = 0.0; g.m1 = balls.mass[i]; g.m2 = 0.0;
+        g.cr1 = balls.radius[i] - 0.5 * g.overlap;
+        g.cr2 = 0.0;
+        g.vrel = load3(v, i) - g.cr1 * cross(load3(w, i), g.n) - walls[iw].vel;
+        g.wrel = load3(w, i);
+        const ContactResult c = evaluate_contact(table.models[k], g, &nl.wc_hist[e * nl.stride], dt, 0);
+        record(i, -1 - iw, -1 - iw, c, g, false);
     }
     return out;
+}
+
+std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, double gap) {
+    ensure_forces();
+    const std::int64_t n = balls.size();
+    if (static_cast<std::int64_t>(selected.size()) != n) throw std::invalid_argument("bond_pairs: mask length");
+    std::int64_t count = 0;
+    for (std::int64_t i = 0; i < n; ++i) {
+        if (!selected[i]) continue;
+        for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e) {
+            const std::int64_t j = nl.nbr[e];
+            if (!selected[j]) continue;
+            const int k = table.index(balls.group[i], balls.group[j]);
+            if (k < 0 || table.models[k].bond == kBondNone) continue;
+            const double dist = std::sqrt(norm2(load3(balls.pos.data(), i) - load3(balls.pos.data(), j)));
+            if (dist - balls.radius[i] - balls.radius[j] > gap) continue;
+            double* he = &nl.hist[e * nl.stride];
+            if (he[kHistBond] != 1.0) {
+                he[kHistBond] = 1.0;
+                ++count;
+            }
+        }
+    }
+    forces_valid_ = false;
+    return count;
+}
+
+std::int64_t Engine::bonds_intact() const {
+    if (nl.stride <= kHistBond) return 0;
+    std::int64_t c = 0;
+    for (std::size_t e = 0; e < nl.nbr.size(); ++e)
+        if (nl.hist[e * nl.stride + kHistBond] == 1.0) ++c;
+    return c;
 }
 
 std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {

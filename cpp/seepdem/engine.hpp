@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "contact/linear.hpp"
+#include "contact/evaluate.hpp"
 #include "neighbor/neighbor.hpp"
 #include "particles/particles.hpp"
 #include "walls/walls.hpp"
@@ -28,11 +28,13 @@ namespace seepdem {
 // Material table: a contact model per pair of groups.  Group 0 is the walls.
 struct ContactTable {
     int ngroups = 1;
-    std::vector<LinearParams> models;
+    std::vector<ContactParams> models;
     std::vector<std::int32_t> pair;   // ngroups * ngroups, -1 = no model set
 
     void resize(int n);
-    void set(int ga, int gb, const LinearParams& p);
+    void set(int ga, int gb, const ContactParams& p);
+    int history_size() const;   // doubles of history the models need
+    bool has_bonds() const;
     int index(int ga, int gb) const { return pair[ga * ngroups + gb]; }
 };
 
@@ -42,6 +44,15 @@ struct ContactRecords {
     std::vector<std::int64_t> id1, id2;        // ids (id2 = -1 - wall for a wall)
     std::vector<double> fn, fs, normal, point; // (M, 3): normal force, shear force on 1, n (2 -> 1), contact point
     std::vector<double> overlap, kn, ks;       // (M)
+    std::vector<std::int8_t> bonded;           // (M) 1 if a bond holds the pair
+};
+
+// A bond that broke: when, between which balls, where, and how (1 tension, 2 shear).
+struct BondBreak {
+    double time;
+    std::int64_t id1, id2;
+    int mode;
+    double x, y, z;
 };
 
 class Engine {
@@ -63,6 +74,8 @@ public:
     Engine();
 
     void set_groups(int ngroups);
+    void set_contact(int ga, int gb, const ContactParams& p);   // model for a pair of groups
+    void clear_contacts();
     void set_skin(double skin);
     double skin() const { return nl.skin; }
 
@@ -86,6 +99,12 @@ public:
     ContactRecords contacts();
     void sort_now();
 
+    // Bond every ball-ball pair whose balls are both selected (mask by index) and whose gap
+    // is at most `gap`, where the pair's contact model has a bond slot.  Returns the count.
+    std::int64_t bond_pairs(const std::vector<std::uint8_t>& selected, double gap);
+    std::int64_t bonds_intact() const;
+    std::vector<BondBreak> breaks;   // every bond break so far, in step order
+
     std::int64_t next_id() const { return next_id_; }
     std::size_t bytes() const;
     std::vector<std::pair<std::string, std::size_t>> memory() const;   // bytes by part
@@ -106,6 +125,8 @@ private:
         double f[3], t[3];
     };
     std::vector<std::vector<Foreign>> foreign_;
+    std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
+    void sync_history_layout();
     std::vector<double> wbuf_;   // nthreads * nwall * 8: per-thread wall force, moment, kn, count
 };
 

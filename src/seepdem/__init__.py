@@ -12,7 +12,9 @@ if os.environ.get("SEEPDEM_BIND", "1") != "0":
     os.environ.setdefault("OMP_PROC_BIND", "true")
 
 from . import _core  # noqa: E402
-from .contact import LinearContact
+from .contact import (  # noqa: E402
+    EPSD, SJKR, ContactBond, ContactModel, Hertz, Linear, LinearContact, LinearSpring, Mindlin, ParallelBond,
+    RRLinear, Tsuji, TwistSpring, Viscous, damping_ratio)
 from .model import Balls, Model, Wall, default_threads
 
 try:
@@ -20,4 +22,6 @@ try:
 except PackageNotFoundError:  # running from a source tree
     __version__ = "0.0.0"
 
-__all__ = ["Balls", "LinearContact", "Model", "Wall", "default_threads", "__version__", "_core"]
+__all__ = ["Balls", "ContactBond", "ContactModel", "EPSD", "Hertz", "Linear", "LinearContact", "LinearSpring",
+           "Mindlin", "Model", "ParallelBond", "RRLinear", "SJKR", "Tsuji", "TwistSpring", "Viscous", "Wall",
+           "damping_ratio", "default_threads", "__version__", "_core"]

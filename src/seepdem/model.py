@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _core
 from ._validate import finite_array, in_range, positive, vector3
-from .contact import LinearContact
+from .contact import ContactModel
 
 WALL_GROUP = "wall"
 _DOF_BITS = {"x": 1, "y": 2, "z": 4, "rx": 8, "ry": 16, "rz": 32}
@@ -228,8 +228,8 @@ class Model:
     def __init__(self, threads: int | None = None, skin: float | None = None):
         self._engine = _core.Engine()
         self._groups: dict[str, int] = {WALL_GROUP: 0}
-        self._pair_models: dict[tuple[int, int], LinearContact] = {}
-        self._default_model: LinearContact | None = None
+        self._pair_models: dict[tuple[int, int], ContactModel] = {}
+        self._default_model: ContactModel | None = None
         self._walls: dict[str, Wall] = {}
         self._dt_checked = False
         self.allow_large_timestep = False
@@ -478,11 +478,12 @@ class Model:
         return out
 
     # ------------------------------------------------------------------ contacts
-    def set_contact(self, model: LinearContact, between: tuple[str, str] | None = None) -> None:
+    def set_contact(self, model: ContactModel, between: tuple[str, str] | None = None) -> None:
         """Use ``model`` for every pair of groups (``between=None``, also for groups added
         later) or for one pair of group names (``"wall"`` for the walls)."""
-        if not isinstance(model, LinearContact):
-            raise TypeError(f"set_contact: model must be a LinearContact, got {type(model).__name__}")
+        if not isinstance(model, ContactModel):
+            raise TypeError(f"set_contact: model must be a ContactModel (e.g. LinearContact(...)), "
+                            f"got {type(model).__name__}")
         if between is None:
             self._default_model = model
             self._pair_models.clear()
@@ -505,10 +506,40 @@ class Model:
         self._dt_checked = False
 
     def contacts(self) -> dict[str, np.ndarray]:
-        """Active contacts: id1, id2 (a wall is -1 - its index), i1, i2 (indices now), fn and fs
-        (normal and shear force on ball 1, (M, 3)) [N], normal (unit, 2 -> 1), point [m],
-        overlap [m], kn, ks [N/m]."""
+        """Active contacts (touching or bonded): id1, id2 (a wall is -1 - its index), i1, i2
+        (indices now), fn and fs (normal and shear contact force on ball 1, (M, 3)) [N],
+        normal (unit, 2 -> 1), point [m], overlap [m] (negative: a bonded gap), kn, ks [N/m],
+        bonded (1 if a bond holds the pair)."""
         return self._engine.contacts()
+
+    def bond(self, ids=None, group: str | None = None, gap: float = 0.0) -> int:
+        """Bond every ball-ball pair of the selected balls (``ids``, a ``group``, or all) whose
+        surface gap is at most ``gap`` [m] and whose contact model has a bond slot
+        (ContactBond, ParallelBond).  This is how a rock block is made from a cluster of
+        spheres.  Returns the number of new bonds."""
+        n = len(self.balls)
+        if ids is None and group is None:
+            mask = np.ones(n, dtype=np.uint8)
+        else:
+            mask = np.zeros(n, dtype=np.uint8)
+            if ids is not None:
+                mask[self.index_of(ids)] = 1
+            if group is not None:
+                mask[self._engine.group == self.group_index(group)] = 1
+        gap = positive("gap", gap, allow_zero=True)
+        if not any(m.has_bond for m in [self._default_model, *self._pair_models.values()] if m is not None):
+            raise ValueError("bond: no contact model with a bond slot is set (use ContactBond or ParallelBond)")
+        return int(self._engine.bond_pairs(mask, gap))
+
+    @property
+    def bonds_intact(self) -> int:
+        """Number of intact ball-ball bonds."""
+        return int(self._engine.bonds_intact)
+
+    def bond_breaks(self) -> dict[str, np.ndarray]:
+        """Every bond break so far: time [s], id1, id2, mode (1 tension, 2 shear, 3 the pair
+        drifted beyond the neighbour cutoff), point [m]."""
+        return self._engine.breaks()
 
     def critical_timestep(self) -> float:
         """PFC's estimate: min over balls of sqrt(m / sum k) and sqrt(I / sum k_rot), with the

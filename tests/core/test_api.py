@@ -48,9 +48,9 @@ def test_unknown_group(m):
 def test_contact_parameter_errors():
     with pytest.raises(ValueError, match="exactly one of kn"):
         LinearContact()
-    with pytest.raises(ValueError, match=r"LinearContact.friction = -0.1: must be a finite number >= 0"):
+    with pytest.raises(ValueError, match=r"LinearSpring.friction = -0.1: must be a finite number >= 0"):
         LinearContact(kn=1, friction=-0.1)
-    with pytest.raises(ValueError, match=r"damping_normal = 1.5: must lie in \[0.0, 1.0\)"):
+    with pytest.raises(ValueError, match=r"Viscous.normal = 1.5: must lie in \[0.0, 1.0\)"):
         LinearContact(kn=1, damping_normal=1.5)
     with pytest.raises(ValueError, match="ks is derived from emod"):
         LinearContact(emod=1e9, ks=3)

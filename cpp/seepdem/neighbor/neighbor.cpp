@@ -34,10 +34,17 @@ bool any_nonzero(const double* h, int n) {
 }  // namespace
 
 void NeighborList::set_history_layout(int nslots, const std::vector<double>& sign) {
+    auto remap = [&](std::vector<double>& h, std::size_t entries) {
+        std::vector<double> out(entries * nslots, 0.0);
+        const int keep = std::min(stride, nslots);
+        for (std::size_t e = 0; e < entries; ++e)
+            for (int s = 0; s < keep; ++s) out[e * nslots + s] = h[e * stride + s];
+        h.swap(out);
+    };
+    remap(hist, nbr.size());
+    remap(wc_hist, wc_ball.size());
     stride = nslots;
     hist_sign = sign;
-    hist.assign(nbr.size() * stride, 0.0);
-    wc_hist.assign(wc_ball.size() * stride, 0.0);
 }
 
 std::size_t NeighborList::bytes() const {
@@ -205,6 +212,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     wc_hist.assign(wc_ball.size() * stride, 0.0);
 
     // --- carry the history over ------------------------------------------------------------
+    lost_bonds.clear();
     const std::int64_t nold = static_cast<std::int64_t>(old_start.size()) - 1;
     auto map = [&](std::int64_t i) -> std::int64_t {
         if (old_to_new == nullptr) return i < n ? i : -1;
@@ -227,6 +235,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
                     for (int s = 0; s < stride; ++s) hist[f * stride + s] = hist_sign[s] * h[s];
                     done = true;
                 }
+            if (!done && stride > bond_slot && h[bond_slot] == 1.0) lost_bonds.push_back({a, b});
         }
     }
     for (std::size_t e = 0; e < old_wc_ball.size(); ++e) {

@@ -42,7 +42,11 @@ public:
     std::vector<double> hist_sign;         // per history slot: -1 vector (flips), +1 scalar
     double skin = 0.0;
     std::int64_t builds = 0;
+    int bond_slot = 7;                     // history slot holding the bond state (1 bonded)
+    // bonded pairs of the previous build that are no longer neighbours (new indices)
+    std::vector<std::pair<std::int64_t, std::int64_t>> lost_bonds;
 
+    // Change the doubles of history per entry, keeping the slots both layouts have.
     void set_history_layout(int nslots, const std::vector<double>& sign);
 
     // Rebuild.  old_to_new maps each particle index of the previous build to its index now

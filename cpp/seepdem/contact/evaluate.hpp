@@ -1,0 +1,292 @@
+// Evaluation of a composed contact (contact/params.hpp) between ball 1 and body 2 (a ball
+// or a wall), as a stateless function of the geometry, the parameters and the history.
+//
+// Slot order: bond state -> normal (linear | hertz) -> damping (viscous ratio | Tsuji from
+// restitution) -> cohesion (sjkr) -> tangential (linear | mindlin, Coulomb slip; held
+// without slip by an intact contact bond) -> rolling (rrlinear | epsd) -> twisting
+// (Coulomb-limited spring) -> parallel bond.  Equations: METHOD.md and the notes below.
+#pragma once
+
+#include <cmath>
+
+#include "../common.hpp"
+#include "params.hpp"
+
+namespace seepdem {
+
+struct ContactGeom {
+    Vec3 n;          // unit normal from body 2 to ball 1
+    double overlap;  // r1 + r2 - distance (> 0 touching; <= 0 only for a bonded pair)
+    double r1, r2;   // radii [m]; r2 <= 0 marks a wall
+    double m1, m2;   // masses [kg]; m2 <= 0 marks a wall
+    double cr1, cr2; // lever arms from the centres to the contact point [m]
+    Vec3 vrel;       // velocity of ball 1's contact point relative to body 2's [m/s]
+    Vec3 wrel;       // angular velocity of ball 1 minus body 2's [rad/s]
+};
+
+struct ContactResult {
+    Vec3 f{0, 0, 0};    // total force on ball 1 [N]
+    Vec3 t1{0, 0, 0};   // moment on ball 1 about its centre [N m]
+    Vec3 t2{0, 0, 0};   // moment on body 2 about its centre [N m]
+    Vec3 fs{0, 0, 0};   // tangential contact force on ball 1 (spring + dashpot) [N]
+    double fn = 0.0;    // normal contact force, compression positive (elastic + damping - cohesion) [N]
+    double kn = 0.0;    // normal (tangent) stiffness [N/m]
+    double ks = 0.0;    // shear stiffness [N/m]
+    int broke = 0;      // 1: a bond broke in tension this step, 2: in shear
+};
+
+// Normal and shear stiffness of the linear model for radii r1, r2 (r2 <= 0: a wall).
+SEEPDEM_HD void linear_stiffness(const ContactParams& p, double r1, double r2, double& kn, double& ks) {
+    if (p.from_modulus) {
+        const double rmin = r2 > 0.0 ? (r1 < r2 ? r1 : r2) : r1;
+        const double len = r2 > 0.0 ? r1 + r2 : r1;
+        kn = kPi * rmin * rmin * p.emod / len;
+        ks = kn / p.kratio;
+    } else {
+        kn = p.kn;
+        ks = p.ks;
+    }
+}
+
+SEEPDEM_HD double effective_radius(double r1, double r2) { return r2 > 0.0 ? r1 * r2 / (r1 + r2) : r1; }
+
+// Hertz-Mindlin effective moduli of two bodies of the same material.
+SEEPDEM_HD double hertz_estar(const ContactParams& p) { return p.young / (2.0 * (1.0 - p.poisson * p.poisson)); }
+SEEPDEM_HD double mindlin_gstar(const ContactParams& p) {
+    const double g = p.young / (2.0 * (1.0 + p.poisson));
+    return g / (2.0 * (2.0 - p.poisson));
+}
+
+// Stiffnesses at an overlap (tangent stiffness for Hertz), used by the time-step estimate.
+SEEPDEM_HD void contact_stiffness(const ContactParams& p, double r1, double r2, double overlap, double& kn,
+                                  double& ks) {
+    if (p.normal == kNormalHertz) {
+        const double a = std::sqrt(effective_radius(r1, r2) * (overlap > 0.0 ? overlap : 0.0));
+        kn = 2.0 * hertz_estar(p) * a;
+        ks = p.tangential == kTanMindlin ? 8.0 * mindlin_gstar(p) * a : p.ks;
+    } else {
+        linear_stiffness(p, r1, r2, kn, ks);
+        if (p.tangential == kTanMindlin) ks = 8.0 * mindlin_gstar(p) * std::sqrt(effective_radius(r1, r2) * (overlap > 0.0 ? overlap : 0.0));
+    }
+}
+
+// Keep a stored vector in the plane normal to n, preserving its magnitude.
+SEEPDEM_HD Vec3 rotate_into_plane(Vec3 h, Vec3 n) {
+    const double h2 = norm2(h);
+    if (h2 == 0.0) return h;
+    Vec3 q = h - dot(h, n) * n;
+    const double q2 = norm2(q);
+    return q2 > 0.0 ? std::sqrt(h2 / q2) * q : q;
+}
+
+SEEPDEM_HD double limit_vector(Vec3& h, double limit, bool& slipped) {
+    const double h2 = norm2(h);
+    slipped = h2 > limit * limit;
+    if (slipped) h = (limit / std::sqrt(h2)) * h;
+    return h2;
+}
+
+// Evaluate; update != 0 advances the history by one step of dt, otherwise it is only read
+// (a re-evaluation of the same state).  hist has history_size(p) doubles.
+SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactGeom& g, double* hist, double dt,
+                                          int update) {
+    ContactResult out;
+    const Vec3 n = g.n;
+    const double ov = g.overlap;
+    const bool touching = ov > 0.0;
+    bool bonded = p.bond != kBondNone && hist[kHistBond] == 1.0;
+    const double reff = effective_radius(g.r1, g.r2);
+    const double mc = g.m2 > 0.0 ? g.m1 * g.m2 / (g.m1 + g.m2) : g.m1;
+    const double vn = dot(g.vrel, n);
+    const Vec3 vt = g.vrel - vn * n;
+
+    // --- normal -------------------------------------------------------------------------
+    double kn, ks, fn_el;
+    double a_contact = 0.0;   // contact radius (hertzian estimate) [m]
+    if (p.normal == kNormalHertz) {
+        const double d = touching ? ov : 0.0;
+        a_contact = std::sqrt(reff * d);
+        const double es = hertz_estar(p);
+        kn = 2.0 * es * a_contact;
+        fn_el = 4.0 / 3.0 * es * a_contact * d;
+        ks = p.tangential == kTanMindlin ? 8.0 * mindlin_gstar(p) * a_contact : p.ks;
+    } else {
+        linear_stiffness(p, g.r1, g.r2, kn, ks);
+        const bool cbond = bonded && p.bond == kBondContact;
+        fn_el = (touching || cbond) ? kn * ov : 0.0;   // tension only through a contact bond
+        a_contact = touching ? std::sqrt(reff * ov) : 0.0;
+        if (p.tangential == kTanMindlin) ks = 8.0 * mindlin_gstar(p) * a_contact;
+    }
+    out.kn = kn;
+    out.ks = ks;
+
+    // a contact bond breaks in tension when its tensile force exceeds its strength
+    if (bonded && p.bond == kBondContact && -fn_el > p.cb_tension) {
+        bonded = false;
+        out.broke = 1;
+        if (update) hist[kHistBond] = 0.0;
+        fn_el = touching ? fn_el : 0.0;
+        if (!touching) {
+            if (update)
+                for (int s = 0; s < kHistBond; ++s) hist[s] = 0.0;
+            return out;
+        }
+    }
+    const bool contact_active = touching || (bonded && p.bond == kBondContact);
+
+    // --- damping ------------------------------------------------------------------------
+    double cn = 0.0, cs = 0.0;
+    if (contact_active) {
+        if (p.damping == kDampViscous) {
+            cn = 2.0 * p.beta_n * std::sqrt(mc * kn);
+            cs = 2.0 * p.beta_s * std::sqrt(mc * ks);
+        } else if (p.damping == kDampTsuji) {
+            // LIGGGHTS hertz form: gamma = -2 sqrt(5/6) beta sqrt(S m*), beta = ln e / sqrt(ln^2 e + pi^2)
+            const double le = std::log(p.restitution);
+            const double beta = le / std::sqrt(le * le + kPi * kPi);
+            cn = -2.0 * std::sqrt(5.0 / 6.0) * beta * std::sqrt(kn * mc);
+            cs = -2.0 * std::sqrt(5.0 / 6.0) * beta * std::sqrt(ks * mc);
+        }
+    }
+    double fn = fn_el - cn * vn;
+    if (p.no_tension && !bonded && fn < 0.0) fn = 0.0;
+
+    // --- cohesion (sjkr: cohesion energy density x contact area) ------------------------
+    if (p.cohesion == kCohSJKR && touching) {
+        double area;
+        if (g.r2 > 0.0) {
+            const double d = g.r1 + g.r2 - ov;
+            const double r1 = g.r1, r2 = g.r2;
+            area = 0.25 * kPi * ((d - r1 - r2) * (d + r1 - r2) * (d - r1 + r2) * (d + r1 + r2)) / (d * d);
+            area = area < 0.0 ? -area : area;
+        } else {
+            area = kPi * (2.0 * g.r1 * ov - ov * ov);
+        }
+        fn -= p.ced * area;
+    }
+
+    // --- tangential ---------------------------------------------------------------------
+    Vec3 hs{hist[kHistShear], hist[kHistShear + 1], hist[kHistShear + 2]};
+    bool slip = false;
+    if (contact_active) {
+        const double limit = p.fric * (fn_el > 0.0 ? fn_el : 0.0);
+        if (update) {
+            hs = rotate_into_plane(hs, n) - (ks * dt) * vt;
+            if (bonded && p.bond == kBondContact) {
+                if (norm2(hs) > p.cb_shear * p.cb_shear) {
+                    bonded = false;
+                    out.broke = 2;
+                    hist[kHistBond] = 0.0;
+                    limit_vector(hs, limit, slip);
+                }
+            } else {
+                limit_vector(hs, limit, slip);
+            }
+            hist[kHistShear] = hs.x; hist[kHistShear + 1] = hs.y; hist[kHistShear + 2] = hs.z;
+        } else {
+            slip = !(bonded && p.bond == kBondContact) && norm2(hs) >= limit * limit * (1.0 - 1e-12) && limit > 0.0;
+        }
+        out.fs = hs;
+        if (cs > 0.0 && !slip) out.fs = out.fs - cs * vt;
+    }
+    out.fn = contact_active ? fn : 0.0;
+    Vec3 force = out.fn * n + out.fs;
+    const Vec3 nxs = cross(n, out.fs);
+    Vec3 t1 = -g.cr1 * nxs;
+    Vec3 t2 = -g.cr2 * nxs;
+
+    // --- rolling resistance ---------------------------------------------------------------
+    if (p.rolling != kRollNone && touching) {
+        const Vec3 wb = g.wrel - dot(g.wrel, n) * n;   // relative bending rotation rate
+        Vec3 mr{hist[kHistRoll], hist[kHistRoll + 1], hist[kHistRoll + 2]};
+        const double limit = p.rfric * reff * (fn_el > 0.0 ? fn_el : 0.0);
+        double kr;
+        if (p.rolling == kRollRRLinear) {
+            kr = ks * reff * reff;                           // PFC rrlinear
+        } else {
+            kr = 2.25 * kn * p.rfric * p.rfric * reff * reff;  // epsd (Iwashita & Oda; Ai et al. 2011)
+        }
+        bool rslip = false;
+        if (update) {
+            mr = rotate_into_plane(mr, n) - (kr * dt) * wb;
+            limit_vector(mr, limit, rslip);
+            hist[kHistRoll] = mr.x; hist[kHistRoll + 1] = mr.y; hist[kHistRoll + 2] = mr.z;
+        } else {
+            rslip = limit > 0.0 && norm2(mr) >= limit * limit * (1.0 - 1e-12);
+        }
+        Vec3 mtot = mr;
+        if (p.rolling == kRollEPSD && !rslip && p.rdamp > 0.0) {
+            // viscous part: C_r = rdamp * 2 sqrt(I_r kr), I_r from both bodies' rolling inertia
+            const double i1 = 1.4 * g.m1 * g.r1 * g.r1;
+            const double ir = g.m2 > 0.0 ? 1.0 / (1.0 / i1 + 1.0 / (1.4 * g.m2 * g.r2 * g.r2)) : i1;
+            mtot = mtot - (p.rdamp * 2.0 * std::sqrt(ir * kr)) * wb;
+        }
+        t1 = t1 + mtot;
+        t2 = t2 - mtot;
+    }
+
+    // --- twisting -----------------------------------------------------------------------
+    if (p.twisting != kTwistNone && touching) {
+        const double wn = dot(g.wrel, n);
+        const double kt = 0.5 * ks * a_contact * a_contact;   // Marshall (2009)
+        double mt = hist[kHistTwist];
+        const double limit = 2.0 / 3.0 * a_contact * p.tfric * (fn_el > 0.0 ? fn_el : 0.0);
+        if (update) {
+            mt -= kt * wn * dt;
+            if (mt > limit) mt = limit;
+            if (mt < -limit) mt = -limit;
+            hist[kHistTwist] = mt;
+        }
+        t1 = t1 + mt * n;
+        t2 = t2 - mt * n;
+    }
+
+    // --- parallel bond (in parallel with the contact; PFC linearpbond) --------------------
+    if (bonded && p.bond == kBondParallel) {
+        const double rb = p.pb_radmult * (g.r2 > 0.0 ? (g.r1 < g.r2 ? g.r1 : g.r2) : g.r1);
+        const double area = kPi * rb * rb;
+        const double ib = 0.25 * kPi * rb * rb * rb * rb;
+        const double jb = 2.0 * ib;
+        double bfn = hist[kHistPBFn];                 // tension positive
+        Vec3 bfs{hist[kHistPBFs], hist[kHistPBFs + 1], hist[kHistPBFs + 2]};
+        double bmt = hist[kHistPBMt];
+        Vec3 bmb{hist[kHistPBMb], hist[kHistPBMb + 1], hist[kHistPBMb + 2]};
+        if (update) {
+            const Vec3 wb = g.wrel - dot(g.wrel, n) * n;
+            bfn += p.pb_kn * area * vn * dt;
+            bfs = rotate_into_plane(bfs, n) - (p.pb_ks * area * dt) * vt;
+            bmt -= p.pb_ks * jb * dot(g.wrel, n) * dt;
+            bmb = rotate_into_plane(bmb, n) - (p.pb_kn * ib * dt) * wb;
+            const double sigma = bfn / area + p.pb_mcf * std::sqrt(norm2(bmb)) * rb / ib;
+            const double tau = std::sqrt(norm2(bfs)) / area + p.pb_mcf * std::fabs(bmt) * rb / jb;
+            const double tau_c = p.pb_coh - (bfn / area) * std::tan(p.pb_fa);
+            int brk = 0;
+            if (sigma > p.pb_ten) brk = 1;
+            else if (tau > tau_c) brk = 2;
+            if (brk) {
+                out.broke = brk;
+                bonded = false;
+                hist[kHistBond] = 0.0;
+                bfn = 0.0; bfs = {0, 0, 0}; bmt = 0.0; bmb = {0, 0, 0};
+            }
+            hist[kHistPBFn] = bfn;
+            hist[kHistPBFs] = bfs.x; hist[kHistPBFs + 1] = bfs.y; hist[kHistPBFs + 2] = bfs.z;
+            hist[kHistPBMt] = bmt;
+            hist[kHistPBMb] = bmb.x; hist[kHistPBMb + 1] = bmb.y; hist[kHistPBMb + 2] = bmb.z;
+        }
+        if (bonded) {
+            const Vec3 bf = (-bfn) * n + bfs;
+            force = force + bf;
+            const Vec3 nxb = cross(n, bfs);
+            t1 = t1 - g.cr1 * nxb + bmt * n + bmb;
+            t2 = t2 - g.cr2 * nxb - bmt * n - bmb;
+            out.kn += p.pb_kn * area;
+        }
+    }
+    out.f = force;
+    out.t1 = t1;
+    out.t2 = t2;
+    return out;
+}
+
+}  // namespace seepdem
