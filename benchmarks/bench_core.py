@@ -35,23 +35,40 @@ def load(bench_dir: Path, name: str):
     return meta, data[:, :3].copy(), data[:, 3].copy()
 
 
-def build(meta, pos, rad, threads: int, sort_interval: int | None = None) -> seepdem.Model:
+def contact_model(kind: str) -> seepdem.ContactModel:
+    """The benchmark contact: LIGGGHTS's linear spring, optionally with PFC rolling resistance
+    (rrlinear) or with a parallel bond slot (pbond: every contact bonded; strong bonds so that
+    the physics stays that of the bed)."""
+    base = dict(normal=seepdem.Linear(kn=1e6, ks=0.5e6), damping=seepdem.Viscous(0.2155, 0.0),
+                tangential=seepdem.LinearSpring(0.5))
+    if kind == "rrlinear":
+        base["rolling"] = seepdem.RRLinear(0.3)
+    elif kind == "pbond":
+        base["bond"] = seepdem.ParallelBond(kn=1e9, ks=5e8, tensile_strength=1e12, cohesion=1e12, radius_multiplier=0.5)
+    elif kind != "linear":
+        raise ValueError(f"--model {kind!r}: one of linear, rrlinear, pbond")
+    return seepdem.ContactModel(**base)
+
+
+def build(meta, pos, rad, threads: int, sort_interval: int | None = None, kind: str = "linear") -> seepdem.Model:
     m = seepdem.Model(threads=threads, skin=0.5e-3)
     if sort_interval is not None:
         m.sort_interval = sort_interval
     m.add_balls(pos, rad, density=2600.0)
     m.add_box_walls(meta["box_lo"], meta["box_hi"])
-    m.set_contact(seepdem.LinearContact(kn=1e6, ks=0.5e6, friction=0.5, damping_normal=0.2155))
+    m.set_contact(contact_model(kind))
+    if kind == "pbond":
+        m.bond(gap=0.0)
     m.gravity = (0.0, 0.0, -9.81)
     m.dt = 1e-6
     return m
 
 
-def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repeat: int) -> dict:
+def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repeat: int, kind: str = "linear") -> dict:
     meta, pos, rad = load(bench_dir, name)
     runs = []
     for _ in range(repeat):
-        m = build(meta, pos, rad, threads)
+        m = build(meta, pos, rad, threads, kind=kind)
         m.cycle(nwarm)
         for window in "AB":
             s0 = m.stats()
@@ -71,7 +88,7 @@ def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repea
                 "bytes_per_particle": m.memory_bytes() / len(rad),
             })
     pps = statistics.median(r["pps"] for r in runs)
-    return {"specimen": name, "atoms": len(rad), "threads": threads, "nsteps": nsteps,
+    return {"specimen": name, "atoms": len(rad), "threads": threads, "nsteps": nsteps, "model": kind,
             "particle_steps_per_s": pps, "runs": runs,
             "contacts_per_particle": statistics.median(r["contacts_per_particle"] for r in runs),
             "bytes_per_particle": max(r["bytes_per_particle"] for r in runs)}
@@ -85,14 +102,15 @@ def main(argv=None) -> int:
     ap.add_argument("--nwarm", type=int, default=500)
     ap.add_argument("--nsteps", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--model", default="linear", help="linear (default), rrlinear or pbond")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     results = {}
-    print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}")
+    print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, model {a.model}")
     print(f"{'specimen':14s} {'atoms':>7s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} "
           f"{'builds':>6s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'bytes/p':>8s}")
     for name in a.specimens:
-        r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat)
+        r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat, a.model)
         results[name] = r
         for w in r["runs"]:
             tot = w["seconds"]

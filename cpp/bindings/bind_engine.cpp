@@ -160,6 +160,7 @@ void bind_engine(nb::module_& m) {
             d["kn"] = owned_array(std::move(c.kn), {k});
             d["ks"] = owned_array(std::move(c.ks), {k});
             d["bonded"] = owned_array(std::move(c.bonded), {k});
+            d["torque1"] = owned_array(std::move(c.torque1), {k, 3});
             return d;
         })
         .def("neighbor_pairs", [](Engine& e) {

@@ -480,6 +480,7 @@ ContactRecords Engine::contacts() {
         push3(out.point, load3(x, i) - g.cr1 * g.n);
         out.overlap.push_back(g.overlap); out.kn.push_back(c.kn); out.ks.push_back(c.ks);
         out.bonded.push_back(bonded ? 1 : 0);
+        push3(out.torque1, c.t1);
     };
     for (std::int64_t i = 0; i < n; ++i) {
         const double ri = balls.radius[i];

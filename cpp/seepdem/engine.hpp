@@ -45,6 +45,7 @@ struct ContactRecords {
     std::vector<double> fn, fs, normal, point; // (M, 3): normal force, shear force on 1, n (2 -> 1), contact point
     std::vector<double> overlap, kn, ks;       // (M)
     std::vector<std::int8_t> bonded;           // (M) 1 if a bond holds the pair
+    std::vector<double> torque1;               // (M, 3) moment of the contact on ball 1 about its centre
 };
 
 // A bond that broke: when, between which balls, where, and how (1 tension, 2 shear).
