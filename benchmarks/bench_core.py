@@ -61,6 +61,9 @@ def build(meta, pos, rad, threads: int, sort_interval: int | None = None, kind: 
         m.bond(gap=0.0)
     m.gravity = (0.0, 0.0, -9.81)
     m.dt = 1e-6
+    # the LIGGGHTS decks' time step; with the rolling or bond springs PFC's (conservative)
+    # estimate falls just below it, while the run is stable
+    m.allow_large_timestep = kind != "linear"
     return m
 
 

@@ -9,8 +9,13 @@
 
 #if defined(__CUDACC__)
 #define SEEPDEM_HD __host__ __device__ __forceinline__
+#define SEEPDEM_INLINE __host__ __device__ __forceinline__
+#elif defined(__GNUC__)
+#define SEEPDEM_HD inline
+#define SEEPDEM_INLINE inline __attribute__((always_inline))
 #else
 #define SEEPDEM_HD inline
+#define SEEPDEM_INLINE inline
 #endif
 
 namespace seepdem {

@@ -171,7 +171,8 @@ void Engine::ensure_forces() {
     if (!forces_valid_) compute_forces(false);
 }
 
-void Engine::compute_forces(bool advance) {
+template <bool General>
+void Engine::compute_forces_impl(bool advance) {
     auto t0 = Clock::now();
     const std::int64_t n = balls.size();
     const int nt = std::max(1, nthreads);
@@ -194,7 +195,7 @@ void Engine::compute_forces(bool advance) {
     const ContactParams* models = table.models.data();
     const std::int32_t* pair = table.pair.data();
     const int ng = table.ngroups;
-    const bool bonds = table.has_bonds();
+    const bool bonds = General && table.has_bonds();
     const double h = dt;
     const double now = time;
     const int upd = advance ? 1 : 0;
@@ -246,7 +247,7 @@ void Engine::compute_forces(bool advance) {
                 const Vec3 wj = load3(w, j);
                 g.vrel = vi - load3(v, j) - cross(g.cr1 * wi + g.cr2 * wj, g.n);
                 g.wrel = wi - wj;
-                const ContactResult c = evaluate_contact(models[k], g, he, h, upd);
+                const ContactResult c = evaluate_contact<General>(models[k], g, he, h, upd);
                 fi = fi + c.f;
                 ti = ti + c.t1;
                 if (j >= i0 && j < i1) {
@@ -290,7 +291,7 @@ void Engine::compute_forces(bool advance) {
             const Vec3 wi = load3(w, i);
             g.vrel = load3(v, i) - g.cr1 * cross(wi, g.n) - wl.vel;
             g.wrel = wi;
-            const ContactResult c = evaluate_contact(models[k], g, he, h, upd);
+            const ContactResult c = evaluate_contact<General>(models[k], g, he, h, upd);
             add3(F, i, c.f);
             add3(T, i, c.t1);
             const Vec3 cp = load3(x, i) - g.cr1 * g.n;
@@ -338,6 +339,16 @@ void Engine::compute_forces(bool advance) {
     t_force += seconds_since(t0);
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
+}
+
+void Engine::compute_forces(bool advance) {
+    bool plain = true;
+    for (const auto& m : table.models) plain = plain && is_plain_linear(m);
+    if (plain) {
+        compute_forces_impl<false>(advance);
+    } else {
+        compute_forces_impl<true>(advance);
+    }
 }
 
 void Engine::cycle(std::int64_t nsteps) {
@@ -388,20 +399,24 @@ double Engine::critical_timestep() {
     ensure_forces();
     const std::int64_t n = balls.size();
     std::vector<double> kt(n, 0.0), kr(n, 0.0);
-    auto beta_of = [](const ContactParams& p) {
-        if (p.damping == kDampViscous) return std::max(p.beta_n, p.beta_s);
-        if (p.damping == kDampTsuji) {
+    // dashpot ratios acting on the normal and on the shear springs
+    auto betas = [](const ContactParams& p, double& bn, double& bs) {
+        bn = bs = 0.0;
+        if (p.damping == kDampViscous) {
+            bn = p.beta_n;
+            bs = p.beta_s;
+        } else if (p.damping == kDampTsuji) {
             const double le = std::log(p.restitution);
-            return std::sqrt(5.0 / 6.0) * -le / std::sqrt(le * le + kPi * kPi);
+            bn = bs = std::sqrt(5.0 / 6.0) * -le / std::sqrt(le * le + kPi * kPi);
         }
-        return 0.0;
     };
     auto add = [&](std::int64_t i, const ContactParams& p, double kn, double ks, double arm, double reff) {
-        const double beta = beta_of(p);
-        kt[i] += damped_stiffness(std::max(kn, ks), beta);
+        double bn, bs;
+        betas(p, bn, bs);
+        kt[i] += std::max(damped_stiffness(kn, bn), damped_stiffness(ks, bs));
         double krot = ks * arm * arm;
         if (p.rolling == kRollRRLinear) krot += ks * reff * reff;
-        kr[i] += damped_stiffness(krot, beta);
+        kr[i] += damped_stiffness(krot, bs);
     };
     const double* x = balls.pos.data();
     for (std::int64_t i = 0; i < n; ++i)

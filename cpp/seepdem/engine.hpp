@@ -115,6 +115,8 @@ public:
 
 private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);
+    template <bool General>
+    void compute_forces_impl(bool advance);
     std::int64_t next_id_ = 0;
     bool dirty_ = true;
     bool forces_valid_ = false;

@@ -86,15 +86,25 @@ SEEPDEM_HD double limit_vector(Vec3& h, double limit, bool& slipped) {
     return h2;
 }
 
+// True when a model uses only the slots of PFC's plain linear model (linear normal,
+// viscous or no damping, linear shear spring): the engine then runs the lean instance of
+// evaluate_contact, with the other slots compiled out.
+SEEPDEM_HD bool is_plain_linear(const ContactParams& p) {
+    return p.normal == kNormalLinear && p.damping != kDampTsuji && p.tangential == kTanLinear &&
+           p.rolling == kRollNone && p.twisting == kTwistNone && p.cohesion == kCohNone && p.bond == kBondNone;
+}
+
 // Evaluate; update != 0 advances the history by one step of dt, otherwise it is only read
-// (a re-evaluation of the same state).  hist has history_size(p) doubles.
-SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactGeom& g, double* hist, double dt,
-                                          int update) {
+// (a re-evaluation of the same state).  hist has history_size(p) doubles.  General = false
+// is the lean instance for is_plain_linear(p) models (the caller guarantees it).
+template <bool General = true>
+SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const ContactGeom& g, double* hist, double dt,
+                                              int update) {
     ContactResult out;
     const Vec3 n = g.n;
     const double ov = g.overlap;
     const bool touching = ov > 0.0;
-    bool bonded = p.bond != kBondNone && hist[kHistBond] == 1.0;
+    bool bonded = General && p.bond != kBondNone && hist[kHistBond] == 1.0;
     const double reff = effective_radius(g.r1, g.r2);
     const double mc = g.m2 > 0.0 ? g.m1 * g.m2 / (g.m1 + g.m2) : g.m1;
     const double vn = dot(g.vrel, n);
@@ -103,7 +113,7 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
     // --- normal -------------------------------------------------------------------------
     double kn, ks, fn_el;
     double a_contact = 0.0;   // contact radius (hertzian estimate) [m]
-    if (p.normal == kNormalHertz) {
+    if (General && p.normal == kNormalHertz) {
         const double d = touching ? ov : 0.0;
         a_contact = std::sqrt(reff * d);
         const double es = hertz_estar(p);
@@ -114,14 +124,16 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
         linear_stiffness(p, g.r1, g.r2, kn, ks);
         const bool cbond = bonded && p.bond == kBondContact;
         fn_el = (touching || cbond) ? kn * ov : 0.0;   // tension only through a contact bond
-        a_contact = touching ? std::sqrt(reff * ov) : 0.0;
-        if (p.tangential == kTanMindlin) ks = 8.0 * mindlin_gstar(p) * a_contact;
+        if (General && (p.tangential == kTanMindlin || p.twisting != kTwistNone)) {
+            a_contact = touching ? std::sqrt(reff * ov) : 0.0;
+            if (p.tangential == kTanMindlin) ks = 8.0 * mindlin_gstar(p) * a_contact;
+        }
     }
     out.kn = kn;
     out.ks = ks;
 
     // a contact bond breaks in tension when its tensile force exceeds its strength
-    if (bonded && p.bond == kBondContact && -fn_el > p.cb_tension) {
+    if (General && bonded && p.bond == kBondContact && -fn_el > p.cb_tension) {
         bonded = false;
         out.broke = 1;
         if (update) hist[kHistBond] = 0.0;
@@ -140,7 +152,7 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
         if (p.damping == kDampViscous) {
             cn = 2.0 * p.beta_n * std::sqrt(mc * kn);
             cs = 2.0 * p.beta_s * std::sqrt(mc * ks);
-        } else if (p.damping == kDampTsuji) {
+        } else if (General && p.damping == kDampTsuji) {
             // LIGGGHTS hertz form: gamma = -2 sqrt(5/6) beta sqrt(S m*), beta = ln e / sqrt(ln^2 e + pi^2)
             const double le = std::log(p.restitution);
             const double beta = le / std::sqrt(le * le + kPi * kPi);
@@ -152,7 +164,7 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
     if (p.no_tension && !bonded && fn < 0.0) fn = 0.0;
 
     // --- cohesion (sjkr: cohesion energy density x contact area) ------------------------
-    if (p.cohesion == kCohSJKR && touching) {
+    if (General && p.cohesion == kCohSJKR && touching) {
         double area;
         if (g.r2 > 0.0) {
             const double d = g.r1 + g.r2 - ov;
@@ -172,7 +184,7 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
         const double limit = p.fric * (fn_el > 0.0 ? fn_el : 0.0);
         if (update) {
             hs = rotate_into_plane(hs, n) - (ks * dt) * vt;
-            if (bonded && p.bond == kBondContact) {
+            if (General && bonded && p.bond == kBondContact) {
                 if (norm2(hs) > p.cb_shear * p.cb_shear) {
                     bonded = false;
                     out.broke = 2;
@@ -196,7 +208,7 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
     Vec3 t2 = -g.cr2 * nxs;
 
     // --- rolling resistance ---------------------------------------------------------------
-    if (p.rolling != kRollNone && touching) {
+    if (General && p.rolling != kRollNone && touching) {
         const Vec3 wb = g.wrel - dot(g.wrel, n) * n;   // relative bending rotation rate
         Vec3 mr{hist[kHistRoll], hist[kHistRoll + 1], hist[kHistRoll + 2]};
         const double limit = p.rfric * reff * (fn_el > 0.0 ? fn_el : 0.0);
@@ -226,7 +238,7 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
     }
 
     // --- twisting -----------------------------------------------------------------------
-    if (p.twisting != kTwistNone && touching) {
+    if (General && p.twisting != kTwistNone && touching) {
         const double wn = dot(g.wrel, n);
         const double kt = 0.5 * ks * a_contact * a_contact;   // Marshall (2009)
         double mt = hist[kHistTwist];
@@ -242,7 +254,7 @@ SEEPDEM_HD ContactResult evaluate_contact(const ContactParams& p, const ContactG
     }
 
     // --- parallel bond (in parallel with the contact; PFC linearpbond) --------------------
-    if (bonded && p.bond == kBondParallel) {
+    if (General && bonded && p.bond == kBondParallel) {
         const double rb = p.pb_radmult * (g.r2 > 0.0 ? (g.r1 < g.r2 ? g.r1 : g.r2) : g.r1);
         const double area = kPi * rb * rb;
         const double ib = 0.25 * kPi * rb * rb * rb * rb;
