@@ -138,6 +138,12 @@ void bind_engine(nb::module_& m) {
             wall_at(e, i).pos = vec(p); e.invalidate(); }, nb::arg("index"), nb::arg("pos"))
         .def("set_wall_vel", [](Engine& e, std::int64_t i, std::array<double, 3> v) {
             wall_at(e, i).vel = vec(v); }, nb::arg("index"), nb::arg("vel"))
+        .def("set_wall_servo", [](Engine& e, std::int64_t i, int on, double stress, double area, double alpha,
+                                  double vmax) {
+            Wall& w = wall_at(e, i);
+            w.servo = on; w.servo_stress = stress; w.servo_area = area; w.servo_alpha = alpha; w.servo_vmax = vmax;
+            if (!on) w.vel = {0.0, 0.0, 0.0};
+        }, nb::arg("index"), nb::arg("on"), nb::arg("stress"), nb::arg("area"), nb::arg("alpha"), nb::arg("vmax"))
         .def("invalidate", &Engine::invalidate)
         .def("sort_now", &Engine::sort_now)
         // --- running ---

@@ -25,6 +25,11 @@ void bind_walls(nb::module_& m) {
         .def_prop_rw("vel", [](const Wall& w) { return arr(w.vel); }, [](Wall& w, std::array<double, 3> a) { w.vel = vec(a); })
         .def_prop_ro("force", [](const Wall& w) { return arr(w.force); })
         .def_prop_ro("moment", [](const Wall& w) { return arr(w.moment); })
+        .def_rw("servo", &Wall::servo)
+        .def_rw("servo_stress", &Wall::servo_stress)
+        .def_rw("servo_area", &Wall::servo_area)
+        .def_rw("servo_alpha", &Wall::servo_alpha)
+        .def_rw("servo_vmax", &Wall::servo_vmax)
         .def_ro("kn_sum", &Wall::kn_sum)
         .def_ro("contacts", &Wall::contacts);
 }

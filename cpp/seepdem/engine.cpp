@@ -202,7 +202,7 @@ void Engine::compute_forces_impl(bool advance) {
 
     foreign_.resize(nt);
     tbreaks_.resize(nt);
-    wbuf_.assign(static_cast<std::size_t>(nt) * nw * 8, 0.0);
+    wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
 
@@ -265,7 +265,7 @@ void Engine::compute_forces_impl(bool advance) {
             add3(T, i, ti);
         }
         // ball-wall candidates of the balls of this block (the list is sorted by ball)
-        double* wb = wbuf_.data() + static_cast<std::size_t>(t) * nw * 8;
+        double* wb = wbuf_.data() + static_cast<std::size_t>(t) * nw * 9;
         const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
         const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
         for (std::int64_t e = e0; e < e1; ++e) {
@@ -296,10 +296,11 @@ void Engine::compute_forces_impl(bool advance) {
             add3(T, i, c.t1);
             const Vec3 cp = load3(x, i) - g.cr1 * g.n;
             const Vec3 mw = cross(cp - wl.pos, -c.f) + c.t2;
-            double* a = wb + iw * 8;
+            double* a = wb + iw * 9;
             a[0] -= c.f.x; a[1] -= c.f.y; a[2] -= c.f.z;
             a[3] += mw.x; a[4] += mw.y; a[5] += mw.z;
             a[6] += c.kn; a[7] += 1.0;
+            a[8] += c.fn_el * dot(g.n, wl.normal);
         }
 #pragma omp barrier
         // what the other threads owe this block, in thread order; then applied, gravity
@@ -324,13 +325,14 @@ void Engine::compute_forces_impl(bool advance) {
     }
     for (int iw = 0; iw < nw; ++iw) {
         Wall& wl = walls[iw];
-        double a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        double a[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
         for (int t = 0; t < nt; ++t)
-            for (int c = 0; c < 8; ++c) a[c] += wbuf_[(static_cast<std::size_t>(t) * nw + iw) * 8 + c];
+            for (int c = 0; c < 9; ++c) a[c] += wbuf_[(static_cast<std::size_t>(t) * nw + iw) * 9 + c];
         wl.force = {a[0], a[1], a[2]};
         wl.moment = {a[3], a[4], a[5]};
         wl.kn_sum = a[6];
         wl.contacts = static_cast<int>(a[7]);
+        wl.fn_elastic = a[8];
     }
     for (auto& f : foreign_)   // keep the records' memory in proportion to their use
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
@@ -392,6 +394,8 @@ void Engine::cycle(std::int64_t nsteps) {
             }
         }
         compute_forces(true);
+        for (auto& wl : walls)
+            if (wl.servo) wl.vel = servo_velocity(wl, h);
     }
 }
 

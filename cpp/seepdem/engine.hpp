@@ -130,7 +130,7 @@ private:
     std::vector<std::vector<Foreign>> foreign_;
     std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
     void sync_history_layout();
-    std::vector<double> wbuf_;   // nthreads * nwall * 8: per-thread wall force, moment, kn, count
+    std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
 };
 
 }  // namespace seepdem

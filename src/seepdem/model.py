@@ -212,6 +212,58 @@ class Wall:
         self._m._engine.ensure_forces()
         return int(self._data().contacts)
 
+    @property
+    def area(self) -> float | None:
+        """Area of a rectangle [m^2]; for a plane, the area given to ``servo`` (else None)."""
+        d = self._data()
+        if d.kind == _core.WallKind.Rectangle:
+            return 4.0 * d.half_u * d.half_v
+        return d.servo_area if d.servo_area > 0 else None
+
+    @property
+    def normal_force(self) -> float:
+        """Force with which the balls push the wall against its normal [N] (compression +)."""
+        return float(-np.dot(self.force, self.normal))
+
+    @property
+    def stress(self) -> float:
+        """Normal stress on the wall [Pa]: normal_force / area (needs an area)."""
+        a = self.area
+        if a is None:
+            raise ValueError(f"walls[{self.name!r}].stress: a plane has no area; give one to servo(area=...)")
+        return self.normal_force / a
+
+    def servo(self, stress: float, area: float | None = None, gain: float = 0.8, max_velocity: float = 0.1) -> None:
+        """Hold a normal stress on this wall with PFC's servo (METHOD.md): every step its
+        velocity along the normal becomes v = G (sigma A - F), G = gain / (K_c dt), K_c the
+        sum of its contact stiffnesses, |v| <= max_velocity.
+
+        Args:
+            stress (float): target normal stress sigma [Pa], >= 0.
+            area (float): loaded area A [m^2] (required for a plane; a rectangle knows its own).
+            gain (float): alpha in (0, 1] [-].
+            max_velocity (float): cap on |v| [m/s], > 0.
+        """
+        stress = positive(f"walls[{self.name!r}].servo stress", stress, allow_zero=True)
+        gain = in_range(f"walls[{self.name!r}].servo gain", gain, 0.0, 1.0, lo_open=True)
+        vmax = positive(f"walls[{self.name!r}].servo max_velocity", max_velocity)
+        d = self._data()
+        if area is None:
+            if d.kind != _core.WallKind.Rectangle:
+                raise ValueError(f"walls[{self.name!r}].servo: area is required for an infinite plane")
+            area = 4.0 * d.half_u * d.half_v
+        area = positive(f"walls[{self.name!r}].servo area", area)
+        self._m._engine.set_wall_servo(self.index, 1, stress, area, gain, vmax)
+
+    def servo_off(self) -> None:
+        """Stop the servo and the wall."""
+        d = self._data()
+        self._m._engine.set_wall_servo(self.index, 0, d.servo_stress, d.servo_area, d.servo_alpha, d.servo_vmax)
+
+    @property
+    def servo_active(self) -> bool:
+        return bool(self._data().servo)
+
     def __repr__(self) -> str:
         return f"Wall({self.name!r}, {self.kind}, position={self.position.tolist()}, normal={self.normal.tolist()})"
 
@@ -463,7 +515,8 @@ class Model:
 
     def add_box_walls(self, lo, hi, prefix: str = "") -> dict[str, Wall]:
         """Six inward-facing planes on the faces of the box [lo, hi]: xmin, xmax, ymin,
-        ymax, zmin, zmax."""
+        ymax, zmin, zmax.  (A servo on one of them needs the face area:
+        ``walls["zmax"].servo(1e6, area=dx * dy)``.)"""
         lo, hi = vector3("lo", lo), vector3("hi", hi)
         if np.any(hi <= lo):
             raise ValueError(f"add_box_walls: hi {hi.tolist()} must exceed lo {lo.tolist()} on every axis")

@@ -30,6 +30,7 @@ struct ContactResult {
     Vec3 t2{0, 0, 0};   // moment on body 2 about its centre [N m]
     Vec3 fs{0, 0, 0};   // tangential contact force on ball 1 (spring + dashpot) [N]
     double fn = 0.0;    // normal contact force, compression positive (elastic + damping - cohesion) [N]
+    double fn_el = 0.0; // its elastic part [N]
     double kn = 0.0;    // normal (tangent) stiffness [N/m]
     double ks = 0.0;    // shear stiffness [N/m]
     int broke = 0;      // 1: a bond broke in tension this step, 2: in shear
@@ -202,6 +203,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
         if (cs > 0.0 && !slip) out.fs = out.fs - cs * vt;
     }
     out.fn = contact_active ? fn : 0.0;
+    out.fn_el = contact_active ? fn_el : 0.0;
     Vec3 force = out.fn * n + out.fs;
     const Vec3 nxs = cross(n, out.fs);
     Vec3 t1 = -g.cr1 * nxs;

@@ -32,9 +32,36 @@ struct Wall {
     Vec3 force{0, 0, 0};    // resultant force of the balls on the wall [N]
     Vec3 moment{0, 0, 0};   // resultant moment about pos [N m]
     double kn_sum = 0.0;    // sum of the normal stiffness of its contacts [N/m]
+    double fn_elastic = 0.0; // elastic normal push of the balls along -normal [N] (servo input)
     int contacts = 0;       // number of balls touching it
     Vec3 pos_at_build{0, 0, 0};  // position when the neighbour list was last built
+    // stress servo (PFC "wall servo"): after every force evaluation inside a cycle the wall's
+    // velocity along its normal becomes v = G (F_target - F_measured), G = alpha / (K_c dt),
+    // capped at servo_vmax; F_measured = fn_elastic (the balls' elastic push), F_target =
+    // servo_stress * servo_area.  With no contact (K_c = 0) it closes at servo_vmax.
+    int servo = 0;
+    double servo_stress = 0.0;   // [Pa]
+    double servo_area = 0.0;     // [m^2]
+    double servo_alpha = 0.8;    // [-]
+    double servo_vmax = 0.0;     // [m/s]
 };
+
+// Servo velocity of a wall (see Wall::servo); dt the time step.  The measured force is the
+// elastic part of the balls' push: a contact dashpot would feed the wall's own velocity back
+// with a loop gain c alpha / (K_c dt) > 1 and make the servo chatter.  At rest both agree.
+SEEPDEM_HD Vec3 servo_velocity(const Wall& w, double dt) {
+    const double f_meas = w.fn_elastic;
+    const double f_target = w.servo_stress * w.servo_area;
+    double v;
+    if (w.kn_sum > 0.0) {
+        v = w.servo_alpha / (w.kn_sum * dt) * (f_target - f_meas);
+    } else {
+        v = f_target > f_meas ? w.servo_vmax : -w.servo_vmax;
+    }
+    if (v > w.servo_vmax) v = w.servo_vmax;
+    if (v < -w.servo_vmax) v = -w.servo_vmax;
+    return v * w.normal;
+}
 
 // Geometry of the contact between a ball (centre x, radius r) and a wall.
 // Returns true when they overlap; then n is the unit normal pointing from the wall to the
