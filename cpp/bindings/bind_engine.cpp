@@ -144,6 +144,33 @@ void bind_engine(nb::module_& m) {
             w.servo = on; w.servo_stress = stress; w.servo_area = area; w.servo_alpha = alpha; w.servo_vmax = vmax;
             if (!on) w.vel = {0.0, 0.0, 0.0};
         }, nb::arg("index"), nb::arg("on"), nb::arg("stress"), nb::arg("area"), nb::arg("alpha"), nb::arg("vmax"))
+        .def("set_wall_hole", [](Engine& e, std::int64_t i, int kind, double cu, double cv, double a, double b,
+                                 std::array<double, 3> u, std::array<double, 3> v) {
+            Wall& w = wall_at(e, i);
+            w.hole = static_cast<HoleKind>(kind); w.hole_u = cu; w.hole_v = cv; w.hole_a = a; w.hole_b = b;
+            if (w.kind == WallKind::Plane) { w.u = vec(u); w.v = vec(v); }
+            e.invalidate();
+        }, nb::arg("index"), nb::arg("kind"), nb::arg("cu"), nb::arg("cv"), nb::arg("a"), nb::arg("b"),
+           nb::arg("u"), nb::arg("v"))
+        .def("add_outlet", [](Engine& e, std::array<double, 3> lo, std::array<double, 3> hi) {
+            return e.add_outlet(vec(lo), vec(hi)); }, nb::arg("lo"), nb::arg("hi"))
+        .def_rw("outlet_interval", &Engine::outlet_interval)
+        .def("removed", [](const Engine& e) {
+            const size_t k = e.removed.size();
+            std::vector<double> t(k), mass(k);
+            std::vector<std::int64_t> id(k);
+            std::vector<std::int32_t> g(k), o(k);
+            for (size_t q = 0; q < k; ++q) {
+                t[q] = e.removed[q].time; id[q] = e.removed[q].id; g[q] = e.removed[q].group;
+                mass[q] = e.removed[q].mass; o[q] = e.removed[q].outlet;
+            }
+            nb::dict d;
+            d["time"] = owned_array(std::move(t), {k});
+            d["id"] = owned_array(std::move(id), {k});
+            d["group"] = owned_array(std::move(g), {k});
+            d["mass"] = owned_array(std::move(mass), {k});
+            d["outlet"] = owned_array(std::move(o), {k});
+            return d; })
         .def("invalidate", &Engine::invalidate)
         .def("sort_now", &Engine::sort_now)
         // --- running ---

@@ -152,6 +152,29 @@ void Engine::clear_contacts() {
     invalidate();
 }
 
+std::int64_t Engine::add_outlet(Vec3 lo, Vec3 hi) {
+    outlets.push_back({lo, hi});
+    return static_cast<std::int64_t>(outlets.size()) - 1;
+}
+
+void Engine::apply_outlets() {
+    if (outlets.empty()) return;
+    const std::int64_t n = balls.size();
+    std::vector<std::int64_t> gone;
+    for (std::int64_t i = 0; i < n; ++i) {
+        const Vec3 x = load3(balls.pos.data(), i);
+        for (std::size_t k = 0; k < outlets.size(); ++k) {
+            const Outlet& o = outlets[k];
+            if (x.x >= o.lo.x && x.x <= o.hi.x && x.y >= o.lo.y && x.y <= o.hi.y && x.z >= o.lo.z && x.z <= o.hi.z) {
+                gone.push_back(i);
+                removed.push_back({time, balls.id[i], balls.group[i], balls.mass[i], static_cast<int>(k)});
+                break;
+            }
+        }
+    }
+    if (!gone.empty()) remove_indices(gone);
+}
+
 void Engine::sort_now() {
     const std::int64_t n = balls.size();
     if (n == 0) return;
@@ -355,12 +378,12 @@ void Engine::compute_forces(bool advance) {
 
 void Engine::cycle(std::int64_t nsteps) {
     ensure_forces();
-    const std::int64_t n = balls.size();
     const int nt = std::max(1, nthreads);
     const double h = dt;
     const double skin = nl.skin;
     for (std::int64_t s = 0; s < nsteps; ++s) {
         auto t0 = Clock::now();
+        const std::int64_t n = balls.size();   // outlets may remove balls
         double maxd2 = 0.0;
         double* x = balls.pos.data();
         double* v = balls.vel.data();
@@ -385,6 +408,18 @@ void Engine::cycle(std::int64_t nsteps) {
         time += h;
         ++step;
         t_integrate += seconds_since(t0);
+        if (!outlets.empty() && step % std::max(1, outlet_interval) == 0) {
+            const std::int64_t before = balls.size();
+            apply_outlets();
+            if (balls.size() != before) {
+                // the deletion rebuilt the list and moved the arrays: start the step's
+                // force evaluation from the new state
+                compute_forces(true);
+                for (auto& wl : walls)
+                    if (wl.servo) wl.vel = servo_velocity(wl, h);
+                continue;
+            }
+        }
         const double maxd = std::sqrt(maxd2) + nl.ref_error;
         if (2.0 * maxd > skin || maxd + maxw > skin) {
             if (sort_interval > 0 && nl.builds % sort_interval == 0) {

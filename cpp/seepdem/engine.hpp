@@ -48,6 +48,20 @@ struct ContactRecords {
     std::vector<double> torque1;               // (M, 3) moment of the contact on ball 1 about its centre
 };
 
+// An outlet: a box region; a ball whose centre enters it is removed from the model.
+struct Outlet {
+    Vec3 lo, hi;
+};
+
+// A ball that left through an outlet.
+struct Removal {
+    double time;
+    std::int64_t id;
+    std::int32_t group;
+    double mass;
+    int outlet;
+};
+
 // A bond that broke: when, between which balls, where, and how (1 tension, 2 shear).
 struct BondBreak {
     double time;
@@ -105,6 +119,12 @@ public:
     std::int64_t bond_pairs(const std::vector<std::uint8_t>& selected, double gap);
     std::int64_t bonds_intact() const;
     std::vector<BondBreak> breaks;   // every bond break so far, in step order
+
+    std::vector<Outlet> outlets;
+    int outlet_interval = 10;         // steps between outlet checks
+    std::vector<Removal> removed;     // every ball removed through an outlet, in step order
+    std::int64_t add_outlet(Vec3 lo, Vec3 hi);
+    void apply_outlets();             // remove the balls inside outlets now
 
     std::int64_t next_id() const { return next_id_; }
     std::size_t bytes() const;

@@ -479,13 +479,19 @@ class Model:
     def walls(self) -> Mapping[str, Wall]:
         return dict(self._walls)
 
-    def add_wall(self, name: str, point, normal, *, size=None, axis=None) -> Wall:
+    def add_wall(self, name: str, point, normal, *, size=None, axis=None, hole_radius=None, hole_size=None,
+                 hole_center=None) -> Wall:
         """Add a wall.
 
         Without ``size``: an infinite plane through ``point`` [m] whose ``normal`` points
         towards the balls.  With ``size=(a, b)`` [m]: a finite rectangle centred on
         ``point``, sides a along ``axis`` (a unit vector in the plane; default chosen) and b
         along normal x axis; rectangles are two-sided.
+
+        An opening: ``hole_radius`` [m] (a circle) or ``hole_size=(a, b)`` [m] (a rectangle,
+        a along ``axis``), centred at ``hole_center`` (a point of the plane, default
+        ``point``).  Balls pass through it and touch only its rim; with ``add_outlet`` behind
+        it, those that pass are removed and counted.
         """
         if not isinstance(name, str) or not name:
             raise ValueError(f"name = {name!r}: must be a non-empty string")
@@ -508,10 +514,68 @@ class Model:
             w.kind = _core.WallKind.Rectangle
             w.u, w.v = u, np.cross(n, u)
             w.half_u, w.half_v = 0.5 * a, 0.5 * b
+        if hole_radius is not None and hole_size is not None:
+            raise ValueError("add_wall: give hole_radius (a circle) or hole_size (a rectangle), not both")
+        hole = None
+        if hole_radius is not None or hole_size is not None:
+            t = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            if axis is not None:
+                t = vector3("axis", axis, unit=True)
+            u = t - np.dot(t, n) * n
+            u /= np.linalg.norm(u)
+            v = np.cross(n, u)
+            c = vector3("hole_center", hole_center) if hole_center is not None else np.asarray(w.pos)
+            off = c - np.asarray(w.pos)
+            if abs(np.dot(off, n)) > 1e-9 * max(1.0, np.linalg.norm(off)):
+                raise ValueError(f"hole_center = {c.tolist()}: must lie in the wall's plane")
+            if hole_radius is not None:
+                hole = (1, positive("hole_radius", hole_radius), 0.0)
+            else:
+                hole = (2, 0.5 * positive("hole_size[0]", hole_size[0]), 0.5 * positive("hole_size[1]", hole_size[1]))
         idx = self._engine.add_wall(w)
+        if hole is not None:
+            if size is not None:
+                u, v = np.asarray(w.u), np.asarray(w.v)
+            self._engine.set_wall_hole(idx, hole[0], float(np.dot(off, u)), float(np.dot(off, v)), hole[1], hole[2], u, v)
         wall = Wall(self, name, idx)
         self._walls[name] = wall
         return wall
+
+    def add_outlet(self, lo, hi) -> int:
+        """An outlet region, the box [lo, hi] [m]: a ball whose centre enters it is removed
+        (checked every ``outlet_interval`` cycles) and recorded in ``removed()``."""
+        lo, hi = vector3("lo", lo), vector3("hi", hi)
+        if np.any(hi <= lo):
+            raise ValueError(f"add_outlet: hi {hi.tolist()} must exceed lo {lo.tolist()} on every axis")
+        if not hasattr(self, "_initial_mass"):
+            self._initial_mass = self.mass_by_group()
+        return int(self._engine.add_outlet(lo, hi))
+
+    @property
+    def outlet_interval(self) -> int:
+        """Cycles between outlet checks (default 10)."""
+        return int(self._engine.outlet_interval)
+
+    @outlet_interval.setter
+    def outlet_interval(self, n):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"outlet_interval = {n!r}: must be a whole number >= 1")
+        self._engine.outlet_interval = int(n)
+
+    def removed(self) -> dict[str, np.ndarray]:
+        """Balls removed through outlets: time [s], id, group (index), mass [kg], outlet."""
+        return self._engine.removed()
+
+    def mass_by_group(self) -> dict[str, float]:
+        """Mass of the balls in the model now, per group name [kg]."""
+        g = self._engine.group
+        m = self._engine.mass
+        return {name: float(np.sum(m[g == idx])) for name, idx in self._groups.items() if idx > 0}
+
+    def mass_lost_by_group(self) -> dict[str, float]:
+        """Mass removed through outlets so far, per group name [kg]."""
+        r = self.removed()
+        return {name: float(np.sum(r["mass"][r["group"] == idx])) for name, idx in self._groups.items() if idx > 0}
 
     def add_box_walls(self, lo, hi, prefix: str = "") -> dict[str, Wall]:
         """Six inward-facing planes on the faces of the box [lo, hi]: xmin, xmax, ymin,

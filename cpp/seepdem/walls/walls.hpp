@@ -19,6 +19,7 @@
 namespace seepdem {
 
 enum class WallKind : int { Plane = 0, Rectangle = 1 };
+enum class HoleKind : int { None = 0, Circle = 1, Rectangle = 2 };
 
 struct Wall {
     WallKind kind = WallKind::Plane;
@@ -35,6 +36,12 @@ struct Wall {
     double fn_elastic = 0.0; // elastic normal push of the balls along -normal [N] (servo input)
     int contacts = 0;       // number of balls touching it
     Vec3 pos_at_build{0, 0, 0};  // position when the neighbour list was last built
+    // an opening: a circle of radius hole_a, or a rectangle of half-sides hole_a (along u)
+    // and hole_b (along v), centred at pos + hole_u u + hole_v v; balls pass through it and
+    // touch only its rim
+    HoleKind hole = HoleKind::None;
+    double hole_u = 0.0, hole_v = 0.0;
+    double hole_a = 0.0, hole_b = 0.0;
     // stress servo (PFC "wall servo"): after every force evaluation inside a cycle the wall's
     // velocity along its normal becomes v = G (F_target - F_measured), G = alpha / (K_c dt),
     // capped at servo_vmax; F_measured = fn_elastic (the balls' elastic push), F_target =
@@ -67,27 +74,61 @@ SEEPDEM_HD Vec3 servo_velocity(const Wall& w, double dt) {
 // Returns true when they overlap; then n is the unit normal pointing from the wall to the
 // ball and overlap > 0.  `reach` extends the test (used to collect near-contact candidates).
 SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
-    Vec3 d = x - w.pos;
+    const Vec3 d = x - w.pos;
+    const double dn = dot(d, w.normal);
+    if (w.hole != HoleKind::None) {
+        // in-plane offset from the hole centre; inside the opening only the rim can touch
+        const double qu = dot(d, w.u) - w.hole_u, qv = dot(d, w.v) - w.hole_v;
+        bool inside;
+        double ru, rv;   // closest rim point, in-plane, relative to the hole centre
+        if (w.hole == HoleKind::Circle) {
+            const double rho = std::sqrt(qu * qu + qv * qv);
+            inside = rho < w.hole_a;
+            if (rho > 0.0) {
+                ru = w.hole_a * qu / rho;
+                rv = w.hole_a * qv / rho;
+            } else {
+                ru = w.hole_a;
+                rv = 0.0;
+            }
+        } else {
+            inside = qu > -w.hole_a && qu < w.hole_a && qv > -w.hole_b && qv < w.hole_b;
+            const double eu = w.hole_a - (qu < 0.0 ? -qu : qu), ev = w.hole_b - (qv < 0.0 ? -qv : qv);
+            if (eu < ev) {
+                ru = qu < 0.0 ? -w.hole_a : w.hole_a;
+                rv = qv;
+            } else {
+                ru = qu;
+                rv = qv < 0.0 ? -w.hole_b : w.hole_b;
+            }
+        }
+        if (inside) {
+            const Vec3 rim = w.pos + (w.hole_u + ru) * w.u + (w.hole_v + rv) * w.v;
+            const Vec3 wv = x - rim;
+            const double dist2 = norm2(wv);
+            const double rr = r + reach;
+            if (dist2 >= rr * rr) return false;
+            const double dist = std::sqrt(dist2);
+            n = dist > 1e-300 ? (1.0 / dist) * wv : w.normal;
+            overlap = r - dist;
+            return true;
+        }
+    }
     if (w.kind == WallKind::Plane) {
-        double s = dot(d, w.normal);
-        if (s >= r + reach || s <= -r) return false;
+        if (dn >= r + reach || dn <= -r) return false;
         n = w.normal;
-        overlap = r - s;
+        overlap = r - dn;
         return true;
     }
-    double du = dot(d, w.u), dv = dot(d, w.v), dn = dot(d, w.normal);
-    double cu = du < -w.half_u ? -w.half_u : (du > w.half_u ? w.half_u : du);
-    double cv = dv < -w.half_v ? -w.half_v : (dv > w.half_v ? w.half_v : dv);
-    Vec3 wv = (du - cu) * w.u + (dv - cv) * w.v + dn * w.normal;  // closest point -> centre
-    double dist2 = norm2(wv);
-    double rr = r + reach;
+    const double du = dot(d, w.u), dv = dot(d, w.v);
+    const double cu = du < -w.half_u ? -w.half_u : (du > w.half_u ? w.half_u : du);
+    const double cv = dv < -w.half_v ? -w.half_v : (dv > w.half_v ? w.half_v : dv);
+    const Vec3 wv = (du - cu) * w.u + (dv - cv) * w.v + dn * w.normal;  // closest point -> centre
+    const double dist2 = norm2(wv);
+    const double rr = r + reach;
     if (dist2 >= rr * rr) return false;
-    double dist = std::sqrt(dist2);
-    if (dist > 1e-300) {
-        n = (1.0 / dist) * wv;
-    } else {
-        n = w.normal;
-    }
+    const double dist = std::sqrt(dist2);
+    n = dist > 1e-300 ? (1.0 / dist) * wv : w.normal;
     overlap = r - dist;
     return true;
 }
