@@ -5,7 +5,11 @@
 // is two-sided (as a PFC facet): the contact normal runs from the closest point of the
 // rectangle to the ball centre, so edges and corners are handled.
 //
-// A wall moves with the translational velocity set by the user or a controller (servo).
+// A plane or rectangle may have an opening (circle or rectangle): a ball over it touches only
+// the opening's rim, so balls smaller than the opening pass (an outlet region behind it then
+// removes them: Engine::outlets).
+//
+// A wall moves with the translational velocity set by the user or by its stress servo.
 // After each force computation it holds the resultant force and moment (about `pos`) that
 // the balls exert on it, and the sum of the normal stiffnesses of its contacts (used by
 // stress servos to choose their gain).
