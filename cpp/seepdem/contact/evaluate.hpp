@@ -151,8 +151,8 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
     double cn = 0.0, cs = 0.0;
     if (contact_active) {
         if (p.damping == kDampViscous) {
-            cn = 2.0 * p.beta_n * std::sqrt(mc * kn);
-            cs = 2.0 * p.beta_s * std::sqrt(mc * ks);
+            if (p.beta_n > 0.0) cn = 2.0 * p.beta_n * std::sqrt(mc * kn);
+            if (p.beta_s > 0.0) cs = 2.0 * p.beta_s * std::sqrt(mc * ks);
         } else if (General && p.damping == kDampTsuji) {
             // LIGGGHTS hertz form: gamma = -2 sqrt(5/6) beta sqrt(S m*), beta = ln e / sqrt(ln^2 e + pi^2)
             const double le = std::log(p.restitution);
