@@ -1,0 +1,273 @@
+"""Steady Darcy and Forchheimer flow against analytic answers (issue 5, "How it is checked")."""
+
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from seepdem.fluid import (
+    ConvergenceError,
+    FlowRate,
+    FlowRegimeWarning,
+    Impermeable,
+    Pressure,
+    Velocity,
+    make_grid,
+    make_medium,
+    porosity_rate_source,
+    solve_flow,
+    uniform_medium,
+)
+from seepdem.fluid.properties import Fluid
+
+MU = 1.0e-3
+WATER = Fluid(1000.0, MU)
+AXES = {"x": ("xmin", "xmax", 0), "y": ("ymin", "ymax", 1), "z": ("zmin", "zmax", 2)}
+
+
+def block(axis, n_along=20, n_across=3, length=0.2, width=0.1):
+    shape = [n_across] * 3
+    hi = [width] * 3
+    shape[axis] = n_along
+    hi[axis] = length
+    return make_grid([0, 0, 0], hi, shape=tuple(shape))
+
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+@pytest.mark.parametrize("reverse", [False, True])
+def test_uniform_block_pressure_inlet(axis, reverse):
+    """Flux = K Δp / (μ L) (issue: within 0.5 %; finite volumes are exact here)."""
+    lo_face, hi_face, a = AXES[axis]
+    inlet, outlet = (hi_face, lo_face) if reverse else (lo_face, hi_face)
+    g = block(a)
+    K, dp, L = 1.0e-9, 500.0, 0.2
+    med = uniform_medium(g.shape, porosity=0.4, diameter=0.002, permeability=K)
+    f = solve_flow(g, med, {inlet: Pressure(dp), outlet: Pressure(0.0)}, fluid=WATER)
+    q = K * dp / (MU * L)
+    sign = -1.0 if reverse else 1.0
+    np.testing.assert_allclose(f.flux[..., a], sign * q, rtol=1e-9)
+    np.testing.assert_allclose(np.delete(f.flux, a, axis=-1), 0.0, atol=1e-12 * q)
+    assert f.boundary_inflow[inlet] == pytest.approx(q * 0.01, rel=1e-9)
+    assert f.boundary_inflow[outlet] == pytest.approx(-q * 0.01, rel=1e-9)
+    np.testing.assert_allclose(f.velocity, f.flux / 0.4)
+    np.testing.assert_allclose(f.reynolds, 1000 * q * 0.002 / MU, rtol=1e-9)
+    np.testing.assert_allclose(f.grad_p[..., a], -sign * dp / L, rtol=1e-9)
+
+
+@pytest.mark.parametrize("inlet", ["xmax", "ymin", "zmin"])
+def test_uniform_block_velocity_and_flow_rate_inlet(inlet):
+    """Pressure drop = μ q L / K for a velocity inlet, and for the same flow given as a rate."""
+    a = {"x": 0, "y": 1, "z": 2}[inlet[0]]
+    outlet = inlet[0] + ("min" if inlet.endswith("max") else "max")
+    g = block(a)
+    K, q, L = 5.0e-10, 2.0e-4, 0.2
+    med = uniform_medium(g.shape, porosity=0.35, diameter=0.002, permeability=K)
+    for bc in (Velocity(q), FlowRate(q * 0.1 * 0.1)):
+        f = solve_flow(g, med, {inlet: bc, outlet: Pressure(100.0)}, fluid=WATER)
+        dp = MU * q * L / K
+        # pressure extrapolated to the inlet face from the first cell centre
+        first = [slice(None)] * 3
+        first[a] = 0 if inlet.endswith("min") else -1
+        p_inlet = f.pressure[tuple(first)] + MU * q / K * (0.5 * g.spacing[a])
+        np.testing.assert_allclose(p_inlet - 100.0, dp, rtol=1e-9)
+        assert f.boundary_inflow[inlet] == pytest.approx(q * 0.01, rel=1e-12)
+
+
+def test_two_layers_in_series_and_in_parallel():
+    K1, K2, dp, L, W = 1e-9, 4e-10, 300.0, 0.2, 0.1
+    # series: layers across the flow (z < L/2: K1, above: K2)
+    g = make_grid([0, 0, 0], [W, W, L], shape=(2, 2, 20))
+    k = np.where(g.centers()[..., 2] < L / 2, K1, K2)
+    med = make_medium(np.full(g.shape, 0.4), 0.002, model="constant", permeability=k)
+    f = solve_flow(g, med, {"zmin": Pressure(dp), "zmax": Pressure(0.0)}, fluid=WATER)
+    q = dp / (MU * (L / 2 / K1 + L / 2 / K2))
+    np.testing.assert_allclose(f.flux[..., 2], q, rtol=1e-9)
+    # pressure at the interface: p = dp - μ q (L/2) / K1
+    np.testing.assert_allclose(f.grad_p[..., 2], np.where(k == K1, -MU * q / K1, -MU * q / K2), rtol=1e-9)
+    # velocity inlet through the series: Δp = μ q (L1/K1 + L2/K2)
+    fv = solve_flow(g, med, {"zmin": Velocity(q), "zmax": Pressure(0.0)}, fluid=WATER)
+    p_in = fv.pressure[:, :, 0] + MU * q / K1 * 0.5 * g.spacing[2]
+    np.testing.assert_allclose(p_in, dp, rtol=1e-9)
+    # parallel: layers along the flow (x < W/2: K1, beyond: K2), unequal widths
+    g = make_grid([0, 0, 0], [W, W, L], shape=(10, 2, 8))
+    xc = g.centers()[..., 0]
+    k = np.where(xc < 0.03, K1, K2)
+    med = make_medium(np.full(g.shape, 0.4), 0.002, model="constant", permeability=k)
+    f = solve_flow(g, med, {"zmin": Pressure(dp), "zmax": Pressure(0.0)}, fluid=WATER)
+    Q = (0.03 * W * K1 + 0.07 * W * K2) * dp / (MU * L)
+    assert f.boundary_inflow["zmin"] == pytest.approx(Q, rel=1e-9)
+    np.testing.assert_allclose(f.flux[..., 0], 0.0, atol=1e-12)
+
+
+def test_gravity_hydrostatic_no_flow_and_consistent_pressure():
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.5], shape=(2, 2, 10))
+    med = uniform_medium(g.shape, porosity=0.4, diameter=0.003)
+    rho, grav = 1000.0, 9.81
+    f = solve_flow(g, med, {"zmin": Pressure(rho * grav * 0.5), "zmax": Pressure(0.0)}, fluid=WATER,
+                   gravity=[0, 0, -grav])
+    np.testing.assert_allclose(f.flux, 0.0, atol=1e-12)
+    np.testing.assert_allclose(f.pressure, rho * grav * (0.5 - g.centers()[..., 2]), rtol=1e-9)
+    np.testing.assert_allclose(f.grad_p[..., 2], -rho * grav, rtol=1e-9)
+    np.testing.assert_allclose(f.grad_p_dynamic, 0.0, atol=1e-6)
+    # with an extra 100 Pa the flow is the Darcy flow of the 100 Pa only
+    f2 = solve_flow(g, med, {"zmin": Pressure(rho * grav * 0.5 + 100.0), "zmax": Pressure(0.0)},
+                    fluid=WATER, gravity=[0, 0, -grav])
+    K = med.permeability.flat[0]
+    np.testing.assert_allclose(f2.flux[..., 2], K * 100.0 / (MU * 0.5), rtol=1e-9)
+
+
+def test_pressure_given_per_face_cell_and_still_fluid():
+    """Pressure arrays on the faces reproduce a linear field p = c x exactly; equal pressures on
+    every face give a still fluid (which must converge, not divide by a zero flow)."""
+    g = make_grid([0, 0, 0], [0.3, 0.1, 0.2], shape=(6, 2, 4))
+    med = uniform_medium(g.shape, porosity=0.4, diameter=0.003, permeability=1e-9)
+    c = 1000.0
+    xs = g.centers()[:, :, 0, 0]  # (nx, ny) over the zmin/zmax faces
+    bc = {"xmin": Pressure(0.0), "xmax": Pressure(c * 0.3), "zmin": Pressure(c * xs), "zmax": Pressure(c * xs)}
+    f = solve_flow(g, med, bc, fluid=WATER)
+    np.testing.assert_allclose(f.pressure, c * g.centers()[..., 0], rtol=1e-9)
+    np.testing.assert_allclose(f.flux[..., 0], -1e-9 * c / MU, rtol=1e-9)
+    still = solve_flow(g, med, {face: Pressure(250.0) for face in ("xmin", "xmax", "zmin")}, fluid=WATER)
+    np.testing.assert_allclose(still.pressure, 250.0)
+    assert np.all(still.flux == 0.0)
+
+
+def test_source_term_mass_balance_and_profile():
+    """∇·q = s in a column open at both ends: outflow = s V, and p = s μ z (L − z) / (2K)."""
+    L, n = 1.0, 200
+    g = make_grid([0, 0, 0], [0.1, 0.1, L], shape=(1, 1, n))
+    K, s = 1e-9, 1e-4
+    med = uniform_medium(g.shape, porosity=0.4, diameter=0.003, permeability=K)
+    f = solve_flow(g, med, {"zmin": Pressure(0.0), "zmax": Pressure(0.0)}, fluid=WATER, source=s)
+    out = -(f.boundary_inflow["zmin"] + f.boundary_inflow["zmax"])
+    assert out == pytest.approx(s * g.volume, rel=1e-9)
+    z = g.centers()[0, 0, :, 2]
+    np.testing.assert_allclose(f.pressure[0, 0], s * MU * z * (L - z) / (2 * K), rtol=2e-3,
+                               atol=1e-3 * s * MU * L * L / (8 * K))
+    np.testing.assert_allclose(porosity_rate_source(np.full(3, 0.4), np.full(3, 0.5), 2.0), 0.05)
+
+
+def test_all_flux_boundaries_need_balance():
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.2], shape=(2, 2, 6))
+    med = uniform_medium(g.shape, porosity=0.4, diameter=0.003, permeability=1e-9)
+    f = solve_flow(g, med, {"zmin": Velocity(1e-4), "zmax": Velocity(-1e-4)}, fluid=WATER)
+    np.testing.assert_allclose(f.flux[..., 2], 1e-4, rtol=1e-9)
+    dp = f.pressure[:, :, 0].mean() - f.pressure[:, :, -1].mean()
+    assert dp == pytest.approx(MU * 1e-4 * (0.2 - g.spacing[2]) / 1e-9, rel=1e-9)
+    with pytest.raises(ValueError, match="inflow = outflow"):
+        solve_flow(g, med, {"zmin": Velocity(1e-4), "zmax": Impermeable()})
+    with pytest.raises(ValueError, match="unknown face"):
+        solve_flow(g, med, {"top": Pressure(0.0)})
+
+
+def _forchheimer_q(dp, L, K, beta, rho=1000.0):
+    a, b = MU / K, rho * beta
+    return (-a + np.sqrt(a * a + 4 * b * dp / L)) / (2 * b)
+
+
+@pytest.mark.parametrize("method", ["newton", "picard"])
+@pytest.mark.parametrize("dp", [50.0, 5.0e4])
+def test_forchheimer_1d_quadratic(method, dp):
+    """−dp/dx = (μ/K) q + ρ β q²: the flux of the 1-D quadratic law within 0.5 % (exact here)."""
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.2], shape=(2, 2, 16))
+    med = uniform_medium(g.shape, porosity=0.45, diameter=0.004)
+    K, beta = med.permeability.flat[0], med.beta.flat[0]
+    f = solve_flow(g, med, {"zmin": Pressure(dp), "zmax": Pressure(0.0)}, fluid=WATER,
+                   regime="forchheimer", method=method)
+    np.testing.assert_allclose(f.flux[..., 2], _forchheimer_q(dp, 0.2, K, beta), rtol=1e-7)
+    assert f.regime == "forchheimer"
+    # velocity inlet: Δp = (μ/K) q L + ρ β q² L
+    q = 0.05
+    fv = solve_flow(g, med, {"zmin": Velocity(q), "zmax": Pressure(0.0)}, fluid=WATER, regime="forchheimer",
+                    method=method)
+    grad = MU / K * q + 1000 * beta * q * q
+    p_in = fv.pressure[:, :, 0] + grad * 0.5 * g.spacing[2]
+    np.testing.assert_allclose(p_in, grad * 0.2, rtol=1e-7)
+
+
+def test_forchheimer_2d_newton_and_picard_agree():
+    """A heterogeneous 2-D flow with tangential velocities: both iterations reach one solution
+    and conserve mass."""
+    rng = np.random.default_rng(5)
+    g = make_grid([0, 0, 0], [0.2, 0.01, 0.2], shape=(12, 1, 12))
+    med = make_medium(rng.uniform(0.3, 0.6, g.shape), 0.004)
+    bc = {"xmin": Pressure(2e4), "zmax": Pressure(0.0)}
+    fn = solve_flow(g, med, bc, fluid=WATER, regime="forchheimer", method="newton", rtol=1e-10)
+    fp = solve_flow(g, med, bc, fluid=WATER, regime="forchheimer", method="picard", rtol=1e-10, max_iter=200)
+    np.testing.assert_allclose(fn.pressure, fp.pressure, rtol=1e-6, atol=1e-6 * 2e4)
+    assert abs(fn.boundary_inflow["xmin"] + fn.boundary_inflow["zmax"]) < 1e-9 * fn.boundary_inflow["xmin"]
+    assert np.abs(fn.flux[..., 0]).max() > 0 and np.abs(fn.flux[..., 2]).max() > 0
+    fd = solve_flow(g, med, bc, fluid=WATER, warn=False)
+    assert fn.boundary_inflow["xmin"] < 0.9 * fd.boundary_inflow["xmin"]  # inertia resists
+
+
+def test_auto_regime_and_reynolds_warning():
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.2], shape=(1, 1, 10))
+    med = uniform_medium(g.shape, porosity=0.45, diameter=0.004)
+    slow = solve_flow(g, med, {"zmin": Velocity(1e-5), "zmax": Pressure(0.0)}, regime="auto")
+    assert slow.regime == "darcy" and slow.max_reynolds < 1
+    fast = solve_flow(g, med, {"zmin": Velocity(0.05), "zmax": Pressure(0.0)}, regime="auto")
+    assert fast.regime == "forchheimer" and fast.max_reynolds == pytest.approx(1000 * 0.05 * 0.004 / MU)
+    with pytest.warns(FlowRegimeWarning, match="Reynolds number up to 200"):
+        solve_flow(g, med, {"zmin": Velocity(0.05), "zmax": Pressure(0.0)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        solve_flow(g, med, {"zmin": Velocity(0.05), "zmax": Pressure(0.0)}, warn=False)
+
+
+def test_non_converging_solve_raises():
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.2], shape=(2, 2, 10))
+    med = uniform_medium(g.shape, porosity=0.45, diameter=0.004)
+    with pytest.raises(ConvergenceError, match="did not converge.*relative residual"):
+        solve_flow(g, med, {"zmin": Pressure(5e5), "zmax": Pressure(0.0)}, regime="forchheimer", max_iter=2)
+    with pytest.raises(ConvergenceError):
+        solve_flow(g, med, {"zmin": Pressure(5e5), "zmax": Pressure(0.0)}, regime="forchheimer",
+                   method="picard", max_iter=3)
+
+
+@pytest.mark.parametrize("shape", [(20, 16, 12), (64, 1, 48)])
+def test_multigrid_matches_direct_on_heterogeneous_medium(shape):
+    """The multigrid-preconditioned CG path against a direct solve, with 10 % of the cells at the
+    porosity floor (K five orders of magnitude lower) and a velocity inlet."""
+    rng = np.random.default_rng(1)
+    g = make_grid([0, 0, 0], [0.3, 0.2, 0.25], shape=shape)
+    phi = rng.uniform(0.3, 0.6, g.shape)
+    phi[rng.random(g.shape) < 0.1] = 0.0
+    med = make_medium(phi, 0.004)
+    bc = {"zmin": Velocity(1e-4), "zmax": Pressure(0.0), "xmin": Pressure(50.0)}
+    fa = solve_flow(g, med, bc, fluid=WATER, linear_solver="amg", warn=False)
+    fd = solve_flow(g, med, bc, fluid=WATER, linear_solver="direct", warn=False)
+    scale = np.abs(fd.pressure).max()
+    np.testing.assert_allclose(fa.pressure, fd.pressure, atol=1e-6 * scale)
+    assert fa.linear_iterations < 60
+    fc = solve_flow(g, med, bc, fluid=WATER, linear_solver="cg", warn=False)
+    np.testing.assert_allclose(fc.pressure, fd.pressure, atol=1e-6 * scale)
+
+
+def test_multigrid_without_pyamg_falls_back_to_jacobi_smoothing(monkeypatch):
+    import sys
+
+    rng = np.random.default_rng(2)
+    g = make_grid([0, 0, 0], [0.3, 0.2, 0.25], shape=(24, 16, 20))
+    med = make_medium(rng.uniform(0.3, 0.6, g.shape), 0.004)
+    bc = {"zmin": Velocity(1e-4), "zmax": Pressure(0.0)}
+    with_gs = solve_flow(g, med, bc, fluid=WATER, linear_solver="amg")
+    monkeypatch.setitem(sys.modules, "pyamg.relaxation.relaxation", None)
+    jac = solve_flow(g, med, bc, fluid=WATER, linear_solver="amg")
+    np.testing.assert_allclose(jac.pressure, with_gs.pressure, rtol=1e-7)
+    assert jac.linear_iterations < 60
+
+
+@pytest.mark.slow
+def test_million_cell_darcy_solve_under_ten_seconds():
+    g = make_grid([0, 0, 0], [1.0, 1.0, 1.0], shape=(100, 100, 100))
+    rng = np.random.default_rng(0)
+    med = make_medium(rng.uniform(0.3, 0.6, g.shape), 0.005)
+    t0 = time.perf_counter()
+    f = solve_flow(g, med, {"zmin": Velocity(1e-4), "zmax": Pressure(0.0)}, fluid=WATER)
+    elapsed = time.perf_counter() - t0
+    print(f"1e6-cell Darcy solve: {elapsed:.2f} s, {f.linear_iterations} CG iterations")
+    assert f.residual <= 1e-8
+    assert abs(f.boundary_inflow["zmin"] + f.boundary_inflow["zmax"]) <= 1e-8 * f.boundary_inflow["zmin"]
+    assert elapsed < 10.0
