@@ -28,6 +28,14 @@ int thread_id() {
 #endif
 }
 
+// Zero a separated pair's history (writing only when something is set, to spare the cache).
+inline void clear_history(double* he, int n) {
+    bool set = false;
+    for (int s = 0; s < n; ++s) set = set || he[s] != 0.0;
+    if (set)
+        for (int s = 0; s < n; ++s) he[s] = 0.0;
+}
+
 // Dashpot correction of the time-step stiffness (METHOD.md): k / (sqrt(1 + b^2) - b)^2.
 double damped_stiffness(double k, double beta) {
     double s = std::sqrt(1.0 + beta * beta) - beta;
@@ -194,8 +202,11 @@ void Engine::ensure_forces() {
     if (!forces_valid_) compute_forces(false);
 }
 
-template <bool General>
+template <int Mode>
 void Engine::compute_forces_impl(bool advance) {
+    constexpr bool General = Mode == kKernelGeneral;
+    // history doubles per entry, known at compile time for the lean instances
+    constexpr int Hc = Mode == kKernelPlain ? 3 : (Mode == kKernelRolling ? 6 : 0);
     auto t0 = Clock::now();
     const std::int64_t n = balls.size();
     const int nt = std::max(1, nthreads);
@@ -249,10 +260,9 @@ void Engine::compute_forces_impl(bool advance) {
                 const Vec3 d = xi - load3(x, j);
                 const double rsum = ri + r[j];
                 const double d2 = norm2(d);
-                double* he = hist + e * H;
+                double* he = hist + e * (Hc ? Hc : H);
                 if (d2 >= rsum * rsum && !(bonds && he[kHistBond] == 1.0)) {
-                    if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0 || (H > 3 && he[3] != 0.0)))
-                        for (int s = 0; s < H; ++s) he[s] = 0.0;
+                    if (upd) clear_history(he, Hc ? Hc : H);
                     continue;
                 }
                 const int k = pair[gi * ng + grp[j]];
@@ -270,7 +280,7 @@ void Engine::compute_forces_impl(bool advance) {
                 const Vec3 wj = load3(w, j);
                 g.vrel = vi - load3(v, j) - cross(g.cr1 * wi + g.cr2 * wj, g.n);
                 g.wrel = wi - wj;
-                const ContactResult c = evaluate_contact<General>(models[k], g, he, h, upd);
+                const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
                 fi = fi + c.f;
                 ti = ti + c.t1;
                 if (j >= i0 && j < i1) {
@@ -299,8 +309,7 @@ void Engine::compute_forces_impl(bool advance) {
             const double ri = r[i];
             ContactGeom g;
             if (!wall_contact(wl, load3(x, i), ri, 0.0, g.n, g.overlap)) {
-                if (upd && (he[0] != 0.0 || he[1] != 0.0 || he[2] != 0.0 || (H > 3 && he[3] != 0.0)))
-                    for (int s = 0; s < H; ++s) he[s] = 0.0;
+                if (upd) clear_history(he, Hc ? Hc : H);
                 continue;
             }
             const int k = pair[grp[i] * ng + 0];
@@ -314,7 +323,7 @@ void Engine::compute_forces_impl(bool advance) {
             const Vec3 wi = load3(w, i);
             g.vrel = load3(v, i) - g.cr1 * cross(wi, g.n) - wl.vel;
             g.wrel = wi;
-            const ContactResult c = evaluate_contact<General>(models[k], g, he, h, upd);
+            const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
             add3(F, i, c.f);
             add3(T, i, c.t1);
             const Vec3 cp = load3(x, i) - g.cr1 * g.n;
@@ -367,12 +376,14 @@ void Engine::compute_forces_impl(bool advance) {
 }
 
 void Engine::compute_forces(bool advance) {
-    bool plain = true;
-    for (const auto& m : table.models) plain = plain && is_plain_linear(m);
-    if (plain) {
-        compute_forces_impl<false>(advance);
-    } else {
-        compute_forces_impl<true>(advance);
+    int mode = kKernelPlain;
+    for (const auto& m : table.models) mode = std::max(mode, kernel_mode(m));
+    // the lean instances assume their own history stride
+    if ((mode == kKernelPlain && nl.stride != 3) || (mode == kKernelRolling && nl.stride != 6)) mode = kKernelGeneral;
+    switch (mode) {
+        case kKernelPlain: compute_forces_impl<kKernelPlain>(advance); break;
+        case kKernelRolling: compute_forces_impl<kKernelRolling>(advance); break;
+        default: compute_forces_impl<kKernelGeneral>(advance); break;
     }
 }
 

@@ -135,7 +135,7 @@ public:
 
 private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);
-    template <bool General>
+    template <int Mode>
     void compute_forces_impl(bool advance);
     std::int64_t next_id_ = 0;
     bool dirty_ = true;

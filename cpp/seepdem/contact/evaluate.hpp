@@ -87,26 +87,36 @@ SEEPDEM_HD double limit_vector(Vec3& h, double limit, bool& slipped) {
     return h2;
 }
 
-// True when a model uses only the slots of PFC's plain linear model (linear normal,
-// viscous or no damping, linear shear spring): the engine then runs the lean instance of
-// evaluate_contact, with the other slots compiled out.
-SEEPDEM_HD bool is_plain_linear(const ContactParams& p) {
-    return p.normal == kNormalLinear && p.damping != kDampTsuji && p.tangential == kTanLinear &&
-           p.rolling == kRollNone && p.twisting == kTwistNone && p.cohesion == kCohNone && p.bond == kBondNone;
+// Instances of evaluate_contact: the engine runs the leanest one that covers every model of
+// its table, with the unused slots compiled out.
+enum KernelMode : int {
+    kKernelPlain = 0,     // PFC linear: linear normal, viscous or no damping, linear shear spring
+    kKernelRolling = 1,   // PFC rrlinear: the above + rrlinear rolling resistance
+    kKernelGeneral = 2,   // every slot
+};
+
+SEEPDEM_HD int kernel_mode(const ContactParams& p) {
+    const bool plain = p.normal == kNormalLinear && p.damping != kDampTsuji && p.tangential == kTanLinear &&
+                       p.twisting == kTwistNone && p.cohesion == kCohNone && p.bond == kBondNone;
+    if (plain && p.rolling == kRollNone) return kKernelPlain;
+    if (plain && p.rolling == kRollRRLinear) return kKernelRolling;
+    return kKernelGeneral;
 }
 
 // Evaluate; update != 0 advances the history by one step of dt, otherwise it is only read
-// (a re-evaluation of the same state).  hist has history_size(p) doubles.  General = false
-// is the lean instance for is_plain_linear(p) models (the caller guarantees it).
-template <bool General = true>
+// (a re-evaluation of the same state).  hist has history_size(p) doubles.  Mode (KernelMode)
+// must cover p: kernel_mode(p) <= Mode (the caller guarantees it).
+template <int Mode = kKernelGeneral>
 SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const ContactGeom& g, double* hist, double dt,
                                               int update) {
+    constexpr bool General = Mode == kKernelGeneral;
+    constexpr bool Rolling = Mode >= kKernelRolling;
     ContactResult out;
     const Vec3 n = g.n;
     const double ov = g.overlap;
     const bool touching = ov > 0.0;
     bool bonded = General && p.bond != kBondNone && hist[kHistBond] == 1.0;
-    const double reff = effective_radius(g.r1, g.r2);
+    const double reff = Rolling ? effective_radius(g.r1, g.r2) : 0.0;
     const double mc = g.m2 > 0.0 ? g.m1 * g.m2 / (g.m1 + g.m2) : g.m1;
     const double vn = dot(g.vrel, n);
     const Vec3 vt = g.vrel - vn * n;
@@ -210,26 +220,28 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
     Vec3 t2 = -g.cr2 * nxs;
 
     // --- rolling resistance ---------------------------------------------------------------
-    if (General && p.rolling != kRollNone && touching) {
+    if (Rolling && p.rolling != kRollNone && touching) {
         const Vec3 wb = g.wrel - dot(g.wrel, n) * n;   // relative bending rotation rate
         Vec3 mr{hist[kHistRoll], hist[kHistRoll + 1], hist[kHistRoll + 2]};
         const double limit = p.rfric * reff * (fn_el > 0.0 ? fn_el : 0.0);
         double kr;
-        if (p.rolling == kRollRRLinear) {
+        if (!General || p.rolling == kRollRRLinear) {
             kr = ks * reff * reff;                           // PFC rrlinear
         } else {
             kr = 2.25 * kn * p.rfric * p.rfric * reff * reff;  // epsd (Iwashita & Oda; Ai et al. 2011)
         }
         bool rslip = false;
         if (update) {
-            mr = rotate_into_plane(mr, n) - (kr * dt) * wb;
+            // project into the contact plane (no rescaling: the rotation of the plane in one
+            // step is second order, and the moment is bounded by its limit anyway)
+            mr = mr - dot(mr, n) * n - (kr * dt) * wb;
             limit_vector(mr, limit, rslip);
             hist[kHistRoll] = mr.x; hist[kHistRoll + 1] = mr.y; hist[kHistRoll + 2] = mr.z;
         } else {
             rslip = limit > 0.0 && norm2(mr) >= limit * limit * (1.0 - 1e-12);
         }
         Vec3 mtot = mr;
-        if (p.rolling == kRollEPSD && !rslip && p.rdamp > 0.0) {
+        if (General && p.rolling == kRollEPSD && !rslip && p.rdamp > 0.0) {
             // viscous part: C_r = rdamp * 2 sqrt(I_r kr), I_r from both bodies' rolling inertia
             const double i1 = 1.4 * g.m1 * g.r1 * g.r1;
             const double ir = g.m2 > 0.0 ? 1.0 / (1.0 / i1 + 1.0 / (1.4 * g.m2 * g.r2 * g.r2)) : i1;
