@@ -77,6 +77,17 @@ SEEPDEM_HD Vec3 servo_velocity(const Wall& w, double dt) {
 // Geometry of the contact between a ball (centre x, radius r) and a wall.
 // Returns true when they overlap; then n is the unit normal pointing from the wall to the
 // ball and overlap > 0.  `reach` extends the test (used to collect near-contact candidates).
+// Contact with a closest wall point at offset wv from the ball centre (wv: point -> centre).
+SEEPDEM_HD bool contact_from_point(Vec3 wv, double r, double reach, Vec3 fallback, Vec3& n, double& overlap) {
+    const double dist2 = norm2(wv);
+    const double rr = r + reach;
+    if (dist2 >= rr * rr) return false;
+    const double dist = std::sqrt(dist2);
+    n = dist > 1e-300 ? (1.0 / dist) * wv : fallback;
+    overlap = r - dist;
+    return true;
+}
+
 SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
     const Vec3 d = x - w.pos;
     const double dn = dot(d, w.normal);
@@ -108,14 +119,7 @@ SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3
         }
         if (inside) {
             const Vec3 rim = w.pos + (w.hole_u + ru) * w.u + (w.hole_v + rv) * w.v;
-            const Vec3 wv = x - rim;
-            const double dist2 = norm2(wv);
-            const double rr = r + reach;
-            if (dist2 >= rr * rr) return false;
-            const double dist = std::sqrt(dist2);
-            n = dist > 1e-300 ? (1.0 / dist) * wv : w.normal;
-            overlap = r - dist;
-            return true;
+            return contact_from_point(x - rim, r, reach, w.normal, n, overlap);
         }
     }
     if (w.kind == WallKind::Plane) {
@@ -127,14 +131,7 @@ SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3
     const double du = dot(d, w.u), dv = dot(d, w.v);
     const double cu = du < -w.half_u ? -w.half_u : (du > w.half_u ? w.half_u : du);
     const double cv = dv < -w.half_v ? -w.half_v : (dv > w.half_v ? w.half_v : dv);
-    const Vec3 wv = (du - cu) * w.u + (dv - cv) * w.v + dn * w.normal;  // closest point -> centre
-    const double dist2 = norm2(wv);
-    const double rr = r + reach;
-    if (dist2 >= rr * rr) return false;
-    const double dist = std::sqrt(dist2);
-    n = dist > 1e-300 ? (1.0 / dist) * wv : w.normal;
-    overlap = r - dist;
-    return true;
+    return contact_from_point((du - cu) * w.u + (dv - cv) * w.v + dn * w.normal, r, reach, w.normal, n, overlap);
 }
 
 }  // namespace seepdem
