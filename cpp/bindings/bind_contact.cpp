@@ -15,7 +15,7 @@ void bind_contact(nb::module_& m) {
     SEEPDEM_FIELD(rfric); SEEPDEM_FIELD(rdamp); SEEPDEM_FIELD(twisting); SEEPDEM_FIELD(tfric);
     SEEPDEM_FIELD(cohesion); SEEPDEM_FIELD(ced); SEEPDEM_FIELD(bond); SEEPDEM_FIELD(cb_tension);
     SEEPDEM_FIELD(cb_shear); SEEPDEM_FIELD(pb_radmult); SEEPDEM_FIELD(pb_kn); SEEPDEM_FIELD(pb_ks);
-    SEEPDEM_FIELD(pb_ten); SEEPDEM_FIELD(pb_coh); SEEPDEM_FIELD(pb_fa); SEEPDEM_FIELD(pb_mcf);
+    SEEPDEM_FIELD(pb_ten); SEEPDEM_FIELD(pb_coh); SEEPDEM_FIELD(pb_tanfa); SEEPDEM_FIELD(pb_mcf);
 #undef SEEPDEM_FIELD
     m.def("contact_stiffness", [](const ContactParams& p, double r1, double r2, double overlap) {
         double kn, ks;

@@ -353,7 +353,7 @@ class ParallelBond:
         p.pb_ks = float(self.ks)
         p.pb_ten = float(self.tensile_strength)
         p.pb_coh = float(self.cohesion)
-        p.pb_fa = math.radians(float(self.friction_angle))
+        p.pb_tanfa = math.tan(math.radians(float(self.friction_angle)))
         p.pb_radmult = float(self.radius_multiplier)
         p.pb_mcf = float(self.moment_factor)
 

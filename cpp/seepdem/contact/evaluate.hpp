@@ -280,12 +280,13 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
         if (update) {
             const Vec3 wb = g.wrel - dot(g.wrel, n) * n;
             bfn += p.pb_kn * area * vn * dt;
-            bfs = rotate_into_plane(bfs, n) - (p.pb_ks * area * dt) * vt;
+            // projected into the contact plane (the plane turns by a second-order angle a step)
+            bfs = bfs - dot(bfs, n) * n - (p.pb_ks * area * dt) * vt;
             bmt -= p.pb_ks * jb * dot(g.wrel, n) * dt;
-            bmb = rotate_into_plane(bmb, n) - (p.pb_kn * ib * dt) * wb;
+            bmb = bmb - dot(bmb, n) * n - (p.pb_kn * ib * dt) * wb;
             const double sigma = bfn / area + p.pb_mcf * std::sqrt(norm2(bmb)) * rb / ib;
             const double tau = std::sqrt(norm2(bfs)) / area + p.pb_mcf * std::fabs(bmt) * rb / jb;
-            const double tau_c = p.pb_coh - (bfn / area) * std::tan(p.pb_fa);
+            const double tau_c = p.pb_coh - (bfn / area) * p.pb_tanfa;
             int brk = 0;
             if (sigma > p.pb_ten) brk = 1;
             else if (tau > tau_c) brk = 2;

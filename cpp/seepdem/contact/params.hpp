@@ -56,7 +56,7 @@ struct ContactParams {
     double pb_ks = 0.0;       // parallel bond shear stiffness per area [N/m^3]
     double pb_ten = 0.0;      // tensile strength [Pa]
     double pb_coh = 0.0;      // cohesion [Pa]
-    double pb_fa = 0.0;       // friction angle [rad]
+    double pb_tanfa = 0.0;    // tangent of the friction angle [-]
     double pb_mcf = 1.0;      // moment contribution factor beta [-]
 };
 
