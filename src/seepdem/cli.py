@@ -35,6 +35,42 @@ def _demo(args) -> int:
     return 0
 
 
+def _load(args):
+    from .io.case import load_case
+
+    case, warnings = load_case(args.case, overrides=args.set or ())
+    return case, warnings
+
+
+def _check(args) -> int:
+    from .io.case import check_case, format_check
+
+    case, warnings = _load(args)
+    s = check_case(case, threads=args.threads)
+    for w in warnings + s["warnings"]:
+        print(f"seepdem: warning: {w}", file=sys.stderr)
+    print(format_check(s))
+    return 0
+
+
+def _run(args) -> int:
+    from .io.case import run_case
+
+    case, warnings = _load(args)
+    for w in warnings:
+        print(f"seepdem: warning: {w}", file=sys.stderr)
+    out = Path(args.out) if args.out else Path(case["case"]["name"])
+    if not args.quiet:
+        print(f"seepdem {__version__}: running case {case['case']['name']!r} into {out}/")
+    s = run_case(case, out, threads=args.threads, quiet=args.quiet)
+    if not args.quiet:
+        conv = "" if s["converged"] is None else (", equilibrium reached" if s["converged"]
+                                                   else ", equilibrium NOT reached")
+        print(f"done: {s['steps']} steps, {s['time']:.4g} s simulated in {s['wall_seconds']:.3g} s{conv}")
+        print(f"time series: {s['timeseries']} (+ .json sidecar)")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="seepdem", description="CFD-DEM of seepage-driven particle migration")
     ap.add_argument("--version", action="version", version=f"seepdem {__version__}")
@@ -47,12 +83,35 @@ def main(argv=None) -> int:
     d.add_argument("--threads", type=int, default=None)
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_demo)
+    for name, func, text in (("check", _check, "validate a case file and print a summary"),
+                             ("run", _run, "run a case file")):
+        c = sub.add_parser(name, help=text)
+        c.add_argument("case", help="the case file (TOML)")
+        c.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override a key before validation, e.g. run.steps=1000 (repeatable)")
+        c.add_argument("--threads", type=int, default=None, help="OpenMP threads")
+        if name == "run":
+            c.add_argument("--out", default=None, help="output folder (default: the case name)")
+            c.add_argument("--quiet", action="store_true", help="no progress output")
+        c.set_defaults(func=func)
     args = ap.parse_args(argv)
+    if getattr(args, "threads", None) is not None and args.threads < 1:
+        print(f"seepdem: error: --threads = {args.threads}: must be a whole number >= 1", file=sys.stderr)
+        return 2
+    from .io.case import CaseError
     try:
         return args.func(args)
-    except (ValueError, KeyError, TypeError) as exc:
-        print(f"seepdem: error: {exc}", file=sys.stderr)
+    except CaseError as exc:
+        where = f"{args.case}: " if getattr(args, "case", None) and not str(exc).startswith(str(args.case)) else ""
+        print(f"seepdem: error: {where}{exc}", file=sys.stderr)
         return 2
+    except (ValueError, KeyError, TypeError) as exc:
+        msg = " ".join(str(exc).split())
+        print(f"seepdem: error: {msg}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"seepdem: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("seepdem: interrupted", file=sys.stderr)
         return 130

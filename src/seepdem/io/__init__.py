@@ -1,0 +1,12 @@
+"""Case files (TOML) and result files: the file-and-command face of seepdem (issue 6).
+
+- :mod:`seepdem.io.case`: the case-file schema, validation (one-line errors naming the key),
+  building a :class:`seepdem.Model` through the public API, and running a case.
+- :mod:`seepdem.io.timeseries`: CSV time series with a JSON sidecar (resolved case, seepdem
+  version, seed), written atomically.
+"""
+from .case import CaseError, SCHEMA, build_case, check_case, load_case, run_case, schema_markdown
+from .timeseries import read_sidecar, write_timeseries
+
+__all__ = ["CaseError", "SCHEMA", "build_case", "check_case", "load_case", "run_case", "schema_markdown",
+           "read_sidecar", "write_timeseries"]

@@ -1,0 +1,982 @@
+"""Case files: a TOML description of a DEM simulation, validated before anything runs.
+
+The schema (``SCHEMA``) is data: every section, key, type, default, unit and allowed range is
+declared once here, and the same declaration drives the validation, the defaults of the
+resolved case and the documentation (``schema_markdown()`` generates docs/case-files.md; a
+test keeps the two identical).  Contact sub-models are not redeclared: their keywords and
+parameters come from :data:`seepdem.contact.SUBMODELS` and the dataclass fields, and their
+ranges are checked by the dataclasses themselves.
+
+A case is not a second implementation: :func:`build_case` only calls the public API
+(``Model``, ``Model.add_wall`` / ``add_box_walls``, ``generate.generate`` /
+``add_specimen``, ``ContactModel``, ``Wall.servo``, ``Model.add_outlet``, ``measure.*``).
+
+Errors are :class:`CaseError` (a ValueError) with one line that names the key
+(``run.stepz: unknown key; did you mean 'steps'?``); warnings are returned as strings.
+The fluid coupling is not in the schema yet: a ``[fluid]`` section is refused with a clear
+message.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import sys
+import time
+import tomllib
+from collections.abc import Mapping
+from dataclasses import MISSING, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..contact import SUBMODELS, ContactModel
+
+__all__ = ["CaseError", "SCHEMA", "build_case", "check_case", "load_case", "resolve", "run_case",
+           "schema_markdown"]
+
+
+class CaseError(ValueError):
+    """An invalid case file; the message is one line that names the key."""
+
+    def __init__(self, msg: str):
+        super().__init__(" ".join(str(msg).split()))
+
+
+REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a section: kind in float, int, str, bool, vec3, vec2, int3, strs, table."""
+
+    kind: str
+    default: Any = REQUIRED
+    doc: str = ""
+    unit: str = ""
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple | None = None
+
+
+@dataclass(frozen=True)
+class Section:
+    """form: "table" ([name]), "array" ([[name]]) or "named" ([name.<label>], a table of tables)."""
+
+    doc: str
+    keys: dict
+    form: str = "table"
+    required: bool = False
+
+
+def _k(kind, default=REQUIRED, doc="", unit="", **kw):
+    return Key(kind, default, doc, unit, **kw)
+
+
+SLOTS = tuple(SUBMODELS)          # normal, damping, tangential, rolling, twisting, cohesion, bond
+
+SCHEMA: dict[str, Section] = {
+    "case": Section("What the case is.", {
+        "name": _k("str", doc="name of the case (default output folder)"),
+        "description": _k("str", "", "free text"),
+        "seed": _k("int", 0, "seed of every random draw (specimen generation)", lo=0),
+    }, required=True),
+    "model": Section("Global model settings.", {
+        "gravity": _k("vec3", [0.0, 0.0, -9.81], "gravitational acceleration", "m/s^2"),
+        "local_damping": _k("float", 0.7, "PFC local damping coefficient", "-", lo=0.0, hi=1.0, hi_open=True),
+        "skin": _k("float", None, "neighbour-list skin (default: half the smallest radius)", "m", lo=0.0,
+                   lo_open=True),
+        "threads": _k("int", None, "OpenMP threads (default: all cores; `--threads` overrides)", lo=1),
+    }),
+    "walls": Section("Walls: `kind = \"box\"` (six inward planes xmin ... zmax on [lo, hi], names prefixed "
+                     "by `prefix`), `\"plane\"` (infinite, normal towards the balls) or `\"rectangle\"` "
+                     "(finite, two-sided). Planes and rectangles may have an opening (`hole_radius` or "
+                     "`hole_size`).", {
+        "kind": _k("str", doc="wall kind", choices=("box", "plane", "rectangle")),
+        "name": _k("str", None, "wall name (plane, rectangle)"),
+        "prefix": _k("str", "", "name prefix (box)"),
+        "lo": _k("vec3", None, "lower corner (box)", "m"),
+        "hi": _k("vec3", None, "upper corner (box)", "m"),
+        "point": _k("vec3", None, "a point of the plane / centre of the rectangle", "m"),
+        "normal": _k("vec3", None, "unit normal (towards the balls for a plane)", "-"),
+        "size": _k("vec2", None, "rectangle sides (a along axis, b across)", "m", lo=0.0, lo_open=True),
+        "axis": _k("vec3", None, "in-plane direction of side a", "-"),
+        "hole_radius": _k("float", None, "circular opening radius", "m", lo=0.0, lo_open=True),
+        "hole_size": _k("vec2", None, "rectangular opening sides", "m", lo=0.0, lo_open=True),
+        "hole_center": _k("vec3", None, "opening centre (a point of the plane; default point)", "m"),
+    }, form="array"),
+    "specimen": Section("The container the groups are generated in (`seepdem.generate.generate`).", {
+        "container": _k("str", "box", "container shape", choices=("box", "cylinder")),
+        "lo": _k("vec3", None, "lower corner (box)", "m"),
+        "hi": _k("vec3", None, "upper corner (box)", "m"),
+        "center": _k("vec2", None, "axis (x, y) (cylinder)", "m"),
+        "radius": _k("float", None, "radius (cylinder)", "m", lo=0.0, lo_open=True),
+        "zmin": _k("float", None, "bottom (cylinder)", "m"),
+        "zmax": _k("float", None, "top (cylinder)", "m"),
+        "porosity": _k("float", doc="target porosity n = 1 - V_solid / V_container", unit="-", lo=0.26, hi=1.0,
+                       hi_open=True),
+        "method": _k("str", "auto", "placement method", choices=("auto", "insertion", "expansion")),
+        "walls": _k("bool", True, "add the container's walls (box: xmin ... zmax; cylinder: zmin, zmax and a "
+                                  "polygon side0 ...)"),
+        "max_overlap": _k("float", 0.01, "expansion: largest overlap / smaller radius", "-", lo=0.0, hi=0.5,
+                          lo_open=True),
+    }, required=True),
+    "groups": Section("Size groups, one table per group (`[groups.small]`); give `radius` (one size), "
+                      "`rmin` + `rmax` (uniform) or `mean` + `std` (normal, optionally truncated by rmin/rmax).",
+                      {
+        "fraction": _k("float", doc="share of the solid volume (all groups sum to 1)", unit="-", lo=0.0, hi=1.0,
+                       lo_open=True),
+        "radius": _k("float", None, "radius (fixed size)", "m", lo=0.0, lo_open=True),
+        "rmin": _k("float", None, "smallest radius", "m", lo=0.0, lo_open=True),
+        "rmax": _k("float", None, "largest radius", "m", lo=0.0, lo_open=True),
+        "mean": _k("float", None, "mean radius (normal)", "m", lo=0.0, lo_open=True),
+        "std": _k("float", None, "standard deviation of the radius (normal)", "m", lo=0.0, lo_open=True),
+        "density": _k("float", 2600.0, "particle density", "kg/m^3", lo=0.0, lo_open=True),
+    }, form="named", required=True),
+    "contacts": Section("Contact models. `between = [\"a\", \"b\"]` names a pair of groups (`\"wall\"`: the "
+                        "walls); without it the model applies to every pair not named elsewhere. Each slot is "
+                        "a table `{ model = \"<keyword>\", <parameter> = value, ... }`; the keywords and "
+                        "parameters are listed below (seepdem.contact.SUBMODELS).", {
+        "between": _k("strs", None, "two group names (default: every pair)"),
+        **{slot: _k("table", REQUIRED if slot == "normal" else None, f"{slot} sub-model") for slot in SLOTS},
+        "no_tension": _k("bool", False, "dashpot never pulls (full dashpot otherwise)"),
+    }, form="array", required=True),
+    "servos": Section("Stress servos on walls (PFC's servo, `Wall.servo`), active for the whole run.", {
+        "wall": _k("str", doc="wall name"),
+        "stress": _k("float", doc="target normal stress (compression +)", unit="Pa", lo=0.0),
+        "area": _k("float", None, "loaded area (default: a rectangle's own, or the box face)", "m^2", lo=0.0,
+                   lo_open=True),
+        "gain": _k("float", 0.8, "servo gain alpha", "-", lo=0.0, hi=1.0, lo_open=True),
+        "max_velocity": _k("float", 0.1, "cap on the wall speed", "m/s", lo=0.0, lo_open=True),
+    }, form="array"),
+    "outlets": Section("Outlet boxes: a ball whose centre enters one is removed and recorded.", {
+        "lo": _k("vec3", doc="lower corner", unit="m"),
+        "hi": _k("vec3", doc="upper corner", unit="m"),
+    }, form="array"),
+    "measurements": Section("Quantities the recorder samples, one column each (arrays and mappings: several). "
+                            "kind: `porosity` / `coordination` (a grid of regions over [lo, hi] of `shape`, "
+                            "`region` sphere or box; without lo/hi: coordination of the whole model), "
+                            "`displacement` (mean and max per group), `mass` (remaining and lost per group), "
+                            "`wall` (`quantity` of the wall `wall`), `kinetic_energy`, "
+                            "`unbalanced_force_ratio`, `weight` (total weight of the balls).", {
+        "name": _k("str", doc="column name"),
+        "kind": _k("str", doc="what to measure", choices=("porosity", "coordination", "displacement", "mass",
+                                                           "wall", "kinetic_energy", "unbalanced_force_ratio",
+                                                           "weight")),
+        "lo": _k("vec3", None, "grid lower corner", "m"),
+        "hi": _k("vec3", None, "grid upper corner", "m"),
+        "shape": _k("int3", [1, 1, 1], "regions along x, y, z", "-", lo=1),
+        "region": _k("str", "sphere", "region shape", choices=("sphere", "box")),
+        "radius": _k("float", None, "sphere radius (default: half the smallest cell side)", "m", lo=0.0,
+                     lo_open=True),
+        "group": _k("str", None, "only this group (coordination)"),
+        "wall": _k("str", None, "wall name (kind wall)"),
+        "quantity": _k("str", "position_z", "wall quantity",
+                       choices=("position_x", "position_y", "position_z", "force_x", "force_y", "force_z",
+                                "normal_force", "stress")),
+    }, form="array"),
+    "recorder": Section("Time-series recorder.", {
+        "interval": _k("int", 1000, "steps between samples", "steps", lo=1),
+    }),
+    "run": Section("Run control: exactly one of `steps`, `time` or `until = \"equilibrium\"`.", {
+        "dt": _k("float", None, "time step (default: dt_factor x the critical time step)", "s", lo=0.0,
+                 lo_open=True),
+        "dt_factor": _k("float", 0.5, "dt as a fraction of the critical time step", "-", lo=0.0, hi=1.0,
+                        lo_open=True),
+        "steps": _k("int", None, "cycles to run", "steps", lo=1),
+        "time": _k("float", None, "physical time to simulate", "s", lo=0.0, lo_open=True),
+        "until": _k("str", None, "stop criterion", choices=("equilibrium",)),
+        "criterion": _k("str", "force_ratio", "equilibrium criterion: PFC's mean unbalanced-force ratio, or the "
+                                              "mean displacement of `group` growing by less than `tol` over "
+                                              "`window` steps", choices=("force_ratio", "displacement")),
+        "ratio": _k("float", 1e-3, "force_ratio: the ratio to stop at", "-", lo=0.0, lo_open=True),
+        "group": _k("str", None, "displacement: the group (default: all balls)"),
+        "tol": _k("float", 1e-5, "displacement: growth tolerance", "m", lo=0.0, lo_open=True),
+        "window": _k("int", 10000, "displacement: window", "steps", lo=1),
+        "check_interval": _k("int", 1000, "steps between equilibrium checks", "steps", lo=1),
+        "max_steps": _k("int", 1_000_000, "give up after this many cycles (until)", "steps", lo=1),
+        "outlet_interval": _k("int", 10, "steps between outlet checks", "steps", lo=1),
+    }, required=True),
+    "output": Section("Where results go (relative to `--out`, default: the case name).", {
+        "timeseries": _k("str", "timeseries.csv", "CSV time series (sidecar: same name, .json)"),
+    }),
+}
+
+#: sections refused with a message (known but not implemented in case files yet)
+NOT_YET = {"fluid": "the fluid coupling is not yet supported in case files (DEM only for now; issue 6)"}
+
+#: seepdem's rough speed for the run-time estimate of `check` [particle-steps per second per thread]
+SPEED_PER_THREAD = 1.5e6
+#: rough bytes per ball (state, neighbour list and history at ~8 pairs per ball, Python copies)
+BYTES_PER_BALL = 600
+
+
+# ---------------------------------------------------------------------------- helpers
+def _suggest(key: str, allowed) -> str:
+    near = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.6)
+    if near:
+        return f"did you mean {near[0]!r}?"
+    return f"allowed: {', '.join(sorted(allowed))}"
+
+
+def _fmt(v) -> str:
+    return repr(v)
+
+
+def _range_text(k: Key) -> str:
+    if k.lo is not None and k.hi is not None:
+        return f"must lie in {'(' if k.lo_open else '['}{k.lo:g}, {k.hi:g}{')' if k.hi_open else ']'}"
+    if k.lo is not None:
+        return f"must be {'>' if k.lo_open else '>='} {k.lo:g}"
+    return f"must be {'<' if k.hi_open else '<='} {k.hi:g}"
+
+
+def _in_range(k: Key, v: float) -> bool:
+    if not math.isfinite(v):
+        return False
+    if k.lo is not None and (v <= k.lo if k.lo_open else v < k.lo):
+        return False
+    if k.hi is not None and (v >= k.hi if k.hi_open else v > k.hi):
+        return False
+    return True
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_value(path: str, k: Key, v):
+    """Type and range of one value; returns it normalised (ints for int, lists for vectors)."""
+    unit = f" [{k.unit}]" if k.unit and k.unit != "-" else ""
+    kind = k.kind
+    if kind == "float":
+        if not _is_num(v):
+            raise CaseError(f"{path} = {_fmt(v)}: expected a number{unit}")
+        v = float(v)
+        if not _in_range(k, v):
+            raise CaseError(f"{path} = {_fmt(v)}: {_range_text(k)}{unit}")
+    elif kind == "int":
+        if not _is_num(v) or float(v) != int(v):
+            raise CaseError(f"{path} = {_fmt(v)}: expected a whole number")
+        v = int(v)
+        if not _in_range(k, v):
+            raise CaseError(f"{path} = {_fmt(v)}: {_range_text(k)}")
+    elif kind == "str":
+        if not isinstance(v, str):
+            raise CaseError(f"{path} = {_fmt(v)}: expected a string")
+        if k.choices and v not in k.choices:
+            near = difflib.get_close_matches(v, k.choices, n=1, cutoff=0.6)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise CaseError(f"{path} = {_fmt(v)}: {hint}must be one of {', '.join(map(repr, k.choices))}")
+    elif kind == "bool":
+        if not isinstance(v, bool):
+            raise CaseError(f"{path} = {_fmt(v)}: expected true or false")
+    elif kind in ("vec3", "vec2", "int3"):
+        n = 2 if kind == "vec2" else 3
+        if not isinstance(v, list) or len(v) != n or not all(_is_num(x) for x in v):
+            raise CaseError(f"{path} = {_fmt(v)}: expected {n} numbers{unit}")
+        if kind == "int3":
+            if any(float(x) != int(x) for x in v):
+                raise CaseError(f"{path} = {_fmt(v)}: expected 3 whole numbers")
+            v = [int(x) for x in v]
+        else:
+            v = [float(x) for x in v]
+        bad = [x for x in v if not _in_range(k, x)] if (k.lo is not None or k.hi is not None) else \
+            [x for x in v if not math.isfinite(x)]
+        if bad:
+            rng = _range_text(k) if (k.lo is not None or k.hi is not None) else "must be finite"
+            raise CaseError(f"{path} = {_fmt(v)}: every entry {rng}{unit}")
+    elif kind == "strs":
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise CaseError(f"{path} = {_fmt(v)}: expected a list of strings")
+    elif kind == "table":
+        if not isinstance(v, dict):
+            raise CaseError(f"{path} = {_fmt(v)}: expected a table {{ model = \"...\", ... }}")
+    return v
+
+
+def _check_table(path: str, table, keys: dict) -> dict:
+    """Unknown keys, types, ranges, required keys; returns the table with defaults filled in."""
+    if not isinstance(table, dict):
+        raise CaseError(f"{path} = {_fmt(table)}: expected a table")
+    for key in table:
+        if key not in keys:
+            raise CaseError(f"{path}.{key}: unknown key; {_suggest(key, keys)}")
+    out = {}
+    for name, k in keys.items():
+        if name in table:
+            out[name] = _check_value(f"{path}.{name}", k, table[name])
+        elif k.default is REQUIRED:
+            raise CaseError(f"{path}.{name}: missing (required): {k.doc}")
+        else:
+            out[name] = copy.deepcopy(k.default)
+    return out
+
+
+def submodel_params(cls) -> dict[str, Any]:
+    """Parameter name -> default (REQUIRED when none) of a contact sub-model dataclass."""
+    out = {}
+    for f in fields(cls):
+        out[f.name] = REQUIRED if f.default is MISSING else f.default
+    return out
+
+
+def _submodel(path: str, slot: str, spec: dict):
+    allowed = SUBMODELS[slot]
+    if "model" not in spec:
+        raise CaseError(f"{path}.model: missing (required): one of {', '.join(map(repr, allowed))}")
+    kw = spec["model"]
+    if kw not in allowed:
+        raise CaseError(f"{path}.model = {kw!r}: {_suggest(str(kw), allowed)} "
+                        f"(the {slot} models are {', '.join(map(repr, allowed))})")
+    cls = allowed[kw]
+    params = submodel_params(cls)
+    args = {}
+    for key, v in spec.items():
+        if key == "model":
+            continue
+        if key not in params:
+            raise CaseError(f"{path}.{key}: unknown parameter of {slot} model {kw!r}; {_suggest(key, params)}")
+        if not _is_num(v):
+            raise CaseError(f"{path}.{key} = {_fmt(v)}: expected a number")
+        args[key] = float(v)
+    for key, d in params.items():
+        if d is REQUIRED and key not in args:
+            raise CaseError(f"{path}.{key}: missing (required) parameter of {slot} model {kw!r}")
+    try:
+        obj = cls(**args)
+    except (ValueError, TypeError) as exc:
+        raise CaseError(f"{path}: {exc}") from None
+    return obj
+
+
+# ---------------------------------------------------------------------------- loading
+def load_case(path, overrides=()) -> tuple[dict, list[str]]:
+    """Read, override (``--set key=value``), validate; returns (resolved case, warnings)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise CaseError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{path}: not valid TOML: {exc}") from None
+    for item in overrides:
+        apply_override(raw, item)
+    return resolve(raw)
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_override(raw: dict, item: str) -> None:
+    """``section.key=value`` (``walls.0.lo=[0,0,0]`` for an array of tables,
+    ``groups.small.fraction=0.2``); the value is read as TOML, else taken as a string.
+    Setting one of run.steps, run.time, run.until replaces the other two."""
+    if "=" not in item:
+        raise CaseError(f"--set {item!r}: expected key=value, e.g. run.steps=1000")
+    key, text = item.split("=", 1)
+    parts = [p for p in key.strip().split(".") if p]
+    if len(parts) < 2:
+        raise CaseError(f"--set {item!r}: the key needs a section, e.g. run.steps")
+    if parts[0] not in SCHEMA:
+        raise CaseError(f"--set {parts[0]}: unknown section; {_suggest(parts[0], SCHEMA)}")
+    node = raw
+    for i, p in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            if not p.isdigit() or int(p) >= len(node):
+                raise CaseError(f"--set {'.'.join(parts[:i + 1])}: no entry {p} (there are {len(node)})")
+            node = node[int(p)]
+        else:
+            node = node.setdefault(p, {})
+        if not isinstance(node, (dict, list)):
+            raise CaseError(f"--set {'.'.join(parts[:i + 1])}: not a table")
+    if isinstance(node, list):
+        raise CaseError(f"--set {key.strip()}: give the entry's index, e.g. {parts[0]}.0.{parts[-1]}")
+    if parts[0] == "run" and len(parts) == 2 and parts[1] in _RUN_MODES:
+        for other in _RUN_MODES:          # --set run.steps=1000 replaces the case's time / until
+            node.pop(other, None)
+    node[parts[-1]] = _parse_value(text.strip())
+
+
+_RUN_MODES = ("steps", "time", "until")
+
+
+def resolve(raw: dict) -> tuple[dict, list[str]]:
+    """Validate a parsed case; returns (the case with every default filled in, warnings).
+    Raises CaseError on the first problem."""
+    warnings: list[str] = []
+    for key in raw:
+        if key in NOT_YET:
+            raise CaseError(f"[{key}]: {NOT_YET[key]}")
+        if key not in SCHEMA:
+            raise CaseError(f"[{key}]: unknown section; {_suggest(key, SCHEMA)}")
+    case: dict[str, Any] = {}
+    for name, sec in SCHEMA.items():
+        if name not in raw:
+            if sec.required:
+                raise CaseError(f"[{name}]: missing section (required): {sec.doc.split('.')[0]}")
+            raw_sec = [] if sec.form == "array" else {}
+        else:
+            raw_sec = raw[name]
+        if sec.form == "array":
+            if isinstance(raw_sec, dict):
+                raw_sec = [raw_sec]
+            if not isinstance(raw_sec, list):
+                raise CaseError(f"{name}: expected an array of tables [[{name}]]")
+            case[name] = [_check_table(f"{name}[{i}]", t, sec.keys) for i, t in enumerate(raw_sec)]
+        elif sec.form == "named":
+            if not isinstance(raw_sec, dict):
+                raise CaseError(f"{name}: expected tables [{name}.<name>]")
+            case[name] = {label: _check_table(f"{name}.{label}", t, sec.keys) for label, t in raw_sec.items()}
+        else:
+            case[name] = _check_table(name, raw_sec, sec.keys)
+    _cross_check(case, warnings)
+    return case, warnings
+
+
+def _cross_check(case: dict, warnings: list[str]) -> None:
+    sp = case["specimen"]
+    if sp["container"] == "box":
+        for key in ("lo", "hi"):
+            if sp[key] is None:
+                raise CaseError(f"specimen.{key}: missing (required for container 'box')")
+        if any(h <= lo for lo, h in zip(sp["lo"], sp["hi"])):
+            raise CaseError(f"specimen.hi = {sp['hi']}: must exceed specimen.lo = {sp['lo']} on every axis [m]")
+    else:
+        for key in ("center", "radius", "zmin", "zmax"):
+            if sp[key] is None:
+                raise CaseError(f"specimen.{key}: missing (required for container 'cylinder')")
+        if sp["zmax"] <= sp["zmin"]:
+            raise CaseError(f"specimen.zmax = {sp['zmax']!r}: must exceed specimen.zmin = {sp['zmin']!r} [m]")
+    if sp["method"] == "insertion" and sp["porosity"] < 0.45:
+        raise CaseError(f"specimen.porosity = {sp['porosity']!r}: must lie in [0.45, 1) for method 'insertion' "
+                        f"(random insertion jams above this; use 'auto' or 'expansion')")
+
+    groups = case["groups"]
+    if not groups:
+        raise CaseError("groups: no groups; give at least one [groups.<name>] table")
+    for name, g in groups.items():
+        p = f"groups.{name}"
+        if name == "wall":
+            raise CaseError(f"{p}: the name 'wall' is reserved for walls")
+        given = [k for k in ("radius", "rmin", "rmax", "mean", "std") if g[k] is not None]
+        if g["radius"] is not None:
+            if len(given) > 1:
+                raise CaseError(f"{p}: give radius alone, or rmin + rmax, or mean + std (got {', '.join(given)})")
+        elif g["mean"] is not None or g["std"] is not None:
+            if g["mean"] is None or g["std"] is None:
+                raise CaseError(f"{p}: a normal distribution needs both mean and std [m]")
+        elif g["rmin"] is None or g["rmax"] is None:
+            raise CaseError(f"{p}: give a size: radius, or rmin + rmax, or mean + std [m]")
+        elif g["rmax"] < g["rmin"]:
+            raise CaseError(f"{p}.rmax = {g['rmax']!r}: must be >= rmin = {g['rmin']!r} [m]")
+    total = sum(g["fraction"] for g in groups.values())
+    if abs(total - 1.0) > 1e-6:
+        raise CaseError(f"groups.*.fraction: the fractions sum to {total:.6g}; they must sum to 1")
+    try:
+        gr = _size_groups(case)
+        cont = _container(case)
+    except ValueError as exc:
+        raise CaseError(f"groups: {exc}") from None
+    rmax = max(g.rmax for g in gr)
+    if not cont.fits(rmax):
+        raise CaseError(f"specimen: the largest radius {rmax:g} m needs a container at least {2 * rmax:g} m "
+                        f"across, got {cont.size_text()}")
+    vs = (1.0 - sp["porosity"]) * cont.volume
+    for g in gr:
+        if g.fraction * vs < 0.5 * g.mean_volume():
+            raise CaseError(f"groups.{g.name}.fraction = {g.fraction!r}: less than half a ball in this "
+                            f"container; raise it or drop the group")
+        if g.fraction * vs / g.mean_volume() > 5_000_000:
+            raise CaseError(f"groups.{g.name}: about {g.fraction * vs / g.mean_volume():.3g} balls; the limit "
+                            f"is 5,000,000")
+
+    names = set(groups) | {"wall"}
+    defaults = 0
+    for i, c in enumerate(case["contacts"]):
+        p = f"contacts[{i}]"
+        if c["between"] is None:
+            defaults += 1
+        else:
+            if len(c["between"]) != 2:
+                raise CaseError(f"{p}.between = {c['between']!r}: expected two group names")
+            for gname in c["between"]:
+                if gname not in names:
+                    raise CaseError(f"{p}.between: group {gname!r} is unknown; {_suggest(gname, names)}")
+        _contact_model(p, c)
+    if not case["contacts"]:
+        raise CaseError("contacts: no contact model; give at least one [[contacts]] table")
+    if defaults > 1:
+        raise CaseError("contacts: more than one [[contacts]] without `between`; only one default is allowed")
+
+    walls = _wall_names(case)
+    for i, w in enumerate(case["walls"]):
+        p = f"walls[{i}]"
+        if w["kind"] == "box":
+            for key in ("lo", "hi"):
+                if w[key] is None:
+                    raise CaseError(f"{p}.{key}: missing (required for kind 'box')")
+            if any(h <= lo for lo, h in zip(w["lo"], w["hi"])):
+                raise CaseError(f"{p}.hi = {w['hi']}: must exceed {p}.lo = {w['lo']} on every axis [m]")
+        else:
+            for key in ("name", "point", "normal"):
+                if w[key] is None:
+                    raise CaseError(f"{p}.{key}: missing (required for kind {w['kind']!r})")
+            if w["kind"] == "rectangle" and w["size"] is None:
+                raise CaseError(f"{p}.size: missing (required for kind 'rectangle')")
+            if w["kind"] == "plane" and w["size"] is not None:
+                raise CaseError(f"{p}.size: a plane is infinite; use kind = 'rectangle' for a finite wall")
+            if not any(w["normal"]):
+                raise CaseError(f"{p}.normal = {w['normal']}: must be a non-zero vector")
+    seen = set()
+    for n in walls:
+        if n in seen:
+            raise CaseError(f"walls: two walls are named {n!r}")
+        seen.add(n)
+    for i, s in enumerate(case["servos"]):
+        if s["wall"] not in walls:
+            raise CaseError(f"servos[{i}].wall = {s['wall']!r}: no such wall; {_suggest(s['wall'], walls)}")
+        if s["area"] is None and walls[s["wall"]] is None:
+            raise CaseError(f"servos[{i}].area: missing (required for the infinite plane {s['wall']!r}) [m^2]")
+    for i, o in enumerate(case["outlets"]):
+        if any(h <= lo for lo, h in zip(o["lo"], o["hi"])):
+            raise CaseError(f"outlets[{i}].hi = {o['hi']}: must exceed outlets[{i}].lo = {o['lo']} on every axis")
+    cols = set()
+    for i, m in enumerate(case["measurements"]):
+        p = f"measurements[{i}]"
+        if m["name"] in cols or m["name"] in ("step", "time"):
+            raise CaseError(f"{p}.name = {m['name']!r}: must be unique and not 'step' or 'time'")
+        cols.add(m["name"])
+        if m["kind"] in ("porosity", "coordination"):
+            if (m["lo"] is None) != (m["hi"] is None) or (m["kind"] == "porosity" and m["lo"] is None):
+                raise CaseError(f"{p}: kind {m['kind']!r} needs lo and hi (the region grid) [m]")
+            if m["lo"] is not None and any(h <= lo for lo, h in zip(m["lo"], m["hi"])):
+                raise CaseError(f"{p}.hi = {m['hi']}: must exceed {p}.lo = {m['lo']} on every axis")
+        if m["kind"] == "wall" and m["wall"] not in walls:
+            raise CaseError(f"{p}.wall = {m['wall']!r}: no such wall; "
+                            f"{_suggest(str(m['wall']), walls) if walls else 'there are no walls'}")
+        if m["kind"] == "wall" and m["quantity"] == "stress" and walls[m["wall"]] is None:
+            if not any(s["wall"] == m["wall"] and s["area"] is not None for s in case["servos"]):
+                raise CaseError(f"{p}.quantity = 'stress': the plane {m['wall']!r} has no area; give it a servo "
+                                f"with an area, or use normal_force")
+        if m["group"] is not None and m["group"] not in groups:
+            raise CaseError(f"{p}.group = {m['group']!r}: no such group; {_suggest(m['group'], groups)}")
+
+    run = case["run"]
+    modes = [k for k in ("steps", "time", "until") if run[k] is not None]
+    if len(modes) != 1:
+        raise CaseError(f"run: give exactly one of steps, time or until = 'equilibrium' "
+                        f"(got {', '.join(modes) if modes else 'none'})")
+    if run["group"] is not None and run["group"] not in groups:
+        raise CaseError(f"run.group = {run['group']!r}: no such group; {_suggest(run['group'], groups)}")
+    if run["dt"] is None and run["dt_factor"] > 0.8:
+        warnings.append(f"run.dt_factor = {run['dt_factor']:g}: close to the critical time step; "
+                        f"0.5 or less is safer with many contacts per ball")
+    if case["model"]["local_damping"] == 0.0 and run["until"] == "equilibrium" \
+            and not any(c["damping"] for c in case["contacts"]):
+        warnings.append("model.local_damping = 0 and no contact damping: the run may never reach equilibrium")
+
+
+def _wall_names(case) -> dict[str, float | None]:
+    """Wall name -> loaded area for a servo [m^2] (None: an infinite plane without one)."""
+    out: dict[str, float | None] = {}
+
+    def box(prefix, lo, hi):
+        d = np.subtract(hi, lo)
+        for ax, a in enumerate("xyz"):
+            face = float(np.prod(np.delete(d, ax)))
+            out[prefix + a + "min"] = face
+            out[prefix + a + "max"] = face
+
+    sp = case["specimen"]
+    if sp["walls"]:
+        if sp["container"] == "box":
+            box("", sp["lo"], sp["hi"])
+        else:
+            area = math.pi * sp["radius"] ** 2
+            out["zmin"] = out["zmax"] = area
+            for k in range(64):
+                out[f"side{k}"] = None
+    for w in case["walls"]:
+        if w["kind"] == "box":
+            if w["lo"] is not None and w["hi"] is not None:
+                box(w["prefix"], w["lo"], w["hi"])
+        elif w["name"] is not None:
+            if w["name"] in out:
+                raise CaseError(f"walls: two walls are named {w['name']!r}")
+            out[w["name"]] = (w["size"][0] * w["size"][1]) if w["size"] is not None else None
+    return out
+
+
+def _contact_model(path: str, c: dict) -> ContactModel:
+    slots = {}
+    for slot in SLOTS:
+        if c[slot] is not None:
+            slots[slot] = _submodel(f"{path}.{slot}", slot, c[slot])
+    try:
+        return ContactModel(**slots, no_tension=c["no_tension"])
+    except (ValueError, TypeError) as exc:
+        raise CaseError(f"{path}: {exc}") from None
+
+
+def _size_groups(case):
+    from ..generate import SizeGroup
+    out = []
+    for name, g in case["groups"].items():
+        if g["radius"] is not None:
+            out.append(SizeGroup.fixed(name, g["radius"], g["fraction"]))
+        elif g["mean"] is not None:
+            out.append(SizeGroup.normal(name, g["mean"], g["std"], g["fraction"], g["rmin"], g["rmax"]))
+        else:
+            out.append(SizeGroup.uniform(name, g["rmin"], g["rmax"], g["fraction"]))
+    return out
+
+
+def _container(case):
+    from ..generate import Box, Cylinder
+    sp = case["specimen"]
+    if sp["container"] == "box":
+        return Box(tuple(sp["lo"]), tuple(sp["hi"]))
+    return Cylinder(tuple(sp["center"]), sp["radius"], sp["zmin"], sp["zmax"])
+
+
+# ---------------------------------------------------------------------------- building
+@dataclass
+class BuiltCase:
+    """What build_case made: the model, the specimen report, the recorder and its helpers."""
+
+    model: Any
+    case: dict
+    specimen: Any
+    recorder: Any
+    critical_dt: float
+    warnings: list
+
+
+def _contacts_probe_dt(case, threads=1) -> float:
+    """Critical time step estimated on a probe model: one ball of each group's smallest radius,
+    apart, with the case's contact models (PFC rates a ball without contacts as if it had one
+    contact of its own kind).  A packed specimen has more contacts per ball: its own critical
+    step is smaller, and ``run`` takes it from the built model."""
+    from ..model import Model
+    m = Model(threads=threads)
+    gr = _size_groups(case)
+    x = 0.0
+    for g in gr:
+        dens = case["groups"][g.name]["density"]
+        m.add_balls([[x, 0.0, 0.0]], g.rmin, dens, group=g.name)
+        x += 4.0 * g.rmax + 1.0
+    _set_contacts(m, case)
+    return m.critical_timestep()
+
+
+def _set_contacts(m, case) -> None:
+    for i, c in enumerate(case["contacts"]):
+        if c["between"] is None:
+            m.set_contact(_contact_model(f"contacts[{i}]", c))
+    for i, c in enumerate(case["contacts"]):
+        if c["between"] is not None:
+            m.set_contact(_contact_model(f"contacts[{i}]", c), between=tuple(c["between"]))
+
+
+def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
+    """Build the model of a resolved case through the public API (generation included)."""
+    from .. import generate as gen
+    from .. import measure
+    from ..model import Model
+
+    say = log or (lambda s: None)
+    mc = case["model"]
+    threads = threads if threads is not None else mc["threads"]
+    m = Model(threads=threads, skin=mc["skin"])
+    cont = _container(case)
+    sp = case["specimen"]
+    say(f"generating the specimen ({sp['method']}, porosity {sp['porosity']:g}) ...")
+    try:
+        spec = gen.generate(cont, _size_groups(case), sp["porosity"], seed=case["case"]["seed"],
+                            method=sp["method"], max_overlap=sp["max_overlap"], threads=threads)
+    except ValueError as exc:
+        raise CaseError(f"specimen: {exc}") from None
+    density = {name: g["density"] for name, g in case["groups"].items()}
+    gen.add_specimen(m, spec, density=density, walls=sp["walls"])
+    for i, w in enumerate(case["walls"]):
+        try:
+            if w["kind"] == "box":
+                m.add_box_walls(w["lo"], w["hi"], prefix=w["prefix"])
+            else:
+                m.add_wall(w["name"], w["point"], w["normal"], size=w["size"], axis=w["axis"],
+                           hole_radius=w["hole_radius"], hole_size=w["hole_size"], hole_center=w["hole_center"])
+        except ValueError as exc:
+            raise CaseError(f"walls[{i}]: {exc}") from None
+    _set_contacts(m, case)
+    m.gravity = mc["gravity"]
+    m.local_damping = mc["local_damping"]
+    areas = _wall_names(case)
+    for s in case["servos"]:
+        area = s["area"] if s["area"] is not None else (areas[s["wall"]] if m.walls[s["wall"]].kind == "plane"
+                                                        else None)
+        m.walls[s["wall"]].servo(s["stress"], area=area, gain=s["gain"], max_velocity=s["max_velocity"])
+    run = case["run"]
+    m.outlet_interval = run["outlet_interval"]
+    for o in case["outlets"]:
+        m.add_outlet(o["lo"], o["hi"])
+    crit = m.critical_timestep()
+    warnings = []
+    if run["dt"] is not None:
+        if run["dt"] > crit:
+            raise CaseError(f"run.dt = {run['dt']!r}: exceeds the critical time step {crit:.4g} s of the built "
+                            f"model; lower it (or use dt_factor)")
+        if run["dt"] > 0.8 * crit:
+            warnings.append(f"run.dt = {run['dt']:g}: {run['dt'] / crit:.2f} of the critical time step "
+                            f"{crit:.4g} s; 0.5 or less is safer")
+        m.dt = run["dt"]
+    else:
+        m.dt = run["dt_factor"] * crit
+    rec = measure.Recorder(m, interval=case["recorder"]["interval"])
+    for q in case["measurements"]:
+        rec.add(q["name"], _quantity(m, q, areas))
+    return BuiltCase(m, case, spec, rec, crit, warnings)
+
+
+def _quantity(m, q, areas):
+    from .. import measure
+    kind = q["kind"]
+    if kind in ("porosity", "coordination"):
+        if q["lo"] is None:
+            grp = q["group"]
+            return lambda mm: measure.coordination_number(mm, group=grp)
+        grid = measure.region_grid(q["lo"], q["hi"], q["shape"], kind=q["region"], radius=q["radius"])
+        if kind == "porosity":
+            return grid.porosity
+        grp = q["group"]
+        return lambda mm: grid.coordination_number(mm, group=grp)
+    if kind == "displacement":
+        disp = measure.Displacements(m)
+        return lambda mm: disp.stats()
+    if kind == "mass":
+        tr = measure.MassTracker(m)
+        return lambda mm: {"remaining": tr.remaining(), "lost": tr.lost()}
+    if kind == "kinetic_energy":
+        return lambda mm: mm.kinetic_energy()
+    if kind == "unbalanced_force_ratio":
+        return lambda mm: measure.unbalanced_force_ratio(mm)
+    if kind == "weight":
+        return lambda mm: float(np.sum(mm.balls.mass)) * float(np.linalg.norm(mm.gravity))
+    name, quant = q["wall"], q["quantity"]
+    if quant.startswith("position_") or quant.startswith("force_"):
+        attr, ax = quant.split("_")
+        i = "xyz".index(ax)
+        return lambda mm: float(getattr(mm.walls[name], attr)[i])
+    if quant == "normal_force":
+        return lambda mm: mm.walls[name].normal_force
+    area = areas.get(name)
+    return lambda mm: mm.walls[name].normal_force / (mm.walls[name].area or area)
+
+
+# ---------------------------------------------------------------------------- check and run
+def planned_steps(case: dict, dt: float) -> tuple[int, bool]:
+    """(steps, exact): the run's length, or its max_steps for a run until equilibrium."""
+    run = case["run"]
+    if run["steps"] is not None:
+        return run["steps"], True
+    if run["time"] is not None:
+        return int(math.ceil(run["time"] / dt - 1e-9)), True
+    return run["max_steps"], False
+
+
+def check_case(case: dict, threads: int | None = None) -> dict:
+    """The summary `seepdem check` prints, without generating the specimen: expected ball
+    counts per group, the critical time step (probe estimate), dt, steps, run time, memory."""
+    from ..model import default_threads
+    cont = _container(case)
+    sp = case["specimen"]
+    vs = (1.0 - sp["porosity"]) * cont.volume
+    counts = {g.name: int(round(g.fraction * vs / g.mean_volume())) for g in _size_groups(case)}
+    crit = _contacts_probe_dt(case)
+    run = case["run"]
+    dt = run["dt"] if run["dt"] is not None else run["dt_factor"] * crit
+    warnings = []
+    if run["dt"] is not None:
+        if dt > crit:
+            raise CaseError(f"run.dt = {dt!r}: exceeds the critical time step estimate {crit:.4g} s; lower it "
+                            f"(or use dt_factor)")
+        if dt > 0.8 * crit:
+            warnings.append(f"run.dt = {dt:g}: {dt / crit:.2f} of the critical time step estimate {crit:.4g} s "
+                            f"(a packed specimen's is smaller); 0.5 or less is safer")
+    steps, exact = planned_steps(case, dt)
+    n = sum(counts.values())
+    th = threads or case["model"]["threads"] or default_threads()
+    return {"name": case["case"]["name"], "balls": counts, "total_balls": n, "critical_dt": crit, "dt": dt,
+            "steps": steps, "steps_exact": exact, "simulated_time": steps * dt, "threads": th,
+            "estimated_seconds": n * steps / (SPEED_PER_THREAD * th), "estimated_bytes": n * BYTES_PER_BALL,
+            "warnings": warnings}
+
+
+def format_check(s: dict) -> str:
+    lines = [f"case {s['name']!r}: valid"]
+    lines.append(f"  balls (expected)    {s['total_balls']}  (" +
+                 ", ".join(f"{k} {v}" for k, v in s["balls"].items()) + ")")
+    lines.append(f"  time step           dt = {s['dt']:.4g} s, critical {s['critical_dt']:.4g} s "
+                 f"(ratio {s['dt'] / s['critical_dt']:.2f}; probe estimate)")
+    if s["steps_exact"]:
+        lines.append(f"  steps               {s['steps']} ({s['simulated_time']:.4g} s simulated)")
+    else:
+        lines.append(f"  steps               until equilibrium, at most {s['steps']} "
+                     f"({s['simulated_time']:.4g} s simulated)")
+    lines.append(f"  estimated run time  {_duration(s['estimated_seconds'])} on {s['threads']} thread(s)"
+                 f"{' (at most)' if not s['steps_exact'] else ''}")
+    lines.append(f"  estimated memory    {s['estimated_bytes'] / 2**20:.1f} MiB")
+    return "\n".join(lines)
+
+
+def _duration(sec: float) -> str:
+    if sec < 120:
+        return f"{sec:.3g} s"
+    if sec < 7200:
+        return f"{sec / 60:.3g} min"
+    return f"{sec / 3600:.3g} h"
+
+
+def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = False, log=None) -> dict:
+    """Build and run a resolved case; writes the time series (+ sidecar) into ``out_dir``.
+    Returns a summary dict.  An interruption (Ctrl-C) or an error while cycling writes what
+    was recorded so far, marked ``complete: false``, and re-raises."""
+    from .. import __version__
+    from .. import measure
+    from .timeseries import write_timeseries
+
+    say = (lambda s: None) if quiet else (log or print)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    built = build_case(case, threads=threads, log=say)
+    for w in built.warnings:
+        print(f"seepdem: warning: {w}", file=sys.stderr)
+    m, rec = built.model, built.recorder
+    rep = built.specimen.report
+    say(f"{len(m.balls)} balls ({', '.join(f'{k} {g.count}' for k, g in rep.groups.items())}), "
+        f"porosity {rep.porosity:.4f}; dt = {m.dt:.4g} s (critical {built.critical_dt:.4g} s)")
+    run = case["run"]
+    steps, exact = planned_steps(case, m.dt)
+    meta = {"case": case, "seed": case["case"]["seed"], "threads": m.threads, "dt": m.dt,
+            "critical_dt": built.critical_dt, "balls": len(m.balls),
+            "specimen": {"method": rep.method, "porosity": rep.porosity,
+                         "groups": {k: g.count for k, g in rep.groups.items()}}}
+    csv_path = out_dir / case["output"]["timeseries"]
+    rec.sample()
+    t_run = time.perf_counter()
+    converged = None
+    try:
+        if exact:
+            chunk = max(1, steps // 20)
+            done = 0
+            while done < steps:
+                k = min(chunk, steps - done)
+                rec.cycle(k)
+                done += k
+                rate = done / max(time.perf_counter() - t_run, 1e-9)
+                say(f"  step {m.step}/{steps}  t = {m.time:.4g} s  {len(m.balls) * rate:.3g} particle-steps/s  "
+                    f"ETA {_duration((steps - done) / rate)}")
+        else:
+            if run["criterion"] == "force_ratio":
+                crit = measure.ForceRatioCriterion(run["ratio"])
+            else:
+                crit = measure.DisplacementCriterion(run["group"], run["tol"], run["window"])
+
+            def watch(mm):
+                ok = crit(mm)
+                v = crit.value if hasattr(crit, "value") else crit.increment
+                say(f"  step {mm.step}  t = {mm.time:.4g} s  {run['criterion']} {v:.3g}")
+                return ok
+
+            res = measure.cycle_until(m, watch, interval=run["check_interval"], max_steps=steps, recorder=rec)
+            converged = res.converged
+        if m.step % rec.interval:
+            rec.sample()
+    except BaseException:
+        write_timeseries(csv_path, rec.names, list(rec._rows), {**meta, "steps": m.step}, complete=False)
+        raise
+    wall = time.perf_counter() - t_run
+    meta.update({"steps": m.step, "time": m.time, "converged": converged, "wall_seconds": wall,
+                 "setup_seconds": t_run - t0})
+    write_timeseries(csv_path, rec.names, list(rec._rows), meta)
+    summary = {"balls": len(m.balls), "steps": m.step, "time": m.time, "converged": converged,
+               "wall_seconds": wall, "timeseries": str(csv_path), "version": __version__}
+    return summary
+
+
+# ---------------------------------------------------------------------------- documentation
+def _default_text(k: Key) -> str:
+    if k.default is REQUIRED:
+        return "**required**"
+    if k.default is None:
+        return "—"
+    if isinstance(k.default, bool):
+        return "true" if k.default else "false"
+    if isinstance(k.default, str):
+        return f'"{k.default}"'
+    return f"{k.default}"
+
+
+def _allowed_text(k: Key) -> str:
+    if k.choices:
+        return ", ".join(f'"{c}"' for c in k.choices)
+    if k.lo is not None or k.hi is not None:
+        return _range_text(k).replace("must lie in ", "").replace("must be ", "")
+    return ""
+
+
+def schema_markdown() -> str:
+    """docs/case-files.md, generated from SCHEMA and SUBMODELS."""
+    out = ["# Case files", "",
+           "<!-- Generated by seepdem.io.case.schema_markdown(); tests/io/test_case.py checks it. -->", "",
+           "A case file is TOML (read with Python's `tomllib`). `seepdem check CASE.toml` validates it and "
+           "prints a summary; `seepdem run CASE.toml [--out DIR] [--set key=value ...] [--threads N] "
+           "[--quiet]` runs it and writes a CSV time series with a JSON sidecar (the resolved case, the "
+           "seepdem version and the seed).", "",
+           "**Units are SI throughout**: lengths m, times s, stresses Pa, densities kg/m^3, "
+           "velocities m/s. The unit of every key is listed below.", "",
+           "Validation happens before anything runs. Every error is one line on stderr that names the key, "
+           "the value and what is allowed (`run.stepz: unknown key; did you mean 'steps'?`), and the exit "
+           "code is 2. Physically dubious but legal choices (a time step near the critical one) are printed "
+           "as warnings.", "",
+           "Exit codes: 0 success, 2 invalid case or argument, 1 the run failed, 130 interrupted.", "",
+           "`--set section.key=value` overrides a key before validation; the value is read as TOML "
+           "(`--set run.steps=2000`, `--set groups.small.fraction=0.2`, `--set walls.0.lo=[0,0,0]`); "
+           "setting one of `run.steps`, `run.time`, `run.until` replaces the other two.", "",
+           "Not yet in case files: the fluid coupling (a `[fluid]` section is refused with a message), VTK "
+           "output, plots, checkpoints and restart.", ""]
+    for name, sec in SCHEMA.items():
+        head = {"table": f"[{name}]", "array": f"[[{name}]]", "named": f"[{name}.<name>]"}[sec.form]
+        out += [f"## `{head}`" + (" (required)" if sec.required else ""), "", sec.doc, "",
+                "| key | type | unit | default | allowed | meaning |", "|---|---|---|---|---|---|"]
+        for key, k in sec.keys.items():
+            out.append(f"| `{key}` | {k.kind} | {k.unit or ''} | {_default_text(k)} | {_allowed_text(k)} | "
+                       f"{k.doc} |")
+        out.append("")
+        if name == "contacts":
+            out += ["### Contact sub-models", "",
+                    "Ranges are checked by the sub-model classes in `seepdem.contact` (see their docstrings "
+                    "for units). `normal` is required; the others are off when left out.", "",
+                    "| slot | model | parameters (default) |", "|---|---|---|"]
+            for slot, models in SUBMODELS.items():
+                for kw, cls in models.items():
+                    ps = ", ".join(f"`{p}`" + ("" if d is REQUIRED else f" ({d})")
+                                   for p, d in submodel_params(cls).items())
+                    out.append(f"| {slot} | `\"{kw}\"` ({cls.__name__}) | {ps} |")
+            out.append("")
+    out += ["## Example", "", "See `cases/validation/settle_column.toml` and `cases/goaf/goaf_small.toml`.", ""]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":          # python -m seepdem.io.case > docs/case-files.md
+    sys.stdout.write(schema_markdown())
