@@ -37,7 +37,8 @@ nanobind_add_module(_core NB_STATIC
   cpp/bindings/module.cpp
   cpp/bindings/bind_engine.cpp
   cpp/bindings/bind_contact.cpp
-  cpp/bindings/bind_walls.cpp)
+  cpp/bindings/bind_walls.cpp
+  cpp/bindings/bind_coupling.cpp)
 target_link_libraries(_core PRIVATE seepdem_core)
 
 install(TARGETS _core LIBRARY DESTINATION seepdem)

@@ -27,5 +27,6 @@ nb::object view(std::vector<T>& v, std::initializer_list<size_t> shape, nb::hand
 void bind_engine(nb::module_& m);
 void bind_contact(nb::module_& m);
 void bind_walls(nb::module_& m);
+void bind_coupling(nb::module_& m);
 
 }  // namespace seepdem::bind

@@ -20,4 +20,5 @@ NB_MODULE(_core, m) {
     seepdem::bind::bind_contact(m);
     seepdem::bind::bind_walls(m);
     seepdem::bind::bind_engine(m);
+    seepdem::bind::bind_coupling(m);
 }

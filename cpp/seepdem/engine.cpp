@@ -234,6 +234,20 @@ void Engine::compute_forces_impl(bool advance) {
     const double now = time;
     const int upd = advance ? 1 : 0;
 
+    // fluid: cell of every ball (own block), and for the momentum closure the ball volume per
+    // cell from per-thread partial sums added in thread order (serial when the grid is large)
+    const bool fl = fluid.enabled;
+    const bool fmom = fl && fluid.closure == kClosureMomentum;
+    const std::int64_t nfc = fl ? fluid.cells() : 0;
+    const bool fpart = fmom && nfc * nt <= std::max<std::int64_t>(4 * n, 1 << 16);
+    if (fl) {
+        fluid.ball_cell.resize(static_cast<std::size_t>(n));
+        if (fmom) fluid.vsum.assign(static_cast<std::size_t>(nfc), 0.0);
+        if (fpart) fluid.vpart.assign(static_cast<std::size_t>(nfc * nt), 0.0);
+    }
+    std::int32_t* fcell = fl ? fluid.ball_cell.data() : nullptr;
+    const FluidField& ff = fluid;
+
     foreign_.resize(nt);
     tbreaks_.resize(nt);
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
@@ -250,6 +264,14 @@ void Engine::compute_forces_impl(bool advance) {
         broke.clear();
         std::fill(F + 3 * i0, F + 3 * i1, 0.0);
         std::fill(T + 3 * i0, T + 3 * i1, 0.0);
+        if (fl) {
+            double* vp = fpart ? fluid.vpart.data() + static_cast<std::size_t>(t) * nfc : nullptr;
+            for (std::int64_t i = i0; i < i1; ++i) {
+                const std::int64_t c = fluid_cell(ff.lo, ff.h, ff.n, load3(x, i));
+                fcell[i] = static_cast<std::int32_t>(c);
+                if (vp != nullptr && c >= 0) vp[c] += sphere_volume(r[i]);
+            }
+        }
         for (std::int64_t i = i0; i < i1; ++i) {
             const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
             const double ri = r[i], mi = m[i];
@@ -335,8 +357,21 @@ void Engine::compute_forces_impl(bool advance) {
             a[8] += c.fn_el * dot(g.n, wl.normal);
         }
 #pragma omp barrier
-        // what the other threads owe this block, in thread order; then applied, gravity
-        // and body forces
+        if (fmom) {
+            if (fpart) {
+                for (std::int64_t c = nfc * t / nt; c < nfc * (t + 1) / nt; ++c) {
+                    double sum = 0.0;
+                    for (int q = 0; q < nt; ++q) sum += fluid.vpart[static_cast<std::size_t>(q) * nfc + c];
+                    fluid.vsum[c] = sum;
+                }
+            } else if (t == 0) {
+                for (std::int64_t i = 0; i < n; ++i)
+                    if (fcell[i] >= 0) fluid.vsum[fcell[i]] += sphere_volume(r[i]);
+            }
+#pragma omp barrier
+        }
+        // what the other threads owe this block, in thread order; then applied, gravity,
+        // body and fluid forces
         for (int q = 0; q < nt; ++q)
             for (const Foreign& o : foreign_[q])
                 if (o.k >= i0 && o.k < i1) {
@@ -353,6 +388,7 @@ void Engine::compute_forces_impl(bool advance) {
             F[3 * i + 2] += mi * (gravity.z + b[2]);
             if (applied != nullptr)
                 for (int c = 0; c < 3; ++c) F[3 * i + c] += applied[3 * i + c];
+            if (fl && fcell[i] >= 0) add3(F, i, fluid_force_in_cell(ff, fcell[i], load3(v, i), r[i]));
         }
     }
     for (int iw = 0; iw < nw; ++iw) {
@@ -621,6 +657,17 @@ std::int64_t Engine::bonds_intact() const {
     return c;
 }
 
+std::vector<double> Engine::fluid_forces() {
+    const std::int64_t n = balls.size();
+    std::vector<double> out(3 * static_cast<std::size_t>(n), 0.0);
+    if (!fluid.enabled) return out;
+    if (fluid.closure == kClosureMomentum) fluid_cell_volumes(fluid, n, balls.pos.data(), balls.radius.data());
+    for (std::int64_t i = 0; i < n; ++i)
+        store3(out.data(), i, fluid_force_on(fluid, load3(balls.pos.data(), i), load3(balls.vel.data(), i),
+                                             balls.radius[i]));
+    return out;
+}
+
 std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     auto cap = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
     std::size_t foreign = 0;
@@ -633,6 +680,8 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
         {"contact_history", cap(nl.hist) + cap(nl.wc_hist)},
         {"thread_buffers", foreign + cap(wbuf_)},
         {"walls", cap(walls) + cap(table.models) + cap(table.pair) + cap(body_accel)},
+        {"fluid", cap(fluid.flux) + cap(fluid.porosity) + cap(fluid.log_porosity) + cap(fluid.grad_p) +
+                      cap(fluid.vsum) + cap(fluid.vpart) + cap(fluid.ball_cell)},
     };
 }
 

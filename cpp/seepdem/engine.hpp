@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "contact/evaluate.hpp"
+#include "coupling/fluid_force.hpp"
 #include "neighbor/neighbor.hpp"
 #include "particles/particles.hpp"
 #include "walls/walls.hpp"
@@ -129,6 +130,14 @@ public:
     std::int64_t next_id() const { return next_id_; }
     std::size_t bytes() const;
     std::vector<std::pair<std::string, std::size_t>> memory() const;   // bytes by part
+
+    // Coarse-grid fluid fields (coupling/fluid_force.hpp): when enabled, every force
+    // evaluation adds the fluid force on each ball inside the grid, like the applied force.
+    FluidField fluid;
+    // The fluid fields changed: re-evaluate the forces before the next use (no rebuild).
+    void fluid_changed() { forces_valid_ = false; }
+    // Fluid force on every ball at the current state (no side effects), (N, 3).
+    std::vector<double> fluid_forces();
 
     // profiling counters [s]
     double t_build = 0.0, t_force = 0.0, t_integrate = 0.0;
