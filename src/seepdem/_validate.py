@@ -55,3 +55,10 @@ def vector3(name: str, value, *, unit: bool = False) -> np.ndarray:
             raise ValueError(f"{name} = {value!r}: must be a non-zero vector")
         a = a / n
     return a
+
+
+def one_of(name: str, value, choices) -> object:
+    """``value`` if it is one of ``choices``, else a ValueError naming both."""
+    if value not in choices:
+        raise ValueError(f"{name} = {value!r}: must be one of {', '.join(map(str, choices))}")
+    return value

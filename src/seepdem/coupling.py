@@ -39,6 +39,7 @@ from .fluid.grid import Grid
 from .fluid.permeability import Medium, make_medium
 from .fluid.porosity import PorosityField, compute_porosity
 from .fluid.properties import WATER, Fluid
+from ._validate import one_of
 
 DRAGS = ("di_felice",)
 
@@ -225,10 +226,8 @@ def push_fields(model, grid: Grid, flow: FlowField, medium: Medium, *, velocity:
     """Put a solved flow into the engine: from now on every force evaluation adds the fluid force
     (``closure`` "drag" with Di Felice on the ``velocity`` "superficial"/"interstitial" slip, or
     "momentum"), with buoyancy when the flow was solved with gravity."""
-    if velocity not in VELOCITIES:
-        raise ValueError(f"velocity = {velocity!r}: must be one of {', '.join(VELOCITIES)}")
-    if closure not in CLOSURES:
-        raise ValueError(f"closure = {closure!r}: must be one of {', '.join(CLOSURES)}")
+    one_of("velocity", velocity, VELOCITIES)
+    one_of("closure", closure, CLOSURES)
     e = model._engine
     g = np.zeros(3) if flow.gravity is None else np.asarray(flow.gravity, float)
     rho = flow.fluid.density

@@ -52,7 +52,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .._validate import finite_array, in_range, positive
+from .._validate import finite_array, in_range, positive, one_of
 from .errors import ConvergenceError, FlowRegimeWarning
 from .grid import FACES, Grid, face_axis
 from .permeability import Medium
@@ -551,12 +551,9 @@ def solve_flow(grid: Grid, medium: Medium, boundary: dict, *, fluid: Fluid = WAT
         FlowField.
     """
     t0 = time.perf_counter()
-    if regime not in REGIMES:
-        raise ValueError(f"regime = {regime!r}: must be one of {', '.join(REGIMES)}")
-    if method not in METHODS:
-        raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
-    if linear_solver not in LINEAR_SOLVERS:
-        raise ValueError(f"linear_solver = {linear_solver!r}: must be one of {', '.join(LINEAR_SOLVERS)}")
+    one_of("regime", regime, REGIMES)
+    one_of("method", method, METHODS)
+    one_of("linear_solver", linear_solver, LINEAR_SOLVERS)
     positive("rtol", rtol)
     relaxation = in_range("relaxation", relaxation, 0.0, 1.0, lo_open=True)
     if gravity is not None:

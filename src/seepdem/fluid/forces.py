@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import finite_array
+from .._validate import finite_array, one_of
 from .darcy import FlowField
 from .drag import DRAG_LAWS, buoyancy_force, pressure_gradient_force
 from .grid import Grid
@@ -124,12 +124,9 @@ def particle_forces(grid: Grid, flow: FlowField, medium: Medium, positions, radi
         interpolate: trilinear interpolation of the cell fields at the particle centres instead of
             the particle's own cell (closure="drag" only).
     """
-    if velocity not in VELOCITIES:
-        raise ValueError(f"velocity = {velocity!r}: must be one of {', '.join(VELOCITIES)}")
-    if closure not in CLOSURES:
-        raise ValueError(f"closure = {closure!r}: must be one of {', '.join(CLOSURES)}")
-    if hydrostatics not in HYDROSTATICS:
-        raise ValueError(f"hydrostatics = {hydrostatics!r}: must be one of {', '.join(HYDROSTATICS)}")
+    one_of("velocity", velocity, VELOCITIES)
+    one_of("closure", closure, CLOSURES)
+    one_of("hydrostatics", hydrostatics, HYDROSTATICS)
     if closure == "drag" and drag not in DRAG_LAWS:
         raise ValueError(f"drag = {drag!r}: must be one of {', '.join(DRAG_LAWS)}")
     x = finite_array("positions", positions, (3,)).reshape(-1, 3)

@@ -11,15 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import finite_array
+from .._validate import finite_array, one_of
 
 FACES = ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
 
 
 def face_axis(face: str) -> tuple[int, int]:
     """(axis, side) of a face name: side 0 for the min face, 1 for the max face."""
-    if face not in FACES:
-        raise ValueError(f"face = {face!r}: must be one of {', '.join(FACES)}")
+    one_of("face", face, FACES)
     i = FACES.index(face)
     return i // 2, i % 2
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import finite_array, in_range, positive
+from .._validate import finite_array, in_range, positive, one_of
 
 MODELS = ("kozeny-carman", "ergun", "constant")
 
@@ -106,8 +106,7 @@ def make_medium(porosity, diameter=None, *, model: str = "kozeny-carman", permea
     floor = in_range("floor", floor, 0.0, 1.0, lo_open=True, hi_open=True)
     if cap is not None:
         cap = in_range("cap", cap, floor, 1.0, hi_open=True)
-    if model not in MODELS:
-        raise ValueError(f"model = {model!r}: must be one of {', '.join(MODELS)}")
+    one_of("model", model, MODELS)
     k_ergun, beta_ergun = ergun(phi, d, cap=cap, floor=floor)
     if model == "kozeny-carman":
         k = kozeny_carman(phi, d, cap=cap, floor=floor)

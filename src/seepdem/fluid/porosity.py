@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import geometry
-from .._validate import finite_array, in_range
+from .._validate import finite_array, in_range, one_of
 from .errors import FluidAccuracyWarning
 from .grid import Grid
 
@@ -124,8 +124,7 @@ def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor
     Returns:
         PorosityField.
     """
-    if method not in METHODS:
-        raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+    one_of("method", method, METHODS)
     if overlap not in ("report", "subtract"):
         raise ValueError(f"overlap = {overlap!r}: must be 'report' or 'subtract'")
     floor = in_range("floor", floor, 0.0, 1.0, hi_open=True)

@@ -78,6 +78,7 @@ from .. import geometry
 from ..fluid import (WATER, Fluid, Pressure, compute_porosity, di_felice, kozeny_carman, make_grid,
                      make_medium, pair_overlaps, particle_forces, solve_flow)
 from ..fluid.errors import FlowRegimeWarning, FluidAccuracyWarning
+from .._validate import one_of
 
 METHODS = ("centre", "centre+correction", "exact")
 RATIOS = (1.0, 2.0, 3.0, 5.0, 10.0, 20.0)
@@ -265,8 +266,7 @@ def error_case(packing: Packing, shape, method: str, *, inlet_pressure: float = 
                fluid: Fluid = WATER, overlap: str = "subtract") -> ErrorRow:
     """Simulated against theoretical superficial velocity and Di Felice drag for one packing,
     grid and porosity method (one of ``METHODS``)."""
-    if method not in METHODS:
-        raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+    one_of("method", method, METHODS)
     lo, hi = packing.lo, packing.hi
     grid = make_grid(lo, hi, shape=shape)
     c, rad = packing.centers, packing.radii
