@@ -143,8 +143,10 @@ class Coupling:
         """Deposit the porosity now and push it into the engine."""
         t0 = time.perf_counter()
         b = self.model.balls
+        # the engine's neighbour list holds every overlapping pair: no k-d tree needed
+        options = {"pairs": self.model._engine.neighbor_pairs(), **self.porosity_options}
         self.porosity = compute_porosity(self.grid, b.position, b.radius, method=self.porosity_method,
-                                         warn=self.warn, **self.porosity_options)
+                                         warn=self.warn, **options)
         self.medium = make_medium(self.porosity, **self.medium_options)
         t1 = time.perf_counter()
         self.timers["porosity"] += t1 - t0

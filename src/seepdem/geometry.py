@@ -263,8 +263,21 @@ def deposit_sphere_volumes(edges, centers, radii, weights=None, chunk=200_000):
     last = np.stack([_plane_index(edges[d], c[:, d] + r[:]) for d in range(3)], axis=1)
     span = (last - first + 1).max(axis=1)  # cells per axis to visit (padded to the widest axis)
     strides = np.array([shape[1] * shape[2], shape[2], 1])
+    # a sphere wholly inside one cell puts its whole volume there: no corner function needed
+    # (on coarse fluid grids that is most spheres)
+    whole = span == 1
+    for d in range(3):
+        whole &= (c[:, d] - r >= edges[d][first[:, d]]) & (c[:, d] + r <= edges[d][first[:, d] + 1])
+    if np.any(whole):
+        flat1 = first[whole] @ strides
+        v1 = sphere_volume(r[whole])
+        vol += np.bincount(flat1, weights=v1, minlength=ncell)
+        if nw:
+            for k in range(nw):
+                wsum[:, k] += np.bincount(flat1, weights=w[whole, k], minlength=ncell)
+        span = np.where(whole, 0, span)
     # group spheres by span so that each batch is a dense (n, m+1, m+1, m+1) lattice
-    for m in np.unique(span):
+    for m in np.unique(span[span > 0]):
         sel_all = np.nonzero(span == m)[0]
         per = max(1, chunk // int((m + 1) ** 3))
         for s0 in range(0, sel_all.size, per):

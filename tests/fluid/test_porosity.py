@@ -152,3 +152,23 @@ def test_sauter_diameter_and_outside_volume():
     assert out.outside_volume == pytest.approx(geometry.sphere_volume(0.1) / 2, rel=1e-12)
     with pytest.raises(ValueError, match="method"):
         compute_porosity(g, c, r, method="voronoi")
+
+
+def test_given_candidate_pairs_give_the_same_overlaps():
+    """Overlaps from a neighbour list (a superset of the touching pairs) equal the k-d tree's."""
+    import seepdem
+    from seepdem.fluid.porosity import pair_overlaps
+
+    rng = np.random.default_rng(4)
+    c = rng.uniform(0, 0.05, (400, 3))
+    r = rng.uniform(0.002, 0.004, 400)
+    m = seepdem.Model(threads=1, skin=1e-3)
+    m.add_balls(c, r)
+    m.set_contact(seepdem.LinearContact(kn=1.0, ks=1.0))
+    i, j = m._engine.neighbor_pairs()
+    ids = m.balls.id                      # the engine may have re-sorted: map back to input order
+    ref = pair_overlaps(c, r)
+    got = pair_overlaps(c, r, pairs=(ids[i], ids[j]))
+    key = lambda a, b: sorted(zip(a.tolist(), b.tolist()))
+    assert key(got[0], got[1]) == key(ref[0], ref[1])
+    assert np.isclose(got[2].sum(), ref[2].sum(), rtol=1e-14)

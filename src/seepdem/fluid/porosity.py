@@ -69,11 +69,13 @@ class PorosityField:
         return float(self.porosity.mean())
 
 
-def pair_overlaps(centers, radii):
+def pair_overlaps(centers, radii, pairs=None):
     """Overlapping sphere pairs and their lens volumes.
 
     Args:
         centers: (N, 3) [m]. radii: (N,) [m].
+        pairs: optional (i, j) candidate index arrays (a superset of the overlapping pairs);
+            default: every pair closer than twice the largest radius, by k-d tree.
 
     Returns:
         (i, j, volume, lens_centre): index arrays with i < j, the lens volumes [m³]
@@ -87,12 +89,15 @@ def pair_overlaps(centers, radii):
     if c.shape[0] < 2:
         e = np.zeros(0, dtype=np.int64)
         return e, e, np.zeros(0), np.zeros((0, 3))
-    tree = cKDTree(c)
-    pairs = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
-    if pairs.size == 0:
+    if pairs is None:
+        found = cKDTree(c).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+        i, j = found[:, 0], found[:, 1]
+    else:
+        a, b = (np.asarray(x, dtype=np.int64) for x in pairs)
+        i, j = np.minimum(a, b), np.maximum(a, b)
+    if i.size == 0:
         e = np.zeros(0, dtype=np.int64)
         return e, e, np.zeros(0), np.zeros((0, 3))
-    i, j = pairs[:, 0], pairs[:, 1]
     dvec = c[j] - c[i]
     d = np.linalg.norm(dvec, axis=1)
     keep = d < r[i] + r[j]
@@ -105,7 +110,8 @@ def pair_overlaps(centers, radii):
 
 
 def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor: float = 0.005,
-                     correction=False, overlap: str = "report", warn: bool = True) -> PorosityField:
+                     correction=False, overlap: str = "report", warn: bool = True,
+                     pairs=None) -> PorosityField:
     """Porosity of every cell of ``grid`` from spheres.
 
     Args:
@@ -117,6 +123,8 @@ def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor
         correction: the centre method's porosity correction factor c = φ_model / mean(φ):
             False (none), True (φ_model = 1 − Σ V_p / V_grid of the particles inside the grid)
             or a number (φ_model given). The corrected porosity is clipped to [floor, 1].
+        pairs: optional (i, j) index arrays of candidate pairs (a superset of the overlapping
+            ones, e.g. a DEM neighbour list); without them a k-d tree finds the pairs.
         overlap: "report" (compute the total lens volume of overlapping pairs) or "subtract"
             (also remove each lens volume from the cell holding the lens centre).
         warn: issue ``FluidAccuracyWarning`` where the method is known to be inaccurate.
@@ -154,7 +162,7 @@ def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor
         w3 = np.bincount(flat, weights=r[inside] ** 3, minlength=n).reshape(shape)
         outside = total - float(vp.sum())
 
-    _, _, lens, lens_centre = pair_overlaps(c, r)
+    _, _, lens, lens_centre = pair_overlaps(c, r, pairs=pairs)
     overlap_volume = float(lens.sum())
     if overlap == "subtract" and lens.size:
         at = grid.contains(lens_centre)
