@@ -659,6 +659,36 @@ class ForceRatioCriterion:
         return f"ForceRatioCriterion(ratio={self.ratio:g}, kind={self.kind!r})"
 
 
+class ServoCriterion:
+    """Equilibrium under load: every wall with an active servo carries its target stress
+    within ``tol`` (relative), and ``inner`` (e.g. the goaf study's displacement criterion)
+    holds.  Without it, a loose specimen whose roof has not yet reached the balls looks
+    settled: nothing moves while the servo is still closing."""
+
+    def __init__(self, inner, tol: float = 0.02):
+        self.inner = inner
+        self.tol = positive("tol", tol)
+        self.value = math.inf      # largest relative stress error of the servo walls
+
+    def reset(self) -> None:
+        self.value = math.inf
+        if hasattr(self.inner, "reset"):
+            self.inner.reset()
+
+    def __call__(self, model) -> bool:
+        ok_inner = self.inner(model)         # always called: it keeps its own window
+        errs = []
+        for w in model.walls.values():
+            if w.servo_active:
+                target = w._data().servo_stress
+                errs.append(abs(w.stress - target) / max(abs(target), 1e-300))
+        self.value = max(errs, default=0.0)
+        return ok_inner and self.value <= self.tol
+
+    def __repr__(self) -> str:
+        return f"ServoCriterion({self.inner!r}, tol={self.tol:g})"
+
+
 @dataclass(frozen=True)
 class RunResult:
     """converged: a criterion held; steps: cycles run; checks: criterion evaluations."""

@@ -67,3 +67,16 @@ def test_strong_upward_load_lifts_the_roof():
     m.set_body_force("default", [0, 0, 2.0 * sigma * L * L / total_mass])
     m.cycle(20000)
     assert m.walls["zmax"].position[2] > z0 + 1e-4
+
+
+def test_equilibrium_waits_for_the_servo():
+    """A roof still closing on a loose bed must not count as equilibrium."""
+    from seepdem import measure
+
+    m, L = packed_box(n_side=4)
+    m.walls["zmax"].position = [0, 0, 1.5 * L]       # far above the balls
+    m.walls["zmax"].servo(1e4, area=L * L, max_velocity=0.01)
+    crit = measure.ServoCriterion(measure.DisplacementCriterion(None, 1e-5, 2000))
+    res = measure.cycle_until(m, crit, interval=1000, max_steps=4000)
+    assert not res.converged          # the balls are still, but the roof has not arrived
+    assert crit.value == pytest.approx(1.0)

@@ -892,10 +892,15 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
             else:
                 crit = measure.DisplacementCriterion(run["group"], run["tol"], run["window"])
 
+            inner = crit
+            if any(w.servo_active for w in m.walls.values()):
+                crit = measure.ServoCriterion(inner)      # settled only once the servos hold their stress
+
             def watch(mm):
                 ok = crit(mm)
-                v = crit.value if hasattr(crit, "value") else crit.increment
-                say(f"  step {mm.step}  t = {mm.time:.4g} s  {run['criterion']} {v:.3g}")
+                v = inner.value if hasattr(inner, "value") else inner.increment
+                extra = f"  servo error {crit.value:.3g}" if crit is not inner else ""
+                say(f"  step {mm.step}  t = {mm.time:.4g} s  {run['criterion']} {v:.3g}{extra}")
                 return ok
 
             res = measure.cycle_until(m, watch, interval=run["check_interval"], max_steps=steps, recorder=rec)
