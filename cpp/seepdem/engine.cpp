@@ -292,16 +292,8 @@ void Engine::compute_forces_impl(bool advance) {
                     missing_model = true;
                     continue;
                 }
-                const double dist = std::sqrt(d2);
-                ContactGeom g;
-                g.n = (1.0 / dist) * d;
-                g.overlap = rsum - dist;
-                g.r1 = ri; g.r2 = r[j]; g.m1 = mi; g.m2 = m[j];
-                g.cr1 = ri - 0.5 * g.overlap;
-                g.cr2 = r[j] - 0.5 * g.overlap;
-                const Vec3 wj = load3(w, j);
-                g.vrel = vi - load3(v, j) - cross(g.cr1 * wi + g.cr2 * wj, g.n);
-                g.wrel = wi - wj;
+                const ContactGeom g =
+                    ball_pair_geom(d, std::sqrt(d2), ri, r[j], mi, m[j], vi, load3(v, j), wi, load3(w, j));
                 const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
                 fi = fi + c.f;
                 ti = ti + c.t1;
@@ -329,8 +321,9 @@ void Engine::compute_forces_impl(bool advance) {
             const Wall& wl = walls[iw];
             double* he = nl.wc_hist.data() + e * H;
             const double ri = r[i];
-            ContactGeom g;
-            if (!wall_contact(wl, load3(x, i), ri, 0.0, g.n, g.overlap)) {
+            Vec3 nrm;
+            double ov;
+            if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
                 if (upd) clear_history(he, Hc ? Hc : H);
                 continue;
             }
@@ -339,12 +332,7 @@ void Engine::compute_forces_impl(bool advance) {
                 missing_model = true;
                 continue;
             }
-            g.r1 = ri; g.r2 = 0.0; g.m1 = m[i]; g.m2 = 0.0;
-            g.cr1 = ri - 0.5 * g.overlap;
-            g.cr2 = 0.0;
-            const Vec3 wi = load3(w, i);
-            g.vrel = load3(v, i) - g.cr1 * cross(wi, g.n) - wl.vel;
-            g.wrel = wi;
+            const ContactGeom g = ball_wall_geom(nrm, ov, ri, m[i], load3(v, i), load3(w, i), wl.vel);
             const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
             add3(F, i, c.f);
             add3(T, i, c.t1);
@@ -594,15 +582,8 @@ ContactRecords Engine::contacts() {
             double* he = &nl.hist[e * nl.stride];
             const bool bonded = bonds && he[kHistBond] == 1.0;
             if ((d2 >= rsum * rsum && !bonded) || k < 0) continue;
-            const double dist = std::sqrt(d2);
-            ContactGeom g;
-            g.n = (1.0 / dist) * d;
-            g.overlap = rsum - dist;
-            g.r1 = ri; g.r2 = balls.radius[j]; g.m1 = balls.mass[i]; g.m2 = balls.mass[j];
-            g.cr1 = ri - 0.5 * g.overlap;
-            g.cr2 = balls.radius[j] - 0.5 * g.overlap;
-            g.vrel = load3(v, i) - load3(v, j) - cross(g.cr1 * load3(w, i) + g.cr2 * load3(w, j), g.n);
-            g.wrel = load3(w, i) - load3(w, j);
+            const ContactGeom g = ball_pair_geom(d, std::sqrt(d2), ri, balls.radius[j], balls.mass[i], balls.mass[j],
+                                                 load3(v, i), load3(v, j), load3(w, i), load3(w, j));
             const ContactResult c = evaluate_contact(table.models[k], g, he, dt, 0);
             record(i, j, balls.id[j], c, g, bonded);
         }
@@ -610,14 +591,12 @@ ContactRecords Engine::contacts() {
     for (std::size_t e = 0; e < nl.wc_ball.size(); ++e) {
         const std::int64_t i = nl.wc_ball[e];
         const int iw = nl.wc_wall[e];
-        ContactGeom g;
+        Vec3 nrm;
+        double ov;
         const int k = table.index(balls.group[i], 0);
-        if (k < 0 || !wall_contact(walls[iw], load3(x, i), balls.radius[i], 0.0, g.n, g.overlap)) continue;
-        g.r1 = balls.radius[i]; g.r2 = 0.0; g.m1 = balls.mass[i]; g.m2 = 0.0;
-        g.cr1 = balls.radius[i] - 0.5 * g.overlap;
-        g.cr2 = 0.0;
-        g.vrel = load3(v, i) - g.cr1 * cross(load3(w, i), g.n) - walls[iw].vel;
-        g.wrel = load3(w, i);
+        if (k < 0 || !wall_contact(walls[iw], load3(x, i), balls.radius[i], 0.0, nrm, ov)) continue;
+        const ContactGeom g = ball_wall_geom(nrm, ov, balls.radius[i], balls.mass[i], load3(v, i), load3(w, i),
+                                             walls[iw].vel);
         const ContactResult c = evaluate_contact(table.models[k], g, &nl.wc_hist[e * nl.stride], dt, 0);
         record(i, -1 - iw, -1 - iw, c, g, false);
     }

@@ -62,3 +62,10 @@ def one_of(name: str, value, choices) -> object:
     if value not in choices:
         raise ValueError(f"{name} = {value!r}: must be one of {', '.join(map(str, choices))}")
     return value
+
+
+def whole_number(name: str, value, lo: int = 1) -> int:
+    """``value`` as an int if it is a whole number >= lo (bools refused), else a ValueError."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} = {value!r}: must be a whole number >= {lo}")
+    return int(value)

@@ -39,7 +39,7 @@ from .fluid.grid import Grid
 from .fluid.permeability import Medium, make_medium
 from .fluid.porosity import PorosityField, compute_porosity
 from .fluid.properties import WATER, Fluid
-from ._validate import one_of
+from ._validate import one_of, whole_number
 
 DRAGS = ("di_felice",)
 
@@ -274,6 +274,5 @@ def couple(model, grid: Grid, boundary: dict, *, steps: int, fluid: Fluid = WATE
 
 
 def _count(name, n, allow_zero=False):
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < (0 if allow_zero else 1):
-        raise ValueError(f"{name} = {n!r}: must be a whole number >= {0 if allow_zero else 1}")
+    whole_number(name, n, 0 if allow_zero else 1)
     return int(n)

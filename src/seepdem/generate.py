@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import finite_array, in_range, positive, vector3
+from ._validate import finite_array, in_range, positive, vector3, whole_number
 
 __all__ = [
     "Box", "Cylinder", "GenerationReport", "GroupReport", "SizeGroup", "Specimen",
@@ -697,8 +697,7 @@ def _check_request(container, groups, porosity, method, max_balls):
         raise ValueError(f"container: the largest radius {rmax:.6g} m (group "
                          f"{max(groups, key=lambda g: g.rmax).name!r}) needs a container at least "
                          f"{2 * rmax:.6g} m across, got {container.size_text()}")
-    if isinstance(max_balls, bool) or not isinstance(max_balls, (int, np.integer)) or max_balls < 1:
-        raise ValueError(f"max_balls = {max_balls!r}: must be a whole number >= 1")
+    whole_number("max_balls", max_balls, 1)
     return groups, n
 
 
@@ -925,8 +924,7 @@ def generate(container: Container, groups, porosity: float, *, seed=None, method
     for name, v in (("relax_stages", relax_stages), ("stage_steps", stage_steps),
                     ("relax_steps", relax_steps), ("max_trials_per_ball", max_trials_per_ball),
                     ("max_cells", max_cells)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name} = {v!r}: must be a whole number >= 1")
+        whole_number(name, v, 1)
     rng = _rng(seed)
     radii, gidx = _draw_radii(groups, (1.0 - n_target) * container.volume, rng, max_balls)
     kw = {"max_trials_per_ball": max_trials_per_ball, "max_cells": max_cells}
@@ -991,8 +989,7 @@ def deposit(specimen: Specimen, *, contact=None, density=2600.0, gravity: float 
     in_range("ratio", ratio, 0.0, 1.0, lo_open=True)
     in_range("local_damping", local_damping, 0.0, 1.0, hi_open=True)
     for name, v in (("check_interval", check_interval), ("max_steps", max_steps)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name} = {v!r}: must be a whole number >= 1")
+        whole_number(name, v, 1)
     if contact is None:
         contact = LinearContact(emod=1e8, kratio=2.0, friction=0.5, damping_normal=0.3, no_tension=True)
     m = Model(threads=threads, skin=0.2 * float(specimen.radii.min()))

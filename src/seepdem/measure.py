@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._validate import finite_array, positive, vector3
+from ._validate import finite_array, positive, vector3, whole_number
 from .geometry import deposit_sphere_volumes, sphere_box_volume, sphere_lens_volume
 
 __all__ = [
@@ -705,8 +705,7 @@ def cycle_until(model, criterion: Callable | Sequence[Callable], *, interval: in
     interval meanwhile."""
     crits = list(criterion) if isinstance(criterion, Sequence) else [criterion]
     for name, v in (("interval", interval), ("max_steps", max_steps)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name} = {v!r}: must be a whole number >= 1")
+        whole_number(name, v, 1)
     done = checks = 0
     next_check = interval
     while done < max_steps:
@@ -805,8 +804,7 @@ class Recorder:
 
     def cycle(self, n: int) -> None:
         """Cycle the model n steps, sampling at every multiple of ``interval`` of model.step."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"n = {n!r}: must be a whole number >= 0")
+        whole_number("n", n, 0)
         end = self.model.step + int(n)
         while self.model.step < end:
             nxt = (self.model.step // self.interval + 1) * self.interval

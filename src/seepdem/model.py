@@ -11,7 +11,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from . import _core
-from ._validate import finite_array, in_range, positive, vector3
+from ._validate import finite_array, in_range, positive, vector3, whole_number
 from .contact import ContactModel
 
 WALL_GROUP = "wall"
@@ -297,8 +297,7 @@ class Model:
 
     @threads.setter
     def threads(self, n):
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"threads = {n!r}: must be a whole number >= 1")
+        whole_number("threads", n, 1)
         self._engine.nthreads = int(n)
 
     @property
@@ -347,8 +346,7 @@ class Model:
 
     @sort_interval.setter
     def sort_interval(self, n):
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"sort_interval = {n!r}: must be a whole number >= 0")
+        whole_number("sort_interval", n, 0)
         self._engine.sort_interval = int(n)
 
     @property
@@ -558,8 +556,7 @@ class Model:
 
     @outlet_interval.setter
     def outlet_interval(self, n):
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"outlet_interval = {n!r}: must be a whole number >= 1")
+        whole_number("outlet_interval", n, 1)
         self._engine.outlet_interval = int(n)
 
     def removed(self) -> dict[str, np.ndarray]:
@@ -671,8 +668,7 @@ class Model:
     # ------------------------------------------------------------------ running
     def cycle(self, n: int) -> None:
         """Run n cycles of dt."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"cycle: n = {n!r}: must be a whole number >= 0")
+        whole_number("cycle: n", n, 0)
         if self._engine.dt <= 0:
             raise ValueError("dt is not set: give model.dt a positive time step [s] "
                              "(model.critical_timestep() estimates the largest stable one)")

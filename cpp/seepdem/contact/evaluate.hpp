@@ -24,6 +24,33 @@ struct ContactGeom {
     Vec3 wrel;       // angular velocity of ball 1 minus body 2's [rad/s]
 };
 
+// Geometry of a ball-ball pair from the centre offset d = x1 - x2 (|d| = dist).
+SEEPDEM_HD ContactGeom ball_pair_geom(Vec3 d, double dist, double r1, double r2, double m1, double m2, Vec3 v1,
+                                      Vec3 v2, Vec3 w1, Vec3 w2) {
+    ContactGeom g;
+    g.n = (1.0 / dist) * d;
+    g.overlap = r1 + r2 - dist;
+    g.r1 = r1; g.r2 = r2; g.m1 = m1; g.m2 = m2;
+    g.cr1 = r1 - 0.5 * g.overlap;
+    g.cr2 = r2 - 0.5 * g.overlap;
+    g.vrel = v1 - v2 - cross(g.cr1 * w1 + g.cr2 * w2, g.n);
+    g.wrel = w1 - w2;
+    return g;
+}
+
+// Geometry of a ball-wall contact, given the normal and overlap from wall_contact.
+SEEPDEM_HD ContactGeom ball_wall_geom(Vec3 n, double overlap, double r1, double m1, Vec3 v1, Vec3 w1, Vec3 vwall) {
+    ContactGeom g;
+    g.n = n;
+    g.overlap = overlap;
+    g.r1 = r1; g.r2 = 0.0; g.m1 = m1; g.m2 = 0.0;
+    g.cr1 = r1 - 0.5 * overlap;
+    g.cr2 = 0.0;
+    g.vrel = v1 - g.cr1 * cross(w1, n) - vwall;
+    g.wrel = w1;
+    return g;
+}
+
 struct ContactResult {
     Vec3 f{0, 0, 0};    // total force on ball 1 [N]
     Vec3 t1{0, 0, 0};   // moment on ball 1 about its centre [N m]
