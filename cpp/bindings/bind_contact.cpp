@@ -9,7 +9,7 @@ void bind_contact(nb::module_& m) {
     c.def(nb::init<>());
 #define SEEPDEM_FIELD(name) c.def_rw(#name, &ContactParams::name)
     SEEPDEM_FIELD(normal); SEEPDEM_FIELD(from_modulus); SEEPDEM_FIELD(kn); SEEPDEM_FIELD(ks);
-    SEEPDEM_FIELD(emod); SEEPDEM_FIELD(kratio); SEEPDEM_FIELD(young); SEEPDEM_FIELD(poisson);
+    SEEPDEM_FIELD(emod); SEEPDEM_FIELD(kratio); SEEPDEM_FIELD(estar); SEEPDEM_FIELD(gstar);
     SEEPDEM_FIELD(damping); SEEPDEM_FIELD(beta_n); SEEPDEM_FIELD(beta_s); SEEPDEM_FIELD(restitution);
     SEEPDEM_FIELD(no_tension); SEEPDEM_FIELD(tangential); SEEPDEM_FIELD(fric); SEEPDEM_FIELD(rolling);
     SEEPDEM_FIELD(rfric); SEEPDEM_FIELD(rdamp); SEEPDEM_FIELD(twisting); SEEPDEM_FIELD(tfric);

@@ -99,6 +99,31 @@ void bind_engine(nb::module_& m) {
             return e.bond_pairs(v, gap);
         }, nb::arg("mask"), nb::arg("gap"))
         .def_prop_ro("bonds_intact", &Engine::bonds_intact)
+        .def("parallel_bonds", [](const Engine& e) {
+            const size_t k = static_cast<size_t>(e.bonds.size());
+            std::vector<std::int64_t> a(k), b(k);
+            std::vector<double> fn(k), mt(k), fs(3 * k), mb(3 * k);
+            for (size_t q = 0; q < k; ++q) {
+                a[q] = e.balls.id[e.bonds.b1[q]];
+                b[q] = e.balls.id[e.bonds.b2[q]];
+                const double* s = &e.bonds.state[q * kPBState];
+                fn[q] = s[kPBFn];
+                mt[q] = s[kPBMt];
+                for (int c = 0; c < 3; ++c) {
+                    fs[3 * q + c] = s[kPBFs + c];
+                    mb[3 * q + c] = s[kPBMb + c];
+                }
+            }
+            nb::dict d;
+            d["id1"] = owned_array(std::move(a), {k});
+            d["id2"] = owned_array(std::move(b), {k});
+            d["fn"] = owned_array(std::move(fn), {k});
+            d["fs"] = owned_array(std::move(fs), {k, 3});
+            d["mt"] = owned_array(std::move(mt), {k});
+            d["mb"] = owned_array(std::move(mb), {k, 3});
+            return d;
+        }, "Intact parallel bonds: id1, id2, normal force fn (tension +) [N], shear force fs on ball id1 "
+           "(K, 3) [N], twisting moment mt [N m], bending moment mb on ball id1 (K, 3) [N m].")
         .def("breaks", [](const Engine& e) {
             const size_t k = e.breaks.size();
             std::vector<double> t(k), p(3 * k);

@@ -66,9 +66,9 @@ int ContactTable::history_size() const {
     return h;
 }
 
-bool ContactTable::has_bonds() const {
+bool ContactTable::has_contact_bonds() const {
     for (const auto& m : models)
-        if (m.bond != kBondNone) return true;
+        if (m.bond == kBondContact) return true;
     return false;
 }
 
@@ -138,6 +138,7 @@ std::int64_t Engine::add_wall(const Wall& w) {
 void Engine::rebuild(const std::vector<std::int64_t>* old_to_new) {
     auto t0 = Clock::now();
     nl.build(balls, walls, nthreads, old_to_new);
+    if (old_to_new != nullptr && !bonds.empty()) bonds.remap(*old_to_new);
     // a bonded pair that drifted out of the neighbour cutoff cannot be followed: it is
     // recorded as a break (mode 3) rather than dropped silently
     for (const auto& ab : nl.lost_bonds) {
@@ -229,7 +230,7 @@ void Engine::compute_forces_impl(bool advance) {
     const ContactParams* models = table.models.data();
     const std::int32_t* pair = table.pair.data();
     const int ng = table.ngroups;
-    const bool bonds = General && table.has_bonds();
+    const bool cbonds = General && table.has_contact_bonds();
     const double h = dt;
     const double now = time;
     const int upd = advance ? 1 : 0;
@@ -253,8 +254,14 @@ void Engine::compute_forces_impl(bool advance) {
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
+    const std::int64_t nbonds = bonds.size();
+    const std::int32_t* bb1 = bonds.b1.data();
+    const std::int32_t* bb2 = bonds.b2.data();
+    double* bstate = bonds.state.data();
+    std::vector<std::uint8_t> bgone(upd && nbonds > 0 ? nbonds : 0, 0);
+    std::int64_t nbroke = 0;
 
-#pragma omp parallel num_threads(nt) reduction(|| : missing_model)
+#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke)
     {
         const int t = thread_id();
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
@@ -283,7 +290,7 @@ void Engine::compute_forces_impl(bool advance) {
                 const double rsum = ri + r[j];
                 const double d2 = norm2(d);
                 double* he = hist + e * (Hc ? Hc : H);
-                if (d2 >= rsum * rsum && !(bonds && he[kHistBond] == 1.0)) {
+                if (d2 >= rsum * rsum && !(cbonds && he[kHistBond] == 1.0)) {
                     if (upd) clear_history(he, Hc ? Hc : H);
                     continue;
                 }
@@ -310,6 +317,37 @@ void Engine::compute_forces_impl(bool advance) {
             }
             add3(F, i, fi);
             add3(T, i, ti);
+        }
+        // parallel bonds of the balls of this block (the list is sorted by b1)
+        if (nbonds > 0) {
+            const std::int64_t q0 = std::lower_bound(bb1, bb1 + nbonds, i0) - bb1;
+            const std::int64_t q1 = std::lower_bound(bb1, bb1 + nbonds, i1) - bb1;
+            for (std::int64_t q = q0; q < q1; ++q) {
+                const std::int64_t i = bb1[q], j = bb2[q];
+                const int k = pair[grp[i] * ng + grp[j]];
+                if (k < 0 || models[k].bond != kBondParallel) continue;   // inert under this table
+                const Vec3 d = load3(x, i) - load3(x, j);
+                const ContactGeom g = ball_pair_geom(d, std::sqrt(norm2(d)), r[i], r[j], m[i], m[j], load3(v, i),
+                                                     load3(v, j), load3(w, i), load3(w, j));
+                const ContactResult c = evaluate_parallel_bond(models[k], g, bstate + q * kPBState, h, upd);
+                if (c.broke) {
+                    if (upd) {
+                        bgone[q] = 1;
+                        ++nbroke;
+                        const Vec3 cp = load3(x, i) - g.cr1 * g.n;
+                        broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
+                    }
+                    continue;
+                }
+                add3(F, i, c.f);
+                add3(T, i, c.t1);
+                if (j >= i0 && j < i1) {
+                    add3(F, j, -c.f);
+                    add3(T, j, c.t2);
+                } else {
+                    owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
+                }
+            }
         }
         // ball-wall candidates of the balls of this block (the list is sorted by ball)
         double* wb = wbuf_.data() + static_cast<std::size_t>(t) * nw * 9;
@@ -393,6 +431,10 @@ void Engine::compute_forces_impl(bool advance) {
     for (auto& f : foreign_)   // keep the records' memory in proportion to their use
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
+    if (nbroke > 0) {   // broken parallel bonds leave the list (in order: deterministic)
+        for (auto& g : bgone) g = !g;
+        bonds.compact(bgone);
+    }
     forces_valid_ = true;
     t_force += seconds_since(t0);
     if (missing_model)
@@ -499,21 +541,32 @@ double Engine::critical_timestep() {
             const double dist = std::sqrt(norm2(load3(x, i) - load3(x, j)));
             const double ov = balls.radius[i] + balls.radius[j] - dist;
             const int k = table.index(balls.group[i], balls.group[j]);
-            const bool bonded = table.models.size() && k >= 0 && table.models[k].bond != kBondNone &&
+            const bool bonded = table.models.size() && k >= 0 && table.models[k].bond == kBondContact &&
                                 nl.hist[e * nl.stride + kHistBond] == 1.0;
             if ((ov <= 0.0 && !bonded) || k < 0) continue;
             const ContactParams& p = table.models[k];
             double kn, ks;
             contact_stiffness(p, balls.radius[i], balls.radius[j], ov, kn, ks);
-            if (bonded && p.bond == kBondParallel) {
-                const double rb = p.pb_radmult * std::min(balls.radius[i], balls.radius[j]);
-                kn += p.pb_kn * kPi * rb * rb;
-                ks += p.pb_ks * kPi * rb * rb;
-            }
             const double reff = effective_radius(balls.radius[i], balls.radius[j]);
             add(i, p, kn, ks, balls.radius[i] - 0.5 * ov, reff);
             add(j, p, kn, ks, balls.radius[j] - 0.5 * ov, reff);
         }
+    // parallel bonds: springs in parallel with the contact (kn_b A, ks_b A; bending and
+    // twisting through the rotational stiffness kn_b I and ks_b J)
+    for (std::int64_t q = 0; q < bonds.size(); ++q) {
+        const std::int64_t i = bonds.b1[q], j = bonds.b2[q];
+        const int k = table.index(balls.group[i], balls.group[j]);
+        if (k < 0 || table.models[k].bond != kBondParallel) continue;
+        const ContactParams& p = table.models[k];
+        const double rb = p.pb_radmult * std::min(balls.radius[i], balls.radius[j]);
+        const double area = kPi * rb * rb, ib = 0.25 * kPi * rb * rb * rb * rb;
+        const double kn = p.pb_kn * area, ks = p.pb_ks * area;
+        for (const std::int64_t b : {i, j}) {
+            kt[b] += std::max(kn, ks);
+            const double arm = balls.radius[b];
+            kr[b] += ks * arm * arm + std::max(p.pb_kn * ib, 2.0 * p.pb_ks * ib);
+        }
+    }
     for (std::size_t e = 0; e < nl.wc_ball.size(); ++e) {
         const std::int64_t i = nl.wc_ball[e];
         Vec3 nrm;
@@ -557,7 +610,34 @@ ContactRecords Engine::contacts() {
     const double* x = balls.pos.data();
     const double* v = balls.vel.data();
     const double* w = balls.omega.data();
-    const bool bonds = table.has_bonds();
+    const bool cbonds = table.has_contact_bonds();
+    // the parallel bonds by pair, to add each to its contact (or to stand alone across a gap)
+    std::vector<std::pair<std::uint64_t, std::int64_t>> bkey;
+    std::vector<char> bused(static_cast<std::size_t>(bonds.size()), 0);
+    auto key = [](std::int64_t a, std::int64_t b) {
+        if (a > b) std::swap(a, b);
+        return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint64_t>(b);
+    };
+    for (std::int64_t q = 0; q < bonds.size(); ++q) bkey.push_back({key(bonds.b1[q], bonds.b2[q]), q});
+    std::sort(bkey.begin(), bkey.end());
+    // the force and moments of bond q on ball i (one of its ends), at the current state
+    auto bond_on = [&](std::int64_t q, std::int64_t i, ContactGeom& g, ContactResult& c) {
+        const std::int64_t a = bonds.b1[q], b = bonds.b2[q];
+        const int k = table.index(balls.group[a], balls.group[b]);
+        if (k < 0 || table.models[k].bond != kBondParallel) return false;
+        const Vec3 d = load3(x, a) - load3(x, b);
+        g = ball_pair_geom(d, std::sqrt(norm2(d)), balls.radius[a], balls.radius[b], balls.mass[a], balls.mass[b],
+                           load3(v, a), load3(v, b), load3(w, a), load3(w, b));
+        c = evaluate_parallel_bond(table.models[k], g, &bonds.state[q * kPBState], dt, 0);
+        if (i != a) {   // seen from ball b
+            c.f = -c.f;
+            c.fs = -c.fs;
+            c.t1 = c.t2;
+            g.n = -g.n;
+            g.cr1 = g.cr2;
+        }
+        return true;
+    };
     auto push3 = [](std::vector<double>& a, Vec3 q) {
         a.push_back(q.x); a.push_back(q.y); a.push_back(q.z);
     };
@@ -580,13 +660,37 @@ ContactRecords Engine::contacts() {
             const double d2 = norm2(d);
             const int k = table.index(balls.group[i], balls.group[j]);
             double* he = &nl.hist[e * nl.stride];
-            const bool bonded = bonds && he[kHistBond] == 1.0;
+            const bool bonded = cbonds && table.models[k].bond == kBondContact && he[kHistBond] == 1.0;
             if ((d2 >= rsum * rsum && !bonded) || k < 0) continue;
             const ContactGeom g = ball_pair_geom(d, std::sqrt(d2), ri, balls.radius[j], balls.mass[i], balls.mass[j],
                                                  load3(v, i), load3(v, j), load3(w, i), load3(w, j));
-            const ContactResult c = evaluate_contact(table.models[k], g, he, dt, 0);
-            record(i, j, balls.id[j], c, g, bonded);
+            ContactResult c = evaluate_contact(table.models[k], g, he, dt, 0);
+            // a parallel bond of the same pair acts in parallel: one record with the sum
+            bool pb = false;
+            auto it = std::lower_bound(bkey.begin(), bkey.end(), std::make_pair(key(i, j), std::int64_t{-1}));
+            if (it != bkey.end() && it->first == key(i, j)) {
+                ContactGeom gb;
+                ContactResult cb;
+                if (bond_on(it->second, i, gb, cb)) {
+                    pb = true;
+                    bused[it->second] = 1;
+                    c.fn += cb.fn;
+                    c.fs = c.fs + cb.fs;
+                    c.t1 = c.t1 + cb.t1;
+                    c.kn += cb.kn;
+                    c.ks += cb.ks;
+                }
+            }
+            record(i, j, balls.id[j], c, g, bonded || pb);
         }
+    }
+    // parallel bonds across a gap (or beyond the neighbour cutoff)
+    for (std::int64_t q = 0; q < bonds.size(); ++q) {
+        if (bused[q]) continue;
+        ContactGeom g;
+        ContactResult c;
+        const std::int64_t i = std::min(bonds.b1[q], bonds.b2[q]), j = std::max(bonds.b1[q], bonds.b2[q]);
+        if (bond_on(q, i, g, c)) record(i, j, balls.id[j], c, g, true);
     }
     for (std::size_t e = 0; e < nl.wc_ball.size(); ++e) {
         const std::int64_t i = nl.wc_ball[e];
@@ -607,6 +711,14 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
     ensure_forces();
     const std::int64_t n = balls.size();
     if (static_cast<std::int64_t>(selected.size()) != n) throw std::invalid_argument("bond_pairs: mask length");
+    // the pairs already held by a parallel bond
+    std::vector<std::uint64_t> held;
+    held.reserve(static_cast<std::size_t>(bonds.size()));
+    for (std::int64_t q = 0; q < bonds.size(); ++q) {
+        const std::uint64_t a = std::min(bonds.b1[q], bonds.b2[q]), b = std::max(bonds.b1[q], bonds.b2[q]);
+        held.push_back((a << 32) | b);
+    }
+    std::sort(held.begin(), held.end());
     std::int64_t count = 0;
     for (std::int64_t i = 0; i < n; ++i) {
         if (!selected[i]) continue;
@@ -617,22 +729,31 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
             if (k < 0 || table.models[k].bond == kBondNone) continue;
             const double dist = std::sqrt(norm2(load3(balls.pos.data(), i) - load3(balls.pos.data(), j)));
             if (dist - balls.radius[i] - balls.radius[j] > gap) continue;
-            double* he = &nl.hist[e * nl.stride];
-            if (he[kHistBond] != 1.0) {
-                he[kHistBond] = 1.0;
-                ++count;
+            if (table.models[k].bond == kBondContact) {
+                double* he = &nl.hist[e * nl.stride];
+                if (he[kHistBond] != 1.0) {
+                    he[kHistBond] = 1.0;
+                    ++count;
+                }
+            } else {
+                const std::uint64_t a = std::min(i, j), b = std::max(i, j);
+                if (!std::binary_search(held.begin(), held.end(), (a << 32) | b)) {
+                    bonds.add(i, j);
+                    ++count;
+                }
             }
         }
     }
+    bonds.sort();
     forces_valid_ = false;
     return count;
 }
 
 std::int64_t Engine::bonds_intact() const {
-    if (nl.stride <= kHistBond) return 0;
-    std::int64_t c = 0;
-    for (std::size_t e = 0; e < nl.nbr.size(); ++e)
-        if (nl.hist[e * nl.stride + kHistBond] == 1.0) ++c;
+    std::int64_t c = bonds.size();
+    if (nl.stride > kHistBond)
+        for (std::size_t e = 0; e < nl.nbr.size(); ++e)
+            if (nl.hist[e * nl.stride + kHistBond] == 1.0) ++c;
     return c;
 }
 
@@ -657,6 +778,7 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
                       cap(balls.group) + cap(balls.fixed)},
         {"neighbor_list", cap(nl.row_start) + cap(nl.nbr) + cap(nl.wc_ball) + cap(nl.wc_wall) + cap(nl.pos_at_build)},
         {"contact_history", cap(nl.hist) + cap(nl.wc_hist)},
+        {"bonds", bonds.bytes()},
         {"thread_buffers", foreign + cap(wbuf_)},
         {"walls", cap(walls) + cap(table.models) + cap(table.pair) + cap(body_accel)},
         {"fluid", cap(fluid.flux) + cap(fluid.porosity) + cap(fluid.log_porosity) + cap(fluid.grad_p) +

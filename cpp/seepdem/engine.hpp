@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "bonds/bonds.hpp"
 #include "contact/evaluate.hpp"
 #include "coupling/fluid_force.hpp"
 #include "neighbor/neighbor.hpp"
@@ -35,7 +36,7 @@ struct ContactTable {
     void resize(int n);
     void set(int ga, int gb, const ContactParams& p);
     int history_size() const;   // doubles of history the models need
-    bool has_bonds() const;
+    bool has_contact_bonds() const;   // a model with a contact bond (state in the history)
     int index(int ga, int gb) const { return pair[ga * ngroups + gb]; }
 };
 
@@ -117,8 +118,10 @@ public:
 
     // Bond every ball-ball pair whose balls are both selected (mask by index) and whose gap
     // is at most `gap`, where the pair's contact model has a bond slot.  Returns the count.
+    // Contact bonds are a flag in the contact history; parallel bonds go into `bonds`.
     std::int64_t bond_pairs(const std::vector<std::uint8_t>& selected, double gap);
     std::int64_t bonds_intact() const;
+    BondList bonds;                  // intact parallel bonds
     std::vector<BondBreak> breaks;   // every bond break so far, in step order
 
     std::vector<Outlet> outlets;

@@ -13,8 +13,8 @@ if os.environ.get("SEEPDEM_BIND", "1") != "0":
 
 from . import _core  # noqa: E402
 from .contact import (  # noqa: E402
-    EPSD, SJKR, ContactBond, ContactModel, Hertz, Linear, LinearContact, LinearSpring, Mindlin, ParallelBond,
-    RRLinear, Tsuji, TwistSpring, Viscous, damping_ratio)
+    EPSD, SJKR, ContactBond, ContactModel, Hertz, Linear, LinearContact, LinearSpring, Material, Mindlin,
+    ParallelBond, RRLinear, Tsuji, TwistSpring, Viscous, damping_ratio, mix)
 from .model import Balls, Model, Wall, default_threads
 
 try:
@@ -23,5 +23,5 @@ except PackageNotFoundError:  # running from a source tree
     __version__ = "0.0.0"
 
 __all__ = ["Balls", "ContactBond", "ContactModel", "EPSD", "Hertz", "Linear", "LinearContact", "LinearSpring",
-           "Mindlin", "Model", "ParallelBond", "RRLinear", "SJKR", "Tsuji", "TwistSpring", "Viscous", "Wall",
-           "damping_ratio", "default_threads", "__version__", "_core"]
+           "Material", "Mindlin", "Model", "ParallelBond", "RRLinear", "SJKR", "Tsuji", "TwistSpring", "Viscous", "Wall",
+           "damping_ratio", "default_threads", "mix", "__version__", "_core"]

@@ -68,26 +68,46 @@ class Linear:
 
 @dataclass(frozen=True)
 class Hertz:
-    """Hertz normal force Fn = 4/3 E* sqrt(R*) overlap^(3/2) with E* = E / (2 (1 - nu^2)) for two
-    bodies of the same material and R* = R1 R2 / (R1 + R2) (a wall: R* = R).
+    """Hertz normal force Fn = 4/3 E* sqrt(R*) overlap^(3/2), R* = R1 R2 / (R1 + R2) (a wall:
+    R* = R), between a body of (young, poisson) and one of (young2, poisson2) (default: the
+    same material), with the effective moduli of LIGGGHTS's Hertz-Mindlin model:
+    1/E* = (1 - nu1^2)/E1 + (1 - nu2^2)/E2 and, for a Mindlin shear spring,
+    1/G* = 2 (2 - nu1)(1 + nu1)/E1 + 2 (2 - nu2)(1 + nu2)/E2.
 
     Args:
         young (float): Young's modulus E [Pa].
         poisson (float): Poisson's ratio nu in [0, 0.5) [-].
+        young2 (float | None): the other body's E [Pa] (default: young).
+        poisson2 (float | None): the other body's nu [-] (default: poisson).
     """
 
     young: float
     poisson: float
+    young2: float | None = None
+    poisson2: float | None = None
     keyword = "hertz"
 
     def __post_init__(self):
         positive("Hertz.young", self.young)
         in_range("Hertz.poisson", self.poisson, 0.0, 0.5, hi_open=True)
+        if self.young2 is not None:
+            positive("Hertz.young2", self.young2)
+        if self.poisson2 is not None:
+            in_range("Hertz.poisson2", self.poisson2, 0.0, 0.5, hi_open=True)
+
+    @property
+    def effective_moduli(self) -> tuple[float, float]:
+        """(E*, G*) [Pa] of the pair."""
+        e1, n1 = float(self.young), float(self.poisson)
+        e2 = e1 if self.young2 is None else float(self.young2)
+        n2 = n1 if self.poisson2 is None else float(self.poisson2)
+        estar = 1.0 / ((1 - n1 * n1) / e1 + (1 - n2 * n2) / e2)
+        gstar = 1.0 / (2 * (2 - n1) * (1 + n1) / e1 + 2 * (2 - n2) * (1 + n2) / e2)
+        return estar, gstar
 
     def _apply(self, p):
         p.normal = 1
-        p.young = float(self.young)
-        p.poisson = float(self.poisson)
+        p.estar, p.gstar = self.effective_moduli
 
 
 # ---------------------------------------------------------------------------- damping
@@ -169,7 +189,8 @@ class LinearSpring:
 @dataclass(frozen=True)
 class Mindlin:
     """Mindlin shear spring whose stiffness grows with the contact radius a = sqrt(R* overlap):
-    kt = 8 G* a, G* = G / (2 (2 - nu)), G = E / (2 (1 + nu)) (LIGGGHTS ``tangential history``
+    kt = 8 G* a, G* from the Hertz slot (one material: G / (2 (2 - nu)), G = E / (2 (1 + nu)))
+    (LIGGGHTS ``tangential history``
     with Hertz), Coulomb slip |Fs| <= mu Fn_elastic.
 
     Args:
@@ -468,5 +489,105 @@ def LinearContact(kn: float | None = None, ks: float | None = None, emod: float 
                         no_tension=no_tension)
 
 
+# ---------------------------------------------------------------------------- materials
+
+
+@dataclass(frozen=True)
+class Material:
+    """What one kind of body (a group of balls, or the walls) brings to a contact.  A pair of
+    groups that both have a material (``Model.set_material``) gets the model mixed from the
+    two (:func:`mix`), unless ``Model.set_contact(..., between=...)`` sets the pair itself.
+
+    Either linear springs (``kn``, ``ks``: PFC ``linear`` / ``rrlinear``) or elastic constants
+    (``young``, ``poisson``: Hertz-Mindlin, LIGGGHTS), never both.
+
+    Args:
+        kn (float | None): normal stiffness of this body [N/m].
+        ks (float | None): shear stiffness [N/m] (default kn).
+        young (float | None): Young's modulus [Pa].
+        poisson (float | None): Poisson's ratio in [0, 0.5) [-].
+        friction (float): Coulomb coefficient >= 0 [-].
+        rolling_friction (float | None): rolling friction mu_r >= 0 [-] (rrlinear for
+            springs, epsd for Hertz); None: no rolling resistance.
+        restitution (float | None): coefficient of restitution in (0, 1] [-] (viscous
+            dashpot ratio for springs, Tsuji damping for Hertz); None: no dashpot.
+    """
+
+    kn: float | None = None
+    ks: float | None = None
+    young: float | None = None
+    poisson: float | None = None
+    friction: float = 0.0
+    rolling_friction: float | None = None
+    restitution: float | None = None
+
+    def __post_init__(self):
+        springs, elastic = self.kn is not None, self.young is not None
+        if springs == elastic:
+            raise ValueError("Material: give either kn (with ks) for linear springs or young (with poisson) "
+                             "for Hertz-Mindlin, not both and not neither")
+        if springs:
+            positive("Material.kn", self.kn)
+            if self.ks is not None:
+                positive("Material.ks", self.ks)
+            if self.poisson is not None:
+                raise ValueError("Material.poisson: only with young (Hertz-Mindlin), not with kn")
+        else:
+            positive("Material.young", self.young)
+            if self.poisson is None:
+                raise ValueError("Material.poisson: required with young")
+            in_range("Material.poisson", self.poisson, 0.0, 0.5, hi_open=True)
+            if self.ks is not None:
+                raise ValueError("Material.ks: only with kn (linear springs), not with young")
+        positive("Material.friction", self.friction, allow_zero=True)
+        if self.rolling_friction is not None:
+            positive("Material.rolling_friction", self.rolling_friction, allow_zero=True)
+        if self.restitution is not None:
+            in_range("Material.restitution", self.restitution, 0.0, 1.0, lo_open=True)
+
+    @property
+    def kind(self) -> str:
+        return "linear" if self.kn is not None else "hertz"
+
+
+def mix(a: Material, b: Material, names: tuple[str, str] = ("a", "b")) -> ContactModel:
+    """The contact model between bodies of materials ``a`` and ``b``:
+
+    - linear springs in series, PFC's inheritance rule: kn = kn_a kn_b / (kn_a + kn_b),
+      likewise ks (two equal bodies: half of each);
+    - Hertz-Mindlin E* and G* from both bodies' E and nu (LIGGGHTS; see :class:`Hertz`);
+    - friction and rolling friction: the smaller of the two (PFC's inheritance rule);
+    - restitution: the geometric mean sqrt(e_a e_b) (LAMMPS ``pair granular`` mixing).
+
+    A pair of a spring material with a Hertz one, or of a rolling or damped material with
+    one without, has no mixing rule: it is refused with the two ``names``; set that pair's
+    model with ``Model.set_contact(model, between=...)``."""
+    na, nb = names
+    if a.kind != b.kind:
+        raise ValueError(f"no mixing rule between material of '{na}' ({a.kind}) and '{nb}' ({b.kind}): "
+                         f"set this pair's model with set_contact(model, between=('{na}', '{nb}'))")
+    for attr in ("rolling_friction", "restitution"):
+        if (getattr(a, attr) is None) != (getattr(b, attr) is None):
+            have, lack = (na, nb) if getattr(a, attr) is not None else (nb, na)
+            raise ValueError(f"no mixing rule for {attr}: the material of '{have}' has it and that of "
+                             f"'{lack}' does not; give both or neither, or set this pair with "
+                             f"set_contact(model, between=('{na}', '{nb}'))")
+    fric = min(a.friction, b.friction)
+    rfric = None if a.rolling_friction is None else min(a.rolling_friction, b.rolling_friction)
+    e = None if a.restitution is None else math.sqrt(a.restitution * b.restitution)
+    if a.kind == "linear":
+        def series(x, y):
+            return x * y / (x + y)
+        kn = series(a.kn, b.kn)
+        ks = series(a.kn if a.ks is None else a.ks, b.kn if b.ks is None else b.ks)
+        return ContactModel(normal=Linear(kn=kn, ks=ks), tangential=LinearSpring(fric),
+                            damping=Viscous.from_restitution(e) if e is not None else None,
+                            rolling=RRLinear(rfric) if rfric is not None else None)
+    return ContactModel(normal=Hertz(a.young, a.poisson, b.young, b.poisson), tangential=Mindlin(fric),
+                        damping=Tsuji(e) if e is not None else None,
+                        rolling=EPSD(rfric) if rfric is not None else None)
+
+
 __all__ = ["ContactModel", "LinearContact", "Linear", "Hertz", "Viscous", "Tsuji", "LinearSpring", "Mindlin",
-           "RRLinear", "EPSD", "TwistSpring", "SJKR", "ContactBond", "ParallelBond", "SUBMODELS", "damping_ratio"]
+           "RRLinear", "EPSD", "TwistSpring", "SJKR", "ContactBond", "ParallelBond", "SUBMODELS", "damping_ratio",
+           "Material", "mix"]

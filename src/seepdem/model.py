@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _core
 from ._validate import finite_array, in_range, positive, vector3, whole_number
-from .contact import ContactModel
+from .contact import ContactModel, Material, mix
 
 WALL_GROUP = "wall"
 _DOF_BITS = {"x": 1, "y": 2, "z": 4, "rx": 8, "ry": 16, "rz": 32}
@@ -282,6 +282,7 @@ class Model:
         self._groups: dict[str, int] = {WALL_GROUP: 0}
         self._pair_models: dict[tuple[int, int], ContactModel] = {}
         self._default_model: ContactModel | None = None
+        self._materials: dict[int, Material] = {}
         self._walls: dict[str, Wall] = {}
         self._dt_checked = False
         self.allow_large_timestep = False
@@ -608,13 +609,43 @@ class Model:
             self._pair_models[(min(ga, gb), max(ga, gb))] = model
         self._sync_contacts()
 
+    def set_material(self, group: str, material: Material) -> None:
+        """Give a group (``"wall"``: the walls) a :class:`~seepdem.contact.Material`.  Every pair
+        of groups that both have one gets the model mixed from the two (``seepdem.mix``:
+        springs in series, E*/G* of Hertz-Mindlin, the smaller friction); a model set with
+        ``set_contact(..., between=...)`` takes precedence, and pairs with a material on one
+        side only keep the default model.  A pair without a mixing rule is refused here."""
+        if not isinstance(material, Material):
+            raise TypeError(f"set_material: material must be a seepdem.Material, got {type(material).__name__}")
+        g = self._ensure_group(group) if group != WALL_GROUP else 0
+        names = {i: n for n, i in self._groups.items()}
+        for other, mo in self._materials.items():
+            if other != g and (min(g, other), max(g, other)) not in self._pair_models:
+                mix(material, mo, (names[g], names[other]))   # refuse now, naming both
+        self._materials[g] = material
+        self._sync_contacts()
+
+    def pair_model(self, a: str, b: str) -> ContactModel | None:
+        """The contact model in force between groups ``a`` and ``b`` (``"wall"``: the walls)."""
+        ga, gb = (self.group_index(x) if x != WALL_GROUP else 0 for x in (a, b))
+        return self._resolve_pair(ga, gb)
+
+    def _resolve_pair(self, a: int, b: int) -> ContactModel | None:
+        a, b = min(a, b), max(a, b)
+        if (a, b) in self._pair_models:
+            return self._pair_models[(a, b)]
+        if a in self._materials and b in self._materials:
+            names = {i: n for n, i in self._groups.items()}
+            return mix(self._materials[a], self._materials[b], (names[a], names[b]))
+        return self._default_model
+
     def _sync_contacts(self) -> None:
         e = self._engine
         e.clear_contacts()
         ng = len(self._groups)
         for a in range(ng):
             for b in range(a, ng):
-                m = self._pair_models.get((a, b), self._default_model)
+                m = self._resolve_pair(a, b)
                 if m is not None:
                     e.set_contact(a, b, m._params())
         self._dt_checked = False
@@ -641,7 +672,9 @@ class Model:
             if group is not None:
                 mask[self._engine.group == self.group_index(group)] = 1
         gap = positive("gap", gap, allow_zero=True)
-        if not any(m.has_bond for m in [self._default_model, *self._pair_models.values()] if m is not None):
+        ng = len(self._groups)
+        if not any(m is not None and m.has_bond for m in (self._resolve_pair(a, b) for a in range(ng)
+                                                           for b in range(a, ng))):
             raise ValueError("bond: no contact model with a bond slot is set (use ContactBond or ParallelBond)")
         return int(self._engine.bond_pairs(mask, gap))
 
@@ -650,9 +683,15 @@ class Model:
         """Number of intact ball-ball bonds."""
         return int(self._engine.bonds_intact)
 
+    def parallel_bonds(self) -> dict[str, np.ndarray]:
+        """Intact parallel bonds: id1, id2, fn (normal force, tension positive) [N], fs (shear
+        force on ball id1, (K, 3)) [N], mt (twisting moment) [N m], mb (bending moment on
+        ball id1, (K, 3)) [N m].  A bond holds until it breaks, however far its balls move."""
+        return self._engine.parallel_bonds()
+
     def bond_breaks(self) -> dict[str, np.ndarray]:
-        """Every bond break so far: time [s], id1, id2, mode (1 tension, 2 shear, 3 the pair
-        drifted beyond the neighbour cutoff), point [m]."""
+        """Every bond break so far: time [s], id1, id2, mode (1 tension, 2 shear, 3 a contact
+        bond whose pair drifted beyond the neighbour cutoff), point [m]."""
         return self._engine.breaks()
 
     def critical_timestep(self) -> float:

@@ -355,4 +355,62 @@ def test_cluster_hard_drop_breaks_and_counts():
     b = m.bond_breaks()
     assert m.bonds_intact < 54
     assert len(b["mode"]) == 54 - m.bonds_intact
-    assert set(b["mode"].tolist()) <= {1, 2, 3}
+    assert set(b["mode"].tolist()) <= {1, 2}
+
+
+def test_parallel_bond_holds_beyond_the_neighbour_cutoff():
+    """Two bonded balls pulled apart at a constant speed to a gap of many skins: the bond
+    (kept in the bond list, not in the neighbour list) still carries kn_b A gap, and
+    contacts() and parallel_bonds() report it."""
+    r, lam, kb = 0.005, 0.5, 1e9
+    bond = ParallelBond(kn=kb, ks=kb, tensile_strength=1e12, cohesion=1e12, radius_multiplier=lam)
+    m, ids = bonded_pair(bond, v=1.0)
+    m.skin = 1e-4
+    m.cycle(2000)            # gap 2 mm = 20 skins
+    gap = float(np.diff(m.balls.position[m.index_of(ids), 0])[0]) - 2 * r
+    assert gap == pytest.approx(2e-3, rel=1e-9)
+    assert m.bonds_intact == 1 and len(m.bond_breaks()["mode"]) == 0
+    area = math.pi * (lam * r) ** 2
+    # ball 2 moves at 1 m/s for 2000 steps of 1e-6 s: the bond tension is kn_b A x gap
+    expect = kb * area * gap
+    f0 = float(m.balls.force[m.index_of(ids[0])[0], 0])
+    assert f0 == pytest.approx(expect, rel=1e-9)
+    pb = m.parallel_bonds()
+    assert pb["fn"].tolist() == pytest.approx([expect], rel=1e-9)
+    c = m.contacts()
+    assert len(c["id1"]) == 1 and c["bonded"][0] == 1
+    assert c["overlap"][0] == pytest.approx(-gap, rel=1e-9)
+    fon1 = c["fn"][0] if c["id1"][0] == ids[0] else -c["fn"][0]
+    assert fon1[0] == pytest.approx(expect, rel=1e-9)
+
+
+def test_parallel_bonds_follow_renumbering_and_deletion():
+    """Bonds are stored by ball index: a spatial sort renumbers them without changing their
+    state, and deleting a ball deletes its bonds (and nothing else)."""
+    r = 0.002
+    g = np.arange(3) * 2 * r
+    pos = np.array([[x, y, z] for z in g for y in g for x in g])[::-1]
+    m = seepdem.Model(threads=1)
+    ids = m.add_balls(pos, r, velocity=np.random.default_rng(1).normal(0, 1e-3, (len(pos), 3)))
+    m.set_contact(ContactModel(normal=Linear(kn=1e5, ks=5e4), tangential=LinearSpring(0.5),
+                               bond=ParallelBond(kn=2e10, ks=1e10, tensile_strength=1e12, cohesion=1e12)))
+    assert m.bond(gap=1e-12) == 54
+    assert m.bond(gap=1e-12) == 0          # bonding again adds nothing
+    m.dt = 0.2 * m.critical_timestep()
+    m.cycle(50)
+
+    def table(mm):
+        pb = mm.parallel_bonds()
+        return {(int(a), int(b)): (fn, tuple(fs), mt, tuple(mb)) for a, b, fn, fs, mt, mb in
+                zip(pb["id1"], pb["id2"], pb["fn"], pb["fs"], pb["mt"], pb["mb"])}
+
+    before = table(m)
+    assert len(before) == 54 and any(abs(v[0]) > 0 for v in before.values())
+    m._engine.sort_now()
+    assert not np.array_equal(m.balls.id, np.sort(m.balls.id))   # the sort renumbered them
+    assert table(m) == before
+    centre = int(ids[13])
+    m.delete_balls([centre])
+    after = table(m)
+    assert len(after) == 54 - 6
+    assert after == {k: v for k, v in before.items() if centre not in k}

@@ -4,7 +4,9 @@
 // Slot order: bond state -> normal (linear | hertz) -> damping (viscous ratio | Tsuji from
 // restitution) -> cohesion (sjkr) -> tangential (linear | mindlin, Coulomb slip; held
 // without slip by an intact contact bond) -> rolling (rrlinear | epsd) -> twisting
-// (Coulomb-limited spring) -> parallel bond.  Equations: METHOD.md and the notes below.
+// (Coulomb-limited spring).  A parallel bond acts in parallel with the contact and has its
+// own state and its own kernel (evaluate_parallel_bond), run over the engine's bond list.
+// Equations: METHOD.md and the notes below.
 #pragma once
 
 #include <cmath>
@@ -78,12 +80,9 @@ SEEPDEM_HD void linear_stiffness(const ContactParams& p, double r1, double r2, d
 
 SEEPDEM_HD double effective_radius(double r1, double r2) { return r2 > 0.0 ? r1 * r2 / (r1 + r2) : r1; }
 
-// Hertz-Mindlin effective moduli of two bodies of the same material.
-SEEPDEM_HD double hertz_estar(const ContactParams& p) { return p.young / (2.0 * (1.0 - p.poisson * p.poisson)); }
-SEEPDEM_HD double mindlin_gstar(const ContactParams& p) {
-    const double g = p.young / (2.0 * (1.0 + p.poisson));
-    return g / (2.0 * (2.0 - p.poisson));
-}
+// Hertz-Mindlin effective moduli of the pair (mixed from the two bodies' E, nu in Python).
+SEEPDEM_HD double hertz_estar(const ContactParams& p) { return p.estar; }
+SEEPDEM_HD double mindlin_gstar(const ContactParams& p) { return p.gstar; }
 
 // Stiffnesses at an overlap (tangent stiffness for Hertz), used by the time-step estimate.
 SEEPDEM_HD void contact_stiffness(const ContactParams& p, double r1, double r2, double overlap, double& kn,
@@ -123,8 +122,9 @@ enum KernelMode : int {
 };
 
 SEEPDEM_HD int kernel_mode(const ContactParams& p) {
+    // a parallel bond does not touch the contact kernel (it has its own)
     const bool plain = p.normal == kNormalLinear && p.damping != kDampTsuji && p.tangential == kTanLinear &&
-                       p.twisting == kTwistNone && p.cohesion == kCohNone && p.bond == kBondNone;
+                       p.twisting == kTwistNone && p.cohesion == kCohNone && p.bond != kBondContact;
     if (plain && p.rolling == kRollNone) return kKernelPlain;
     if (plain && p.rolling == kRollRRLinear) return kKernelRolling;
     return kKernelGeneral;
@@ -142,7 +142,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
     const Vec3 n = g.n;
     const double ov = g.overlap;
     const bool touching = ov > 0.0;
-    bool bonded = General && p.bond != kBondNone && hist[kHistBond] == 1.0;
+    bool bonded = General && p.bond == kBondContact && hist[kHistBond] == 1.0;
     const double reff = Rolling ? effective_radius(g.r1, g.r2) : 0.0;
     const double mc = g.m2 > 0.0 ? g.m1 * g.m2 / (g.m1 + g.m2) : g.m1;
     const double vn = dot(g.vrel, n);
@@ -294,52 +294,64 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
         t2 = t2 - mt * n;
     }
 
-    // --- parallel bond (in parallel with the contact; PFC linearpbond) --------------------
-    if (General && bonded && p.bond == kBondParallel) {
-        const double rb = p.pb_radmult * (g.r2 > 0.0 ? (g.r1 < g.r2 ? g.r1 : g.r2) : g.r1);
-        const double area = kPi * rb * rb;
-        const double ib = 0.25 * kPi * rb * rb * rb * rb;
-        const double jb = 2.0 * ib;
-        double bfn = hist[kHistPBFn];                 // tension positive
-        Vec3 bfs{hist[kHistPBFs], hist[kHistPBFs + 1], hist[kHistPBFs + 2]};
-        double bmt = hist[kHistPBMt];
-        Vec3 bmb{hist[kHistPBMb], hist[kHistPBMb + 1], hist[kHistPBMb + 2]};
-        if (update) {
-            const Vec3 wb = g.wrel - dot(g.wrel, n) * n;
-            bfn += p.pb_kn * area * vn * dt;
-            // projected into the contact plane (the plane turns by a second-order angle a step)
-            bfs = bfs - dot(bfs, n) * n - (p.pb_ks * area * dt) * vt;
-            bmt -= p.pb_ks * jb * dot(g.wrel, n) * dt;
-            bmb = bmb - dot(bmb, n) * n - (p.pb_kn * ib * dt) * wb;
-            const double sigma = bfn / area + p.pb_mcf * std::sqrt(norm2(bmb)) * rb / ib;
-            const double tau = std::sqrt(norm2(bfs)) / area + p.pb_mcf * std::fabs(bmt) * rb / jb;
-            const double tau_c = p.pb_coh - (bfn / area) * p.pb_tanfa;
-            int brk = 0;
-            if (sigma > p.pb_ten) brk = 1;
-            else if (tau > tau_c) brk = 2;
-            if (brk) {
-                out.broke = brk;
-                bonded = false;
-                hist[kHistBond] = 0.0;
-                bfn = 0.0; bfs = {0, 0, 0}; bmt = 0.0; bmb = {0, 0, 0};
-            }
-            hist[kHistPBFn] = bfn;
-            hist[kHistPBFs] = bfs.x; hist[kHistPBFs + 1] = bfs.y; hist[kHistPBFs + 2] = bfs.z;
-            hist[kHistPBMt] = bmt;
-            hist[kHistPBMb] = bmb.x; hist[kHistPBMb + 1] = bmb.y; hist[kHistPBMb + 2] = bmb.z;
-        }
-        if (bonded) {
-            const Vec3 bf = (-bfn) * n + bfs;
-            force = force + bf;
-            const Vec3 nxb = cross(n, bfs);
-            t1 = t1 - g.cr1 * nxb + bmt * n + bmb;
-            t2 = t2 - g.cr2 * nxb - bmt * n - bmb;
-            out.kn += p.pb_kn * area;
-        }
-    }
     out.f = force;
     out.t1 = t1;
     out.t2 = t2;
+    return out;
+}
+
+// Parallel bond (PFC linearpbond) between ball 1 and ball 2, in parallel with their contact:
+// a cylinder of radius rb = lambda min(R1, R2) carrying normal and shear force and twisting
+// and bending moment, incremented from the relative motion (g as for a contact; overlap < 0
+// is a gap).  state has kPBState doubles.  update != 0 advances it by dt and tests the
+// strengths: sigma = Fn/A + beta |Mb| rb / I > tensile strength breaks it in tension (1),
+// tau = |Fs|/A + beta |Mt| rb / J > c - sigma_n tan(phi) in shear (2); a broken bond carries
+// nothing.  Returns force and moments like a contact (f, t1, t2, kn: the bond's normal
+// stiffness kn_b A, ks likewise; broke).
+SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, const ContactGeom& g, double* state,
+                                                    double dt, int update) {
+    ContactResult out;
+    const Vec3 n = g.n;
+    const double rb = p.pb_radmult * (g.r1 < g.r2 ? g.r1 : g.r2);
+    const double area = kPi * rb * rb;
+    const double ib = 0.25 * kPi * rb * rb * rb * rb;
+    const double jb = 2.0 * ib;
+    double bfn = state[kPBFn];                 // tension positive
+    Vec3 bfs{state[kPBFs], state[kPBFs + 1], state[kPBFs + 2]};
+    double bmt = state[kPBMt];
+    Vec3 bmb{state[kPBMb], state[kPBMb + 1], state[kPBMb + 2]};
+    if (update) {
+        const double vn = dot(g.vrel, n);
+        const Vec3 vt = g.vrel - vn * n;
+        const double wn = dot(g.wrel, n);
+        const Vec3 wb = g.wrel - wn * n;
+        bfn += p.pb_kn * area * vn * dt;
+        // projected into the contact plane (the plane turns by a second-order angle a step)
+        bfs = bfs - dot(bfs, n) * n - (p.pb_ks * area * dt) * vt;
+        bmt -= p.pb_ks * jb * wn * dt;
+        bmb = bmb - dot(bmb, n) * n - (p.pb_kn * ib * dt) * wb;
+        const double sigma = bfn / area + p.pb_mcf * std::sqrt(norm2(bmb)) * rb / ib;
+        const double tau = std::sqrt(norm2(bfs)) / area + p.pb_mcf * std::fabs(bmt) * rb / jb;
+        const double tau_c = p.pb_coh - (bfn / area) * p.pb_tanfa;
+        if (sigma > p.pb_ten) out.broke = 1;
+        else if (tau > tau_c) out.broke = 2;
+        if (out.broke) {
+            bfn = 0.0; bfs = {0, 0, 0}; bmt = 0.0; bmb = {0, 0, 0};
+        }
+        state[kPBFn] = bfn;
+        state[kPBFs] = bfs.x; state[kPBFs + 1] = bfs.y; state[kPBFs + 2] = bfs.z;
+        state[kPBMt] = bmt;
+        state[kPBMb] = bmb.x; state[kPBMb + 1] = bmb.y; state[kPBMb + 2] = bmb.z;
+        if (out.broke) return out;
+    }
+    out.fn = -bfn;
+    out.fs = bfs;
+    out.f = (-bfn) * n + bfs;
+    const Vec3 nxb = cross(n, bfs);
+    out.t1 = -g.cr1 * nxb + bmt * n + bmb;
+    out.t2 = -g.cr2 * nxb - bmt * n - bmb;
+    out.kn = p.pb_kn * area;
+    out.ks = p.pb_ks * area;
     return out;
 }
 

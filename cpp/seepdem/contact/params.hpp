@@ -26,8 +26,8 @@ struct ContactParams {
     double ks = 0.0;          // [N/m]
     double emod = 0.0;        // linear: effective modulus E* [Pa]
     double kratio = 1.0;      // linear: kn / ks [-]
-    double young = 0.0;       // hertz/mindlin: Young's modulus of both bodies [Pa]
-    double poisson = 0.0;     // hertz/mindlin: Poisson's ratio [-]
+    double estar = 0.0;       // hertz: effective modulus E*, 1/E* = (1-nu1^2)/E1 + (1-nu2^2)/E2 [Pa]
+    double gstar = 0.0;       // mindlin: effective shear modulus G*, 1/G* = 2(2-nu1)(1+nu1)/E1 + ... [Pa]
     // damping
     int damping = kDampNone;
     double beta_n = 0.0;      // viscous: normal critical-damping ratio [-]
@@ -61,20 +61,24 @@ struct ContactParams {
 };
 
 // History layout: fixed offsets; the engine-wide stride is the largest end used by any
-// model in the table (3 doubles for a plain linear model).
+// model in the table (3 doubles for a plain linear model).  A parallel bond keeps its state
+// in the engine's bond list (bonds/bonds.hpp), not here: it adds nothing to the contact
+// history, and a bond outlives the neighbour cutoff.
 constexpr int kHistShear = 0;     // 3: shear spring force on ball 1 (vector, flips)
 constexpr int kHistRoll = 3;      // 3: rolling resistance moment on ball 1 (vector, flips)
 constexpr int kHistTwist = 6;     // 1: twisting moment along n (scalar about n: keeps sign)
-constexpr int kHistBond = 7;      // 1: bond state: 0 none, 1 bonded, -1 broken (scalar)
-constexpr int kHistPBFn = 8;      // 1: parallel bond normal force (+ tension) (scalar)
-constexpr int kHistPBFs = 9;      // 3: parallel bond shear force on ball 1 (vector, flips)
-constexpr int kHistPBMt = 12;     // 1: parallel bond twisting moment along n (scalar)
-constexpr int kHistPBMb = 13;     // 3: parallel bond bending moment on ball 1 (vector, flips)
-constexpr int kHistMax = 16;
+constexpr int kHistBond = 7;      // 1: contact bond state: 0 none, 1 bonded (scalar)
+constexpr int kHistMax = 8;
+
+// State of a parallel bond (per bond, oriented "on ball 1" of the bond).
+constexpr int kPBFn = 0;          // 1: normal force (+ tension) [N]
+constexpr int kPBFs = 1;          // 3: shear force on ball 1 [N]
+constexpr int kPBMt = 4;          // 1: twisting moment along n [N m]
+constexpr int kPBMb = 5;          // 3: bending moment on ball 1 [N m]
+constexpr int kPBState = 8;
 
 // Doubles of history a model needs.
 inline int history_size(const ContactParams& p) {
-    if (p.bond == kBondParallel) return 16;
     if (p.bond == kBondContact) return 8;
     if (p.twisting != kTwistNone) return 7;
     if (p.rolling != kRollNone) return 6;
@@ -84,7 +88,7 @@ inline int history_size(const ContactParams& p) {
 // Per slot: -1 if the value changes sign when a pair is stored with its ends swapped.
 inline double history_sign(int slot) {
     switch (slot) {
-        case 6: case 7: case 8: case 12: return 1.0;
+        case 6: case 7: return 1.0;
         default: return -1.0;
     }
 }
