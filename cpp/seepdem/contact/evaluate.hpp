@@ -314,8 +314,8 @@ SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, cons
     const Vec3 n = g.n;
     const double rb = p.pb_radmult * (g.r1 < g.r2 ? g.r1 : g.r2);
     const double area = kPi * rb * rb;
-    const double ib = 0.25 * kPi * rb * rb * rb * rb;
-    const double jb = 2.0 * ib;
+    const double ib = 0.25 * area * rb * rb;   // I = pi rb^4 / 4
+    const double jb = 2.0 * ib;                // J = 2 I
     double bfn = state[kPBFn];                 // tension positive
     Vec3 bfs{state[kPBFs], state[kPBFs + 1], state[kPBFs + 2]};
     double bmt = state[kPBMt];
@@ -330,9 +330,14 @@ SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, cons
         bfs = bfs - dot(bfs, n) * n - (p.pb_ks * area * dt) * vt;
         bmt -= p.pb_ks * jb * wn * dt;
         bmb = bmb - dot(bmb, n) * n - (p.pb_kn * ib * dt) * wb;
-        const double sigma = bfn / area + p.pb_mcf * std::sqrt(norm2(bmb)) * rb / ib;
-        const double tau = std::sqrt(norm2(bfs)) / area + p.pb_mcf * std::fabs(bmt) * rb / jb;
-        const double tau_c = p.pb_coh - (bfn / area) * p.pb_tanfa;
+        // one division: q = 1 / (A rb), so 1/A = rb q, rb/I = 4 q and rb/J = 2 q
+        const double q = 1.0 / (area * rb);
+        const double inv_a = rb * q;
+        const double rb_i = 4.0 * q;
+        const double sn = bfn * inv_a;
+        const double sigma = sn + p.pb_mcf * std::sqrt(norm2(bmb)) * rb_i;
+        const double tau = std::sqrt(norm2(bfs)) * inv_a + p.pb_mcf * std::fabs(bmt) * (0.5 * rb_i);
+        const double tau_c = p.pb_coh - sn * p.pb_tanfa;
         if (sigma > p.pb_ten) out.broke = 1;
         else if (tau > tau_c) out.broke = 2;
         if (out.broke) {
