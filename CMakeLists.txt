@@ -16,6 +16,7 @@ find_package(nanobind CONFIG REQUIRED)
 # The core: everything that loops over particles or contacts.
 add_library(seepdem_core STATIC
   cpp/seepdem/engine.cpp
+  cpp/seepdem/engine_state.cpp
   cpp/seepdem/neighbor/neighbor.cpp)
 set_target_properties(seepdem_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(seepdem_core PUBLIC cpp)

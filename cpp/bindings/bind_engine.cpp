@@ -99,6 +99,13 @@ void bind_engine(nb::module_& m) {
             return e.bond_pairs(v, gap);
         }, nb::arg("mask"), nb::arg("gap"))
         .def_prop_ro("bonds_intact", &Engine::bonds_intact)
+        .def("save_state", [](const Engine& e) {
+            const std::string s = e.save_state();
+            return nb::bytes(s.data(), s.size());
+        }, "The whole engine state as bytes (bit-identical restart; fluid fields excluded).")
+        .def("load_state", [](Engine& e, nb::bytes b) {
+            return e.load_state(std::string(b.c_str(), b.size()));
+        }, nb::arg("state"), "Restore a state from save_state(); returns the thread count it was saved with.")
         .def("parallel_bonds", [](const Engine& e) {
             const size_t k = static_cast<size_t>(e.bonds.size());
             std::vector<std::int64_t> a(k), b(k);

@@ -130,6 +130,12 @@ public:
     std::int64_t add_outlet(Vec3 lo, Vec3 hi);
     void apply_outlets();             // remove the balls inside outlets now
 
+    // The whole state of the run (engine_state.cpp): restoring it and cycling gives the same
+    // numbers, bit for bit, as never having stopped (same thread count).  load_state returns
+    // the thread count the state was saved with; the fluid fields are not part of it.
+    std::string save_state() const;
+    int load_state(const std::string& blob);
+
     std::int64_t next_id() const { return next_id_; }
     std::size_t bytes() const;
     std::vector<std::pair<std::string, std::size_t>> memory() const;   // bytes by part

@@ -662,6 +662,7 @@ class Model:
         surface gap is at most ``gap`` [m] and whose contact model has a bond slot
         (ContactBond, ParallelBond).  This is how a rock block is made from a cluster of
         spheres.  Returns the number of new bonds."""
+        self._engine.ensure_forces()   # a pending spatial sort must not reorder the balls under the mask
         n = len(self.balls)
         if ids is None and group is None:
             mask = np.ones(n, dtype=np.uint8)
@@ -736,6 +737,40 @@ class Model:
         ks = np.where(c["ks"] > 0, c["ks"], np.inf)
         es = 0.5 * np.sum(np.sum(c["fs"] ** 2, axis=1) / ks)
         return float(en + es)
+
+    # ------------------------------------------------------------------ checkpoints
+    def __getstate__(self) -> dict:
+        """Pickle support: everything, the engine as its full state (``Engine.save_state``).
+        A model restored from it and cycled gives the same numbers, bit for bit, as this
+        one (with the same thread count)."""
+        state = {k: v for k, v in self.__dict__.items() if k != "_engine"}
+        state["_threads"] = self.threads
+        state["_engine_state"] = self._engine.save_state()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        blob = state.pop("_engine_state")
+        threads = state.pop("_threads")
+        self.__dict__.update(state)
+        self._engine = _core.Engine()
+        self._engine.nthreads = threads
+        self._engine.load_state(blob)
+
+    def save(self, path) -> None:
+        """Write the model to ``path`` (a pickle; atomically: a temporary file renamed into
+        place, so a crash never leaves a truncated checkpoint)."""
+        from .io.atomic import write_pickle
+        write_pickle(path, self)
+
+    @staticmethod
+    def load(path) -> "Model":
+        """A model written by :meth:`save`."""
+        from .io.atomic import read_pickle
+        m = read_pickle(path)
+        if not isinstance(m, Model):
+            raise ValueError(f"{path}: holds a {type(m).__name__}, not a seepdem Model")
+        return m
 
     def memory_bytes(self) -> int:
         """Bytes held by the engine (state, neighbour list, history, buffers)."""

@@ -1,0 +1,152 @@
+// Engine::save_state / load_state: the whole state of a run as one binary blob, so that a
+// run continued from it is bit-identical to one never stopped (same thread count).
+//
+// What is saved: the balls (every array, forces and torques included: the next cycle's law
+// of motion uses them), walls (servos included), contact table, body forces, the neighbour
+// list exactly as built (its order fixes the order of every force sum) with its contact
+// history and rebuild reference, the parallel bonds, outlets, removals and bond breaks, time
+// and counters.  What is not: the fluid fields (the coupling pushes them again when it is
+// restored) and scratch buffers.  The blob is for the same build on the same platform (raw
+// little-endian doubles); it starts with a magic word and a format version.
+#include <cstring>
+#include <stdexcept>
+#include <type_traits>
+
+#include "engine.hpp"
+
+namespace seepdem {
+
+namespace {
+
+constexpr std::uint64_t kMagic = 0x5345455044454d31ULL;   // "SEEPDEM1"
+constexpr std::uint32_t kVersion = 1;
+
+struct Writer {
+    std::string out;
+    template <class T>
+    void pod(const T& v) {
+        static_assert(std::is_trivially_copyable<T>::value, "raw write needs a trivially copyable type");
+        out.append(reinterpret_cast<const char*>(&v), sizeof(T));
+    }
+    template <class T>
+    void vec(const std::vector<T>& v) {
+        static_assert(std::is_trivially_copyable<T>::value, "raw write needs a trivially copyable type");
+        pod<std::uint64_t>(v.size());
+        if (!v.empty()) out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+    }
+};
+
+struct Reader {
+    const std::string& in;
+    std::size_t at = 0;
+    void need(std::size_t n) {
+        if (in.size() - at < n) throw std::runtime_error("engine state: truncated (the checkpoint is incomplete)");
+    }
+    template <class T>
+    void pod(T& v) {
+        need(sizeof(T));
+        std::memcpy(&v, in.data() + at, sizeof(T));
+        at += sizeof(T);
+    }
+    template <class T>
+    void vec(std::vector<T>& v) {
+        std::uint64_t n = 0;
+        pod(n);
+        if (n > (in.size() - at) / sizeof(T)) throw std::runtime_error("engine state: truncated or corrupt");
+        v.resize(n);
+        if (n) std::memcpy(v.data(), in.data() + at, n * sizeof(T));
+        at += n * sizeof(T);
+    }
+};
+
+// The same field list drives writing and reading (IO is Writer or Reader).
+template <class IO, class E, class NL, class P, class B>
+void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
+    io.pod(e.gravity);
+    io.vec(e.body_accel);
+    io.pod(e.dt);
+    io.pod(e.time);
+    io.pod(e.step);
+    io.pod(e.local_damping);
+    io.pod(e.sort_interval);
+    io.pod(e.outlet_interval);
+    io.pod(e.t_build);
+    io.pod(e.t_force);
+    io.pod(e.t_integrate);
+    // balls
+    io.vec(p.pos); io.vec(p.vel); io.vec(p.omega); io.vec(p.force); io.vec(p.torque);
+    io.vec(p.applied_force); io.vec(p.radius); io.vec(p.mass); io.vec(p.id); io.vec(p.group);
+    io.vec(p.fixed);
+    // walls, contact table, outlets and records
+    io.vec(e.walls);
+    io.pod(e.table.ngroups);
+    io.vec(e.table.models);
+    io.vec(e.table.pair);
+    io.vec(e.outlets);
+    io.vec(e.removed);
+    io.vec(e.breaks);
+    // neighbour list as built
+    io.vec(nl.row_start); io.vec(nl.nbr); io.vec(nl.hist);
+    io.vec(nl.wc_ball); io.vec(nl.wc_wall); io.vec(nl.wc_hist);
+    io.vec(nl.pos_at_build);
+    io.pod(nl.ref_error);
+    io.pod(nl.stride);
+    io.vec(nl.hist_sign);
+    io.pod(nl.skin);
+    io.pod(nl.builds);
+    io.pod(nl.bond_slot);
+    // parallel bonds
+    io.vec(bonds.b1); io.vec(bonds.b2); io.vec(bonds.state);
+}
+
+}  // namespace
+
+std::string Engine::save_state() const {
+    Writer w;
+    w.pod(kMagic);
+    w.pod(kVersion);
+    w.pod(static_cast<std::uint32_t>(sizeof(ContactParams)));
+    w.pod(static_cast<std::uint32_t>(sizeof(Wall)));
+    w.pod(static_cast<std::int32_t>(nthreads));
+    w.pod(next_id_);
+    w.pod(static_cast<std::uint8_t>(dirty_));
+    w.pod(static_cast<std::uint8_t>(forces_valid_));
+    w.pod(static_cast<std::uint8_t>(unsorted_));
+    fields(w, *this, nl, balls, bonds);
+    return std::move(w.out);
+}
+
+int Engine::load_state(const std::string& blob) {
+    Reader r{blob};
+    std::uint64_t magic = 0;
+    std::uint32_t version = 0, sp = 0, sw = 0;
+    r.pod(magic);
+    if (magic != kMagic) throw std::runtime_error("engine state: not a seepdem engine state");
+    r.pod(version);
+    if (version != kVersion)
+        throw std::runtime_error("engine state: format version " + std::to_string(version) + ", this build reads " +
+                                 std::to_string(kVersion));
+    r.pod(sp);
+    r.pod(sw);
+    if (sp != sizeof(ContactParams) || sw != sizeof(Wall))
+        throw std::runtime_error("engine state: written by a different seepdem build (layout differs)");
+    std::int32_t saved_threads = 0;
+    r.pod(saved_threads);
+    Engine e;   // read into a fresh engine, then swap: a failed read leaves this one as it was
+    r.pod(e.next_id_);
+    std::uint8_t d = 0, f = 0, u = 0;
+    r.pod(d);
+    r.pod(f);
+    r.pod(u);
+    e.dirty_ = d != 0;
+    e.forces_valid_ = f != 0;
+    e.unsorted_ = u != 0;
+    fields(r, e, e.nl, e.balls, e.bonds);
+    if (r.at != blob.size()) throw std::runtime_error("engine state: trailing bytes (corrupt)");
+    e.nthreads = nthreads;   // the thread count stays what this engine was given
+    e.fluid = std::move(fluid);
+    *this = std::move(e);
+    return saved_threads;
+}
+
+}  // namespace seepdem
