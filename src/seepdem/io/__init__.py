@@ -4,6 +4,8 @@
   building a :class:`seepdem.Model` through the public API, and running a case.
 - :mod:`seepdem.io.timeseries`: CSV time series with a JSON sidecar (resolved case, seepdem
   version, seed), written atomically.
+- :mod:`seepdem.io.vtk`: XML VTK files for ParaView (balls, walls, fluid grid, .pvd series),
+  written by seepdem itself.
 """
 from .case import CaseError, SCHEMA, build_case, check_case, load_case, run_case, schema_markdown
 from .timeseries import read_sidecar, write_timeseries
