@@ -6,6 +6,7 @@
   version, seed), written atomically.
 - :mod:`seepdem.io.vtk`: XML VTK files for ParaView (balls, walls, fluid grid, .pvd series),
   written by seepdem itself.
+- :mod:`seepdem.io.plots`: PNG plots of the standard results from the time-series columns.
 """
 from .case import CaseError, SCHEMA, build_case, check_case, load_case, run_case, schema_markdown
 from .timeseries import read_sidecar, write_timeseries
