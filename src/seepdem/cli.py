@@ -68,6 +68,10 @@ def _run(args) -> int:
                                                    else ", equilibrium NOT reached")
         print(f"done: {s['steps']} steps, {s['time']:.4g} s simulated in {s['wall_seconds']:.3g} s{conv}")
         print(f"time series: {s['timeseries']} (+ .json sidecar)")
+        if s["vtk"]:
+            print(f"VTK frames: {s['vtk']}/ (open balls.pvd, walls.pvd in ParaView)")
+        if s["plots"]:
+            print(f"plots: {', '.join(s['plots'])}")
     return 0
 
 
@@ -92,7 +96,7 @@ def main(argv=None) -> int:
         c.add_argument("--threads", type=int, default=None, help="OpenMP threads")
         if name == "run":
             c.add_argument("--out", default=None, help="output folder (default: the case name)")
-            c.add_argument("--quiet", action="store_true", help="no progress output")
+            c.add_argument("--quiet", action="store_true", help="no progress line or messages (for scripts)")
         c.set_defaults(func=func)
     args = ap.parse_args(argv)
     if getattr(args, "threads", None) is not None and args.threads < 1:

@@ -54,10 +54,12 @@ def test_run_writes_timeseries_and_sidecar(tmp_path):
 
 
 def test_run_is_reproducible(tmp_path):
-    args = ("--threads", "2", "--quiet", "--set", "run.steps=600", "--set", "recorder.interval=200")
+    args = ("--threads", "2", "--quiet", "--set", "run.steps=600", "--set", "recorder.interval=200",
+            "--set", "output.plots=false", "--set", "output.vtk_interval=300")
     for d in ("a", "b"):
         assert run("run", SETTLE, "--out", tmp_path / d, *args).returncode == 0
-    assert (tmp_path / "a" / "settle_column.csv").read_bytes() == (tmp_path / "b" / "settle_column.csv").read_bytes()
+    for f in ("settle_column.csv", "vtk/balls_000002.vtp", "vtk/walls.pvd"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
 
 
 def test_run_goaf_until_equilibrium_short(tmp_path):

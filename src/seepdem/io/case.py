@@ -202,6 +202,15 @@ SCHEMA: dict[str, Section] = {
     }, required=True),
     "output": Section("Where results go (relative to `--out`, default: the case name).", {
         "timeseries": _k("str", "timeseries.csv", "CSV time series (sidecar: same name, .json)"),
+        "vtk_interval": _k("int", 0, "steps between VTK frames for ParaView (balls, walls, fluid grid, a .pvd "
+                                     "per kind; the first and last states included); 0: none", "steps", lo=0),
+        "vtk_dir": _k("str", "vtk", "folder of the VTK frames"),
+        "plots": _k("bool", True, "PNG plots of the standard results at the end of the run (group "
+                                  "displacement, porosity per layer, roof, mass loss, pressure profile; those "
+                                  "without their measurements are skipped)"),
+        "plots_dir": _k("str", "plots", "folder of the PNG plots"),
+        "progress_interval": _k("float", 10.0, "seconds between progress lines when stderr is not a terminal "
+                                               "(a terminal gets one line redrawn)", "s", lo=0.0, lo_open=True),
     }),
 }
 
@@ -846,12 +855,52 @@ def _duration(sec: float) -> str:
     return f"{sec / 3600:.3g} h"
 
 
-def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = False, log=None) -> dict:
-    """Build and run a resolved case; writes the time series (+ sidecar) into ``out_dir``.
+def _chunk_steps(balls: int, threads: int) -> int:
+    """Steps per chunk of the run loop: about half a second of cycling at seepdem's rough speed
+    (a function of the case only, so the chunks, and with them the run, are reproducible)."""
+    return int(min(10_000, max(10, 0.5 * SPEED_PER_THREAD * threads / max(balls, 1))))
+
+
+def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "") -> dict[str, str]:
+    """The progress line's figures: time, largest ball speed, servo stress, mass lost, criterion."""
+    v = np.asarray(m.balls.velocity)
+    vmax = float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v)))) if len(v) else 0.0
+    out = {"t": f"{m.time:.4g} s", "v_max": f"{vmax:.3g} m/s"}
+    for w in m.walls.values():
+        if w.servo_active and w.area is not None:
+            out[f"{w.name} stress"] = _pascal(w.stress)
+            break
+    if outlets:
+        out["lost"] = f"{sum(m.mass_lost_by_group().values()):.4g} kg"
+    if inner is not None:
+        v = getattr(inner, "value", None)
+        v = getattr(inner, "increment", None) if v is None else v
+        if v is not None:
+            out["force ratio" if name == "force_ratio" else "growth"] = f"{v:.3g}"
+        if criterion is not inner and getattr(criterion, "value", None) is not None:
+            out["servo error"] = f"{criterion.value:.3g}"
+    return out
+
+
+def _pascal(p: float) -> str:
+    """A stress for people: 1.02 MPa, 350 kPa, 12 Pa."""
+    for scale, unit in ((1e9, "GPa"), (1e6, "MPa"), (1e3, "kPa")):
+        if abs(p) >= scale:
+            return f"{p / scale:.3g} {unit}"
+    return f"{p + 0.0:.3g} Pa"
+
+
+def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = False, log=None,
+             progress: bool | None = None) -> dict:
+    """Build and run a resolved case; writes the time series (+ sidecar) into ``out_dir``, and,
+    as ``[output]`` asks, VTK frames (``vtk_interval``) and PNG plots (``plots``).
+    ``progress`` (default: not ``quiet``) draws a progress line on stderr.
     Returns a summary dict.  An interruption (Ctrl-C) or an error while cycling writes what
-    was recorded so far, marked ``complete: false``, and re-raises."""
+    was recorded so far, marked ``complete: false``, and re-raises (the VTK frames written so
+    far stay, listed in their .pvd)."""
     from .. import __version__
     from .. import measure
+    from .progress import Progress
     from .timeseries import write_timeseries
 
     say = (lambda s: None) if quiet else (log or print)
@@ -865,58 +914,93 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
     rep = built.specimen.report
     say(f"{len(m.balls)} balls ({', '.join(f'{k} {g.count}' for k, g in rep.groups.items())}), "
         f"porosity {rep.porosity:.4f}; dt = {m.dt:.4g} s (critical {built.critical_dt:.4g} s)")
-    run = case["run"]
+    run, output = case["run"], case["output"]
     steps, exact = planned_steps(case, m.dt)
     meta = {"case": case, "seed": case["case"]["seed"], "threads": m.threads, "dt": m.dt,
             "critical_dt": built.critical_dt, "balls": len(m.balls),
             "specimen": {"method": rep.method, "porosity": rep.porosity,
                          "groups": {k: g.count for k, g in rep.groups.items()}}}
-    csv_path = out_dir / case["output"]["timeseries"]
-    rec.sample()
-    t_run = time.perf_counter()
-    converged = None
-    try:
-        if exact:
-            chunk = max(1, steps // 20)
-            done = 0
-            while done < steps:
-                k = min(chunk, steps - done)
-                rec.cycle(k)
-                done += k
-                rate = done / max(time.perf_counter() - t_run, 1e-9)
-                say(f"  step {m.step}/{steps}  t = {m.time:.4g} s  {len(m.balls) * rate:.3g} particle-steps/s  "
-                    f"ETA {_duration((steps - done) / rate)}")
+    csv_path = out_dir / output["timeseries"]
+    series = None
+    if output["vtk_interval"] > 0:
+        from .vtk import VTKSeries
+        series = VTKSeries(out_dir / output["vtk_dir"], m)
+    crit = inner = None
+    if not exact:
+        if run["criterion"] == "force_ratio":
+            inner = measure.ForceRatioCriterion(run["ratio"])
         else:
-            if run["criterion"] == "force_ratio":
-                crit = measure.ForceRatioCriterion(run["ratio"])
-            else:
-                crit = measure.DisplacementCriterion(run["group"], run["tol"], run["window"])
-
-            inner = crit
-            if any(w.servo_active for w in m.walls.values()):
-                crit = measure.ServoCriterion(inner)      # settled only once the servos hold their stress
-
-            def watch(mm):
-                ok = crit(mm)
-                v = inner.value if hasattr(inner, "value") else inner.increment
-                extra = f"  servo error {crit.value:.3g}" if crit is not inner else ""
-                say(f"  step {mm.step}  t = {mm.time:.4g} s  {run['criterion']} {v:.3g}{extra}")
-                return ok
-
-            res = measure.cycle_until(m, watch, interval=run["check_interval"], max_steps=steps, recorder=rec)
-            converged = res.converged
+            inner = measure.DisplacementCriterion(run["group"], run["tol"], run["window"])
+        crit = inner
+        if any(w.servo_active for w in m.walls.values()):
+            crit = measure.ServoCriterion(inner)      # settled only once the servos hold their stress
+    bar = Progress(steps, exact=exact, interval=output["progress_interval"]) \
+        if (progress if progress is not None else not quiet) else None
+    rec.sample()
+    if series is not None:
+        series.write()
+    t_run = time.perf_counter()
+    converged = None if exact else False
+    start, chunk = m.step, _chunk_steps(len(m.balls), m.threads)
+    end = start + steps
+    next_check = start + run["check_interval"]
+    vtk_every = output["vtk_interval"]
+    outlets = bool(case["outlets"])
+    try:
+        while m.step < end:
+            s = m.step
+            targets = [end, s + chunk, (s // rec.interval + 1) * rec.interval]
+            if vtk_every:
+                targets.append((s // vtk_every + 1) * vtk_every)
+            if crit is not None:
+                targets.append(next_check)
+            k = min(targets) - s
+            tc = time.perf_counter()
+            m.cycle(k)
+            rec.seconds_cycling += time.perf_counter() - tc
+            if m.step % rec.interval == 0:
+                rec.sample()
+            if vtk_every and m.step % vtk_every == 0:
+                series.write()
+            if crit is not None and m.step >= next_check:
+                next_check += run["check_interval"]
+                if crit(m):
+                    converged = True
+                    break
+            if bar is not None and bar.due():
+                bar.update(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"]))
         if m.step % rec.interval:
             rec.sample()
+        if series is not None and series.frames and series.frames["balls"][-1][0] != m.time:
+            series.write()
     except BaseException:
         write_timeseries(csv_path, rec.names, list(rec._rows), {**meta, "steps": m.step}, complete=False)
+        if bar is not None:
+            bar.close(m.step - start, _live_figures(m, outlets))
         raise
+    if bar is not None:
+        bar.close(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"]))
     wall = time.perf_counter() - t_run
     meta.update({"steps": m.step, "time": m.time, "converged": converged, "wall_seconds": wall,
                  "setup_seconds": t_run - t0})
     write_timeseries(csv_path, rec.names, list(rec._rows), meta)
     summary = {"balls": len(m.balls), "steps": m.step, "time": m.time, "converged": converged,
-               "wall_seconds": wall, "timeseries": str(csv_path), "version": __version__}
+               "wall_seconds": wall, "timeseries": str(csv_path), "version": __version__, "vtk": None,
+               "plots": []}
+    if series is not None:
+        summary["vtk"] = str(series.pvd("balls").parent)
+    if output["plots"]:
+        from .plots import plot_results
+        axis = _flow_axis(case)
+        drawn = plot_results(rec.columns, out_dir / output["plots_dir"], case=case, layer_axis=axis)
+        summary["plots"] = [str(f) for f in drawn.values()]
     return summary
+
+
+def _flow_axis(case: dict) -> int:
+    """The axis along which the monitoring layers lie: the gravity axis (z without gravity)."""
+    g = np.abs(np.asarray(case["model"]["gravity"], float))
+    return int(np.argmax(g)) if np.any(g > 0) else 2
 
 
 # ---------------------------------------------------------------------------- documentation
@@ -958,8 +1042,11 @@ def schema_markdown() -> str:
            "`--set section.key=value` overrides a key before validation; the value is read as TOML "
            "(`--set run.steps=2000`, `--set groups.small.fraction=0.2`, `--set walls.0.lo=[0,0,0]`); "
            "setting one of `run.steps`, `run.time`, `run.until` replaces the other two.", "",
-           "Not yet in case files: the fluid coupling (a `[fluid]` section is refused with a message), VTK "
-           "output, plots, checkpoints and restart.", ""]
+           "`[output]` chooses the results besides the time series: VTK frames for ParaView "
+           "(`vtk_interval`), PNG plots of the standard results (`plots`) and the progress line "
+           "(`seepdem run --quiet` turns it off).", "",
+           "Not yet in case files: the fluid coupling (a `[fluid]` section is refused with a message), "
+           "checkpoints and restart.", ""]
     for name, sec in SCHEMA.items():
         head = {"table": f"[{name}]", "array": f"[[{name}]]", "named": f"[{name}.<name>]"}[sec.form]
         out += [f"## `{head}`" + (" (required)" if sec.required else ""), "", sec.doc, "",
