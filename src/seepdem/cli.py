@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from . import __version__, _core
@@ -69,10 +70,14 @@ def _run(args) -> int:
         print(f"done: {s['steps']} steps, {s['time']:.4g} s simulated in {s['wall_seconds']:.3g} s{conv}")
         print(f"time series: {s['timeseries']} (+ .json sidecar)")
         if s["vtk"]:
-            print(f"VTK frames: {s['vtk']}/ (open balls.pvd, walls.pvd in ParaView)")
+            print(f"VTK frames for ParaView: {', '.join(s['vtk'])}")
         if s["plots"]:
             print(f"plots: {', '.join(s['plots'])}")
     return 0
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"seepdem: warning: {' '.join(str(message).split())} ({category.__name__})", file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -104,7 +109,9 @@ def main(argv=None) -> int:
         return 2
     from .io.case import CaseError
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning          # one line per warning, like the case warnings
+            return args.func(args)
     except CaseError as exc:
         where = f"{args.case}: " if getattr(args, "case", None) and not str(exc).startswith(str(args.case)) else ""
         print(f"seepdem: error: {where}{exc}", file=sys.stderr)

@@ -133,3 +133,32 @@ def test_bad_output_keys_one_line(tiny):
         r = run("check", tiny, "--set", item)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
         assert text in r.stderr
+
+
+def test_interrupted_run_keeps_complete_frames(tiny, tmp_path, monkeypatch):
+    """Ctrl-C in the middle: the time series is marked incomplete, the .pvd lists only the frames
+    written, and each of them reads back."""
+    from seepdem.io import case as C
+    from seepdem.model import Model
+    case, _ = C.load_case(tiny, overrides=["output.plots=false", "run.steps=2000", "output.vtk_interval=100"])
+    real, calls = Model.cycle, []
+
+    def cycle(self, n):
+        calls.append(n)
+        if self.step >= 300:
+            raise KeyboardInterrupt
+        real(self, n)
+    monkeypatch.setattr(Model, "cycle", cycle)
+    with pytest.raises(KeyboardInterrupt):
+        C.run_case(case, tmp_path, threads=1, quiet=True)
+    side = json.loads((tmp_path / "tiny.json").read_text())
+    assert side["complete"] is False and side["steps"] == 300
+    ds = ET.parse(tmp_path / "vtk" / "balls.pvd").getroot().findall("./Collection/DataSet")
+    assert [d.get("file") for d in ds] == [f"balls_{k:06d}.vtp" for k in range(4)]     # steps 0 ... 300
+    vtk_io = pytest.importorskip("vtkmodules.vtkIOXML")
+    for d in ds:
+        reader = vtk_io.vtkXMLPolyDataReader()
+        reader.SetFileName(str(tmp_path / "vtk" / d.get("file")))
+        reader.Update()
+        assert reader.GetErrorCode() == 0 and reader.GetOutput().GetNumberOfPoints() > 0
+    assert not [f for f in (tmp_path / "vtk").iterdir() if f.name.endswith(".part")]

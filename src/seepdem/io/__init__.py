@@ -7,6 +7,7 @@
 - :mod:`seepdem.io.vtk`: XML VTK files for ParaView (balls, walls, fluid grid, .pvd series),
   written by seepdem itself.
 - :mod:`seepdem.io.plots`: PNG plots of the standard results from the time-series columns.
+- :mod:`seepdem.io.progress`: the progress line of ``seepdem run``.
 """
 from .case import CaseError, SCHEMA, build_case, check_case, load_case, run_case, schema_markdown
 from .timeseries import read_sidecar, write_timeseries

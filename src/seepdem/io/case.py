@@ -9,12 +9,13 @@ ranges are checked by the dataclasses themselves.
 
 A case is not a second implementation: :func:`build_case` only calls the public API
 (``Model``, ``Model.add_wall`` / ``add_box_walls``, ``generate.generate`` /
-``add_specimen``, ``ContactModel``, ``Wall.servo``, ``Model.add_outlet``, ``measure.*``).
+``add_specimen``, ``ContactModel``, ``Wall.servo``, ``Model.add_outlet``, ``measure.*``,
+``coupling.Coupling`` for a ``[fluid]`` section).
 
 Errors are :class:`CaseError` (a ValueError) with one line that names the key
 (``run.stepz: unknown key; did you mean 'steps'?``); warnings are returned as strings.
-The fluid coupling is not in the schema yet: a ``[fluid]`` section is refused with a clear
-message.
+``run_case`` also writes what ``[output]`` asks for: VTK frames (``io.vtk``), PNG plots
+(``io.plots``) and a progress line (``io.progress``).
 """
 from __future__ import annotations
 
@@ -33,8 +34,8 @@ import numpy as np
 
 from ..contact import SUBMODELS, ContactModel
 
-__all__ = ["CaseError", "SCHEMA", "build_case", "check_case", "load_case", "resolve", "run_case",
-           "schema_markdown"]
+__all__ = ["CaseError", "SCHEMA", "build_case", "check_case", "flow_axis", "fluid_grid", "load_case", "resolve",
+           "run_case", "schema_markdown"]
 
 
 class CaseError(ValueError):
@@ -178,6 +179,53 @@ SCHEMA: dict[str, Section] = {
                        choices=("position_x", "position_y", "position_z", "force_x", "force_y", "force_z",
                                 "normal_force", "stress")),
     }, form="array"),
+    "fluid": Section("Two-way coupled seepage (`seepdem.coupling.Coupling`): every `porosity_interval` "
+                     "steps the porosity is deposited on a coarse grid, every `solve_interval` steps the "
+                     "Darcy/Forchheimer flow is re-solved on it, and every ball inside the grid gets the fluid "
+                     "force of its cell in every step. Give the grid by `cells` or `cell_size` (one of them). "
+                     "Boundary conditions per face in `[fluid.boundary]`: `zmin = { velocity = 0.01 }` "
+                     "(superficial velocity INTO the domain [m/s]), `{ flow_rate = 2e-4 }` (into the domain "
+                     "[m^3/s]), `{ pressure = 0.0 }` (total pressure [Pa]) or `{ impermeable = true }`; faces "
+                     "not named are impermeable. The time series gets the columns `fluid.pressure_drop` "
+                     "(dynamic pressure, inlet-side minus outlet-side cell layer [Pa]), `fluid.flow_rate` "
+                     "(inflow [m^3/s]), `fluid.relative_imbalance` (fluid force on the solids against the "
+                     "pressure-drop force), `fluid.max_reynolds`, `fluid.mean_porosity` and "
+                     "`fluid.pressure_profile[k]` (mean total pressure of each cell layer along the flow "
+                     "axis [Pa]); NaN before the first solve.", {
+        "lo": _k("vec3", None, "grid lower corner (default: the specimen's box)", "m"),
+        "hi": _k("vec3", None, "grid upper corner (default: the specimen's box)", "m"),
+        "cells": _k("int3", None, "cells along x, y, z", "-", lo=1),
+        "cell_size": _k("float", None, "target cell size; cells per axis = round(extent / size)", "m", lo=0.0,
+                        lo_open=True),
+        "density": _k("float", 1000.0, "fluid density", "kg/m^3", lo=0.0, lo_open=True),
+        "viscosity": _k("float", 1e-3, "dynamic viscosity", "Pa s", lo=0.0, lo_open=True),
+        "porosity_method": _k("str", "exact", "cell porosity: exact sphere-cell volumes, or the goaf study's "
+                                              "centre method (inaccurate for R = cell / diameter < 3)",
+                              choices=("exact", "centre")),
+        "correction": _k("bool", False, "centre method: the study's porosity correction factor"),
+        "overlap": _k("str", "report", "lens volumes of overlapping balls: report, or subtract from the "
+                                       "cells", choices=("report", "subtract")),
+        "permeability": _k("str", "kozeny-carman", "permeability law (Sauter-mean diameter per cell)",
+                           choices=("kozeny-carman", "ergun", "constant")),
+        "permeability_value": _k("float", None, "K for permeability = \"constant\"", "m^2", lo=0.0, lo_open=True),
+        "porosity_cap": _k("float", 0.7, "K(porosity) = K(cap) above the cap", "-", lo=0.0, hi=1.0, lo_open=True,
+                           hi_open=True),
+        "regime": _k("str", "darcy", "flow law: Darcy, Forchheimer (Ergun beta), or auto (Forchheimer where "
+                                     "the cell Reynolds number exceeds 1)",
+                     choices=("darcy", "forchheimer", "auto")),
+        "closure": _k("str", "drag", "fluid force: a drag law plus the pressure-gradient force (the goaf "
+                                     "study's, not momentum-consistent), or the cell's pressure-drop force "
+                                     "shared by particle volume", choices=("drag", "momentum")),
+        "drag": _k("str", "di_felice", "drag law (closure drag)", choices=("di_felice",)),
+        "velocity": _k("str", "superficial", "fluid velocity in the drag law: q (as PFC) or q / porosity",
+                       choices=("superficial", "interstitial")),
+        "solve_interval": _k("int", 100, "N: steps between flow solves", "steps", lo=1),
+        "porosity_interval": _k("int", None, "M: steps between porosity deposits (default: solve_interval)",
+                                "steps", lo=1),
+        "gravity": _k("bool", True, "hydrostatics in the pressure and buoyancy on the balls from [model] "
+                                    "gravity"),
+        "boundary": _k("table", doc="face (xmin ... zmax) -> condition, e.g. `zmin = { velocity = 0.01 }`"),
+    }),
     "recorder": Section("Time-series recorder.", {
         "interval": _k("int", 1000, "steps between samples", "steps", lo=1),
     }),
@@ -215,7 +263,11 @@ SCHEMA: dict[str, Section] = {
 }
 
 #: sections refused with a message (known but not implemented in case files yet)
-NOT_YET = {"fluid": "the fluid coupling is not yet supported in case files (DEM only for now; issue 6)"}
+NOT_YET: dict[str, str] = {}
+#: fluid boundary conditions: case keyword -> seepdem.fluid class name
+FLUID_BCS = ("velocity", "flow_rate", "pressure", "impermeable")
+#: the fluid package's accuracy limit of the centre method (R = cell size / largest diameter)
+CENTRE_MIN_RATIO = 3.0
 
 #: seepdem's rough speed for the run-time estimate of `check` [particle-steps per second per thread]
 SPEED_PER_THREAD = 1.5e6
@@ -430,6 +482,9 @@ def resolve(raw: dict) -> tuple[dict, list[str]]:
             raise CaseError(f"[{key}]: unknown section; {_suggest(key, SCHEMA)}")
     case: dict[str, Any] = {}
     for name, sec in SCHEMA.items():
+        if name not in raw and _switchable(sec):
+            case[name] = None                 # an optional section with required keys: off
+            continue
         if name not in raw:
             if sec.required:
                 raise CaseError(f"[{name}]: missing section (required): {sec.doc.split('.')[0]}")
@@ -450,6 +505,115 @@ def resolve(raw: dict) -> tuple[dict, list[str]]:
             case[name] = _check_table(name, raw_sec, sec.keys)
     _cross_check(case, warnings)
     return case, warnings
+
+
+def _switchable(sec: Section) -> bool:
+    """An optional table section with required keys is off when absent (``case[name] = None``)."""
+    return sec.form == "table" and not sec.required and any(k.default is REQUIRED for k in sec.keys.values())
+
+
+def _fluid_boundary(fl: dict) -> dict[str, tuple[str, float | bool]]:
+    """Validate ``fluid.boundary``: face -> (condition keyword, value)."""
+    from ..fluid.grid import FACES
+    out = {}
+    for face, bc in fl["boundary"].items():
+        p = f"fluid.boundary.{face}"
+        if face not in FACES:
+            raise CaseError(f"{p}: unknown face; {_suggest(face, FACES)} (faces: {', '.join(FACES)})")
+        if not isinstance(bc, dict):
+            raise CaseError(f"{p} = {_fmt(bc)}: expected a table such as {{ velocity = 0.01 }} or "
+                            f"{{ pressure = 0.0 }}")
+        for key in bc:
+            if key not in FLUID_BCS:
+                raise CaseError(f"{p}.{key}: unknown condition; {_suggest(key, FLUID_BCS)}")
+        if len(bc) != 1:
+            raise CaseError(f"{p}: give exactly one of {', '.join(FLUID_BCS)} (got {', '.join(bc) or 'none'})")
+        (kind, v), = bc.items()
+        if kind == "impermeable":
+            if v is not True:
+                raise CaseError(f"{p}.impermeable = {_fmt(v)}: must be true (leave the face out for the same)")
+        elif not _is_num(v) or not math.isfinite(v):
+            unit = {"velocity": "m/s", "flow_rate": "m^3/s", "pressure": "Pa"}[kind]
+            raise CaseError(f"{p}.{kind} = {_fmt(v)}: expected a finite number [{unit}]")
+        out[face] = (kind, v if kind == "impermeable" else float(v))
+    return out
+
+
+def fluid_grid(case: dict):
+    """The ``fluid.Grid`` of a resolved case's [fluid] section."""
+    from ..fluid.grid import make_grid
+    fl = case["fluid"]
+    if fl["lo"] is not None:
+        lo, hi = fl["lo"], fl["hi"]
+    else:
+        lo, hi = _container(case).bounds
+    return make_grid(lo, hi, shape=fl["cells"], cell_size=fl["cell_size"])
+
+
+def flow_axis(case: dict) -> tuple[int, bool]:
+    """(axis, inlet at the min side) of a case's flow: the first face with an inflow condition
+    (velocity or flow rate), else the first pressure face; the gravity axis without a fluid."""
+    fl = case.get("fluid")
+    if fl:
+        from ..fluid.grid import face_axis
+        bcs = fl["boundary"]
+        faces = [f for f, bc in bcs.items() if next(iter(bc)) in ("velocity", "flow_rate")] or \
+                [f for f, bc in bcs.items() if next(iter(bc)) == "pressure"]
+        if faces:
+            axis, side = face_axis(faces[0])
+            bc = bcs[faces[0]]
+            kind, v = next(iter(bc.items()))
+            inflow = v > 0 if kind in ("velocity", "flow_rate") else side == 0
+            return axis, (side == 0) == bool(inflow)
+    g = np.abs(np.asarray(case["model"]["gravity"], float))
+    return (int(np.argmax(g)) if np.any(g > 0) else 2), True
+
+
+def _check_fluid(case: dict, warnings: list[str]) -> None:
+    from ..fluid.porosity import CENTRE_MIN_RATIO as centre_min
+    fl = case["fluid"]
+    if (fl["lo"] is None) != (fl["hi"] is None):
+        raise CaseError(f"fluid.{'hi' if fl['hi'] is None else 'lo'}: missing (give lo and hi together, or "
+                        f"neither for the specimen's box) [m]")
+    if fl["lo"] is not None and any(h <= lo for lo, h in zip(fl["lo"], fl["hi"])):
+        raise CaseError(f"fluid.hi = {fl['hi']}: must exceed fluid.lo = {fl['lo']} on every axis [m]")
+    if (fl["cells"] is None) == (fl["cell_size"] is None):
+        raise CaseError("fluid: give exactly one of cells (counts per axis) and cell_size [m]")
+    if fl["permeability"] == "constant" and fl["permeability_value"] is None:
+        raise CaseError("fluid.permeability_value: missing (required for permeability = 'constant') [m^2]")
+    if fl["permeability"] != "constant" and fl["permeability_value"] is not None:
+        raise CaseError(f"fluid.permeability_value = {fl['permeability_value']!r}: only used with "
+                        f"permeability = 'constant' (got {fl['permeability']!r})")
+    if fl["correction"] and fl["porosity_method"] != "centre":
+        raise CaseError("fluid.correction = true: the porosity correction factor belongs to porosity_method = "
+                        "'centre'")
+    bcs = _fluid_boundary(fl)
+    grid = fluid_grid(case)
+    if not any(kind == "pressure" for kind, _ in bcs.values()):
+        net = sum(v * grid.face_area(f) if kind == "velocity" else v for f, (kind, v) in bcs.items()
+                  if kind in ("velocity", "flow_rate"))
+        scale = sum(abs(v * grid.face_area(f)) if kind == "velocity" else abs(v) for f, (kind, v) in bcs.items()
+                    if kind in ("velocity", "flow_rate"))
+        if abs(net) > 1e-9 * max(scale, 1e-300):
+            raise CaseError(f"fluid.boundary: no pressure face and a net inflow of {net:.4g} m^3/s; give one "
+                            f"face a pressure, or balance inflow and outflow")
+    fl["boundary"] = {f: {kind: v} for f, (kind, v) in bcs.items()}
+    if "fluid" in {m["name"] for m in case["measurements"]}:
+        raise CaseError("measurements: the name 'fluid' is taken by the [fluid] columns; rename the measurement")
+    rmax = max(g.rmax for g in _size_groups(case))
+    ratio = float(grid.spacing.min()) / (2.0 * rmax)
+    if fl["porosity_method"] == "centre" and ratio < centre_min:
+        warnings.append(f"fluid.porosity_method = 'centre' with R = cell size / largest diameter = {ratio:.3g} "
+                        f"< {centre_min:g}: the goaf study found the centre method inaccurate there (a big "
+                        f"ball lands whole in one cell); use 'exact' or larger cells")
+    elif ratio < 1.0:
+        warnings.append(f"fluid: cells ({float(grid.spacing.min()):g} m) smaller than the largest ball "
+                        f"({2 * rmax:g} m across, R = {ratio:.3g}): the porosity is then a local volume "
+                        f"fraction, not the average the permeability and drag laws assume")
+    blo, bhi = (np.asarray(v, float) for v in _container(case).bounds)
+    if np.any(grid.lo > blo + 1e-12) or np.any(grid.hi < bhi - 1e-12):
+        warnings.append(f"fluid: the grid [{grid.lo.tolist()}, {grid.hi.tolist()}] does not cover the specimen "
+                        f"[{blo.tolist()}, {bhi.tolist()}]: balls outside it get no fluid force")
 
 
 def _cross_check(case: dict, warnings: list[str]) -> None:
@@ -593,6 +757,8 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
     if case["model"]["local_damping"] == 0.0 and run["until"] == "equilibrium" \
             and not any(c["damping"] for c in case["contacts"]):
         warnings.append("model.local_damping = 0 and no contact damping: the run may never reach equilibrium")
+    if case["fluid"] is not None:
+        _check_fluid(case, warnings)
 
 
 def _wall_names(case) -> dict[str, float | None]:
@@ -669,6 +835,7 @@ class BuiltCase:
     recorder: Any
     critical_dt: float
     warnings: list
+    coupling: Any = None
 
 
 def _contacts_probe_dt(case, threads=1) -> float:
@@ -750,10 +917,59 @@ def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
         m.dt = run["dt"]
     else:
         m.dt = run["dt_factor"] * crit
+    coupling = _coupling(m, case) if case["fluid"] is not None else None
     rec = measure.Recorder(m, interval=case["recorder"]["interval"])
     for q in case["measurements"]:
         rec.add(q["name"], _quantity(m, q, areas))
-    return BuiltCase(m, case, spec, rec, crit, warnings)
+    if coupling is not None:
+        rec.add("fluid", _fluid_quantity(coupling, *flow_axis(case)))
+    return BuiltCase(m, case, spec, rec, crit, warnings, coupling)
+
+
+def _coupling(m, case):
+    """The ``Coupling`` of the [fluid] section (public constructor only)."""
+    from ..coupling import Coupling
+    from ..fluid import FlowRate, Fluid, Impermeable, Pressure, Velocity
+    fl = case["fluid"]
+    make = {"velocity": Velocity, "flow_rate": FlowRate, "pressure": Pressure}
+    boundary = {}
+    for face, bc in fl["boundary"].items():
+        (kind, v), = bc.items()
+        boundary[face] = Impermeable() if kind == "impermeable" else make[kind](v)
+    medium = {"model": fl["permeability"], "cap": fl["porosity_cap"]}
+    if fl["permeability"] == "constant":
+        medium["permeability"] = fl["permeability_value"]
+    porosity = {"overlap": fl["overlap"]}
+    if fl["correction"]:
+        porosity["correction"] = True
+    try:
+        return Coupling(m, fluid_grid(case), boundary, fluid=Fluid(fl["density"], fl["viscosity"]), drag=fl["drag"],
+                        velocity=fl["velocity"], closure=fl["closure"], porosity_every=fl["porosity_interval"],
+                        solve_every=fl["solve_interval"], porosity_method=fl["porosity_method"],
+                        porosity_options=porosity, medium_options=medium, flow_options={"regime": fl["regime"]},
+                        gravity="model" if fl["gravity"] else None)
+    except (ValueError, TypeError) as exc:
+        raise CaseError(f"fluid: {exc}") from None
+
+
+def _fluid_quantity(c, axis: int, inlet_min: bool):
+    """Recorder quantity of the coupled flow (columns fluid.*; NaN before the first solve)."""
+    layers = c.grid.shape[axis]
+    across = tuple(a for a in range(3) if a != axis)
+
+    def q(mm):
+        f = c.flow
+        if f is None:
+            nan = float("nan")
+            return {"pressure_drop": nan, "flow_rate": nan, "relative_imbalance": nan, "max_reynolds": nan,
+                    "mean_porosity": nan, "pressure_profile": np.full(layers, nan)}
+        dyn = f.dynamic_pressure.mean(axis=across)
+        return {"pressure_drop": float(dyn[0] - dyn[-1]) if inlet_min else float(dyn[-1] - dyn[0]),
+                "flow_rate": float(sum(v for v in f.boundary_inflow.values() if v > 0)),
+                "relative_imbalance": c.solves[-1].relative_imbalance if c.solves else float("nan"),
+                "max_reynolds": f.max_reynolds, "mean_porosity": float(np.mean(c.medium.porosity)),
+                "pressure_profile": f.pressure.mean(axis=across)}
+    return q
 
 
 def _quantity(m, q, areas):
@@ -824,10 +1040,18 @@ def check_case(case: dict, threads: int | None = None) -> dict:
     steps, exact = planned_steps(case, dt)
     n = sum(counts.values())
     th = threads or case["model"]["threads"] or default_threads()
+    fluid = None
+    if case["fluid"] is not None:
+        fl, grid = case["fluid"], fluid_grid(case)
+        rmax = max(g.rmax for g in _size_groups(case))
+        fluid = {"cells": list(grid.shape), "spacing": grid.spacing.tolist(),
+                 "ratio": float(grid.spacing.min()) / (2.0 * rmax), "solve_interval": fl["solve_interval"],
+                 "porosity_interval": fl["porosity_interval"] or fl["solve_interval"],
+                 "solves": -(-steps // fl["solve_interval"]), "axis": "xyz"[flow_axis(case)[0]]}
     return {"name": case["case"]["name"], "balls": counts, "total_balls": n, "critical_dt": crit, "dt": dt,
             "steps": steps, "steps_exact": exact, "simulated_time": steps * dt, "threads": th,
             "estimated_seconds": n * steps / (SPEED_PER_THREAD * th), "estimated_bytes": n * BYTES_PER_BALL,
-            "warnings": warnings}
+            "fluid": fluid, "warnings": warnings}
 
 
 def format_check(s: dict) -> str:
@@ -841,6 +1065,14 @@ def format_check(s: dict) -> str:
     else:
         lines.append(f"  steps               until equilibrium, at most {s['steps']} "
                      f"({s['simulated_time']:.4g} s simulated)")
+    f = s.get("fluid")
+    if f:
+        lines.append(f"  fluid grid          {' x '.join(map(str, f['cells']))} cells of "
+                     f"{' x '.join(f'{h:.3g}' for h in f['spacing'])} m (R = cell / largest diameter "
+                     f"{f['ratio']:.3g}), flow along {f['axis']}")
+        lines.append(f"  coupling            flow solved every {f['solve_interval']} steps "
+                     f"({'at most ' if not s['steps_exact'] else ''}{f['solves']} solves), porosity every "
+                     f"{f['porosity_interval']}")
     lines.append(f"  estimated run time  {_duration(s['estimated_seconds'])} on {s['threads']} thread(s)"
                  f"{' (at most)' if not s['steps_exact'] else ''}")
     lines.append(f"  estimated memory    {s['estimated_bytes'] / 2**20:.1f} MiB")
@@ -910,7 +1142,7 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
     built = build_case(case, threads=threads, log=say)
     for w in built.warnings:
         print(f"seepdem: warning: {w}", file=sys.stderr)
-    m, rec = built.model, built.recorder
+    m, rec, coupling = built.model, built.recorder, built.coupling
     rep = built.specimen.report
     say(f"{len(m.balls)} balls ({', '.join(f'{k} {g.count}' for k, g in rep.groups.items())}), "
         f"porosity {rep.porosity:.4f}; dt = {m.dt:.4g} s (critical {built.critical_dt:.4g} s)")
@@ -924,7 +1156,7 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
     series = None
     if output["vtk_interval"] > 0:
         from .vtk import VTKSeries
-        series = VTKSeries(out_dir / output["vtk_dir"], m)
+        series = VTKSeries(out_dir / output["vtk_dir"], m, coupling=coupling)
     crit = inner = None
     if not exact:
         if run["criterion"] == "force_ratio":
@@ -946,6 +1178,11 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
     next_check = start + run["check_interval"]
     vtk_every = output["vtk_interval"]
     outlets = bool(case["outlets"])
+    advance = coupling.run if coupling is not None else m.cycle
+    if coupling is not None:
+        axis, _ = flow_axis(case)
+        meta["fluid"] = {"axis": axis, "cells": list(coupling.grid.shape),
+                         "profile_positions": coupling.grid.centers_1d(axis).tolist()}
     try:
         while m.step < end:
             s = m.step
@@ -956,7 +1193,7 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
                 targets.append(next_check)
             k = min(targets) - s
             tc = time.perf_counter()
-            m.cycle(k)
+            advance(k)
             rec.seconds_cycling += time.perf_counter() - tc
             if m.step % rec.interval == 0:
                 rec.sample()
@@ -976,31 +1213,34 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
     except BaseException:
         write_timeseries(csv_path, rec.names, list(rec._rows), {**meta, "steps": m.step}, complete=False)
         if bar is not None:
-            bar.close(m.step - start, _live_figures(m, outlets))
+            try:
+                bar.close(m.step - start, _live_figures(m, outlets))
+            except Exception:           # the state may be broken: the original error matters
+                pass
         raise
     if bar is not None:
         bar.close(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"]))
     wall = time.perf_counter() - t_run
     meta.update({"steps": m.step, "time": m.time, "converged": converged, "wall_seconds": wall,
                  "setup_seconds": t_run - t0})
+    if coupling is not None:
+        meta["fluid"].update({"solves": len(coupling.solves), "timers": dict(coupling.timers),
+                              "fluid_share": coupling.fluid_share})
     write_timeseries(csv_path, rec.names, list(rec._rows), meta)
     summary = {"balls": len(m.balls), "steps": m.step, "time": m.time, "converged": converged,
                "wall_seconds": wall, "timeseries": str(csv_path), "version": __version__, "vtk": None,
                "plots": []}
     if series is not None:
-        summary["vtk"] = str(series.pvd("balls").parent)
+        summary["vtk"] = [str(series.pvd(kind)) for kind in series.frames]
+    if coupling is not None:
+        summary["fluid_solves"] = len(coupling.solves)
     if output["plots"]:
         from .plots import plot_results
-        axis = _flow_axis(case)
-        drawn = plot_results(rec.columns, out_dir / output["plots_dir"], case=case, layer_axis=axis)
+        axis, _ = flow_axis(case)
+        drawn = plot_results(rec.columns, out_dir / output["plots_dir"], case=case, layer_axis=axis,
+                             profile_positions=meta.get("fluid", {}).get("profile_positions"))
         summary["plots"] = [str(f) for f in drawn.values()]
     return summary
-
-
-def _flow_axis(case: dict) -> int:
-    """The axis along which the monitoring layers lie: the gravity axis (z without gravity)."""
-    g = np.abs(np.asarray(case["model"]["gravity"], float))
-    return int(np.argmax(g)) if np.any(g > 0) else 2
 
 
 # ---------------------------------------------------------------------------- documentation
@@ -1045,11 +1285,13 @@ def schema_markdown() -> str:
            "`[output]` chooses the results besides the time series: VTK frames for ParaView "
            "(`vtk_interval`), PNG plots of the standard results (`plots`) and the progress line "
            "(`seepdem run --quiet` turns it off).", "",
-           "Not yet in case files: the fluid coupling (a `[fluid]` section is refused with a message), "
-           "checkpoints and restart.", ""]
+           "`[fluid]` couples the DEM to a coarse-grid seepage flow; without it the run is DEM only. "
+           "The estimated run time of `check` counts the DEM only.", "",
+           "Not yet in case files: checkpoints and restart.", ""]
     for name, sec in SCHEMA.items():
         head = {"table": f"[{name}]", "array": f"[[{name}]]", "named": f"[{name}.<name>]"}[sec.form]
-        out += [f"## `{head}`" + (" (required)" if sec.required else ""), "", sec.doc, "",
+        state = " (required)" if sec.required else " (optional: off without it)" if _switchable(sec) else ""
+        out += [f"## `{head}`" + state, "", sec.doc, "",
                 "| key | type | unit | default | allowed | meaning |", "|---|---|---|---|---|---|"]
         for key, k in sec.keys.items():
             out.append(f"| `{key}` | {k.kind} | {k.unit or ''} | {_default_text(k)} | {_allowed_text(k)} | "

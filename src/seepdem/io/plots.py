@@ -196,14 +196,15 @@ def plot_results(columns: dict, out_dir, *, case: dict | None = None, layer_axis
         done("mass_loss", fig)
 
     prof = found["pressure_profile"]
-    if prof and len(t) >= 1:
+    rows = [i for i in range(len(t)) if prof and np.all(np.isfinite([columns[c][i] for c in prof]))]
+    if rows:                                     # samples before the first solve are NaN
         x = np.arange(len(prof), dtype=float) if profile_positions is None else np.asarray(profile_positions, float)
         if len(x) != len(prof):
             raise ValueError(f"profile_positions: {len(x)} values for {len(prof)} profile columns")
         fig, (ax,) = _figure("Pressure along the flow axis",
                              f"{axis_name} [m]" if profile_positions is not None else "layer",
-                             "pressure [Pa]")
-        picks = sorted({0, len(t) // 2, len(t) - 1})
+                             "total pressure, layer mean [Pa]")
+        picks = sorted({rows[0], rows[len(rows) // 2], rows[-1]})
         for i in picks:
             ax.plot(x, [columns[c][i] for c in prof], "o-", label=f"t = {t[i]:.4g} s")
         ax.legend(fontsize="small")
