@@ -73,8 +73,8 @@ vtk_interval = 200
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "seepdem.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=120)
+    return subprocess.run([sys.executable, "-m", "seepdem.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=120)
 
 
 @pytest.fixture
@@ -129,7 +129,8 @@ def test_quiet_and_switched_off(tiny, tmp_path):
 def test_bad_output_keys_one_line(tiny):
     for item, text in (("output.vtk_interval=-5", "output.vtk_interval = -5: must be >= 0"),
                        ("output.plots=3", "output.plots = 3: expected true or false"),
-                       ("output.vtk_intervall=5", "output.vtk_intervall: unknown key; did you mean 'vtk_interval'?")):
+                       ("output.vtk_intervall=5",
+                        "output.vtk_intervall: unknown key; did you mean 'vtk_interval'?")):
         r = run("check", tiny, "--set", item)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
         assert text in r.stderr

@@ -77,7 +77,8 @@ BROKEN = [
     ("damping_range", "local_damping = 0.3", "local_damping = 1.0", "model.local_damping", "[0, 1)"),
     ("dt_too_large", "dt_factor = 0.5", "dt = 1.0", "run.dt", "critical time step"),
     ("ball_too_big", "radius = 0.002", "radius = 0.05", "specimen", "largest radius"),
-    ("fluid_no_boundary", "[recorder]", "[fluid]\ncells = [4, 4, 4]\n\n[recorder]", "fluid.boundary", "missing"),
+    ("fluid_no_boundary", "[recorder]", "[fluid]\ncells = [4, 4, 4]\n\n[recorder]", "fluid.boundary",
+     "missing"),
 ]
 
 

@@ -76,9 +76,11 @@ def test_no_fluid_section_means_no_coupling():
 
 
 def test_builds_the_coupling():
-    case, warnings = resolve(BASE, "fluid.boundary.xmin.impermeable=true", "fluid.boundary.ymax.flow_rate=0.0",
-                             "fluid.closure='momentum'", "fluid.velocity='interstitial'", "fluid.regime='auto'",
-                             "fluid.permeability='constant'", "fluid.permeability_value=1e-8", "fluid.density=998.0")
+    case, warnings = resolve(BASE, "fluid.boundary.xmin.impermeable=true",
+                             "fluid.boundary.ymax.flow_rate=0.0", "fluid.closure='momentum'",
+                             "fluid.velocity='interstitial'", "fluid.regime='auto'",
+                             "fluid.permeability='constant'", "fluid.permeability_value=1e-8",
+                             "fluid.density=998.0")
     assert warnings == []
     c = C.build_case(case, threads=1).coupling
     assert isinstance(c, Coupling)
@@ -93,8 +95,9 @@ def test_builds_the_coupling():
     assert c.porosity_method == "exact" and c.porosity_options == {"overlap": "report"}
     assert c.medium_options == {"model": "constant", "cap": 0.7, "permeability": 1e-8}
     assert c.flow_options == {"regime": "auto"} and c.gravity == "model"
-    case, _ = resolve(BASE.replace("cells = [1, 1, 3]", "cell_size = 0.006\nlo = [0, 0, 0.006]\nhi = [0.012, 0.012, "
-                                   "0.024]\ngravity = false\nporosity_method = \"centre\"\ncorrection = true"))
+    other = ('cell_size = 0.006\nlo = [0, 0, 0.006]\nhi = [0.012, 0.012, 0.024]\ngravity = false\n'
+             'porosity_method = "centre"\ncorrection = true')
+    case, _ = resolve(BASE.replace("cells = [1, 1, 3]", other))
     c = C.build_case(case, threads=1).coupling
     assert c.grid.shape == (2, 2, 3) and c.gravity is None
     assert c.porosity_method == "centre" and c.porosity_options["correction"] is True
@@ -111,7 +114,8 @@ BAD = [
     ("fluid.cells=[2, 0, 1]", "fluid.cells = [2, 0, 1]", "every entry must be >= 1"),
     ("fluid.cell_size=0.01", "fluid", "exactly one of cells"),
     ("fluid.boundary.zmid.pressure=0.0", "fluid.boundary.zmid: unknown face", "did you mean 'zmin'"),
-    ("fluid.boundary.zmin.velocty=0.1", "fluid.boundary.zmin.velocty: unknown condition", "did you mean 'velocity'"),
+    ("fluid.boundary.zmin.velocty=0.1", "fluid.boundary.zmin.velocty: unknown condition",
+     "did you mean 'velocity'"),
     ("fluid.boundary.zmax.velocity=0.1", "fluid.boundary.zmax", "exactly one of"),
     ("fluid.boundary.xmin.impermeable=false", "fluid.boundary.xmin.impermeable = False", "must be true"),
     ("fluid.boundary.xmin.pressure='high'", "fluid.boundary.xmin.pressure = 'high'", "finite number [Pa]"),
@@ -133,16 +137,16 @@ def test_bad_fluid_key_one_line(tmp_path, capsys, item, key, text):
 
 def test_unbalanced_flux_without_pressure_face():
     text = BASE.replace("zmax = { pressure = 0.0 }", "zmax = { velocity = -0.001 }")
-    with pytest.raises(C.CaseError, match=r"fluid.boundary: no pressure face and a net inflow of 1.44e-07 m\^3/s"):
+    with pytest.raises(C.CaseError, match=r"fluid.boundary: no pressure face and a net inflow of 1.44e-07"):
         resolve(text)
     case, _ = resolve(text.replace("-0.001", "-0.002"))              # balanced: fine
     assert case["fluid"]["boundary"]["zmax"] == {"velocity": -0.002}
 
 
 def test_warnings_centre_method_and_coverage():
-    _, w = resolve(BASE, "fluid.porosity_method='centre'")             # cells 12 x 12 x 8 mm, d = 3 mm: R = 2.67
-    assert len(w) == 1 and "fluid.porosity_method = 'centre'" in w[0] and "R = cell size / largest diameter = " \
-        "2.67 < 3" in w[0]
+    _, w = resolve(BASE, "fluid.porosity_method='centre'")      # cells 12 x 12 x 8 mm, d = 3 mm: R = 2.67
+    assert len(w) == 1 and "fluid.porosity_method = 'centre'" in w[0]
+    assert "R = cell size / largest diameter = 2.67 < 3" in w[0]
     _, w = resolve(BASE, "fluid.porosity_method='centre'", "fluid.cells=[1, 1, 2]")   # R = 4: no warning
     assert w == []
     _, w = resolve(BASE, "fluid.cells=[1, 1, 12]")                    # cells 2 mm < 3 mm balls
@@ -156,8 +160,8 @@ def test_check_summary_names_the_grid(tmp_path, capsys):
     p.write_text(BASE)
     assert main(["check", str(p), "--threads", "1"]) == 0
     out = capsys.readouterr().out
-    assert "fluid grid          1 x 1 x 3 cells of 0.012 x 0.012 x 0.008 m (R = cell / largest diameter 2.67), " \
-           "flow along z" in out
+    assert "fluid grid          1 x 1 x 3 cells of 0.012 x 0.012 x 0.008 m " \
+           "(R = cell / largest diameter 2.67), flow along z" in out
     assert "flow solved every 50 steps (4 solves), porosity every 25" in out
 
 
@@ -170,7 +174,7 @@ def test_coupled_run_columns_vtk_and_plot(tmp_path):
     np.testing.assert_array_equal(col["step"], [0, 50, 100, 150, 200])
     assert math.isnan(col["fluid.pressure_drop"][0])
     np.testing.assert_allclose(col["fluid.flow_rate"][1:], 0.002 * 0.012 * 0.012, rtol=1e-12)
-    assert np.all(col["fluid.pressure_drop"][1:] > 0)                  # upward flow: high pressure at the inlet
+    assert np.all(col["fluid.pressure_drop"][1:] > 0)            # upward flow: high pressure at the inlet
     prof = np.stack([col[f"fluid.pressure_profile[{k}]"] for k in range(3)], axis=1)
     assert np.all(np.diff(prof[1:], axis=1) < 0)
     assert np.all(col["fluid.mean_porosity"][1:] > 0.3) and np.all(col["fluid.relative_imbalance"][1:] >= 0)

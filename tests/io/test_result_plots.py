@@ -49,7 +49,8 @@ def test_every_plot_drawn(tmp_path):
 
 def test_found_columns():
     s = P.find_series(synthetic())
-    assert s["displacement"] == {"small": ("disp.small.mean", "disp.small.max"), "big": ("disp.big.mean", "disp.big.max")}
+    assert s["displacement"] == {"small": ("disp.small.mean", "disp.small.max"),
+                                 "big": ("disp.big.mean", "disp.big.max")}
     assert s["porosity_layers"] == {k: [f"porosity[0,0,{k}]", f"porosity[1,0,{k}]"] for k in range(3)}
     assert P.find_series(synthetic(), layer_axis=0)["porosity_layers"] == \
         {i: [f"porosity[{i},0,{k}]" for k in range(3)] for i in range(2)}
@@ -73,7 +74,8 @@ def test_missing_columns_are_skipped(tmp_path):
 
 def test_case_measurement_kinds_find_columns(tmp_path):
     cols = synthetic()
-    cols = {(k.replace("porosity[", "phi[").replace("roof_z", "top").replace("disp.", "u.")): v for k, v in cols.items()}
+    cols = {k.replace("porosity[", "phi[").replace("roof_z", "top").replace("disp.", "u."): v
+            for k, v in cols.items()}
     assert P.find_series(cols)["porosity_layers"] == {}          # names alone do not say it
     case = {"measurements": [{"name": "phi", "kind": "porosity"}, {"name": "u", "kind": "displacement"},
                              {"name": "top", "kind": "wall", "wall": "zmax", "quantity": "position_z"},

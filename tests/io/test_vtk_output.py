@@ -32,7 +32,8 @@ def arrays(data):
 def small_model(n=40, seed=3):
     rng = np.random.default_rng(seed)
     m = seepdem.Model(threads=1)
-    pos = np.stack([rng.uniform(0.01, 0.09, n), rng.uniform(0.01, 0.09, n), np.linspace(0.01, 0.19, n)], axis=1)
+    pos = np.stack([rng.uniform(0.01, 0.09, n), rng.uniform(0.01, 0.09, n), np.linspace(0.01, 0.19, n)],
+                   axis=1)
     half = n // 2
     m.add_balls(pos[:half], rng.uniform(0.002, 0.004, half), group="small")
     m.add_balls(pos[half:], 0.0045, group="big", velocity=rng.normal(0, 0.1, (n - half, 3)))
@@ -85,7 +86,7 @@ def test_walls_polygons_and_forces(tmp_path):
     m = small_model()
     m.walls["zmax"].servo(1e3, area=0.01)
     m.cycle(300)
-    m.add_balls([[0.05, 0.05, 0.0039], [0.05, 0.05, 0.1038]], 0.004, group="big")   # on the floor, on the shelf
+    m.add_balls([[0.05, 0.05, 0.0039], [0.05, 0.05, 0.1038]], 0.004, group="big")  # on the floor, the shelf
     out = read(V.write_walls_vtp(tmp_path / "w.vtp", m, box=([0, 0, 0], [0.1, 0.1, 0.2])))
     walls = list(m.walls.values())
     assert out.GetNumberOfCells() == len(walls) == 7

@@ -34,8 +34,8 @@ import numpy as np
 
 from ..contact import SUBMODELS, ContactModel
 
-__all__ = ["CaseError", "SCHEMA", "build_case", "check_case", "flow_axis", "fluid_grid", "load_case", "resolve",
-           "run_case", "schema_markdown"]
+__all__ = ["CaseError", "SCHEMA", "build_case", "check_case", "flow_axis", "fluid_grid", "load_case",
+           "resolve", "run_case", "schema_markdown"]
 
 
 class CaseError(ValueError):
@@ -207,9 +207,10 @@ SCHEMA: dict[str, Section] = {
                                        "cells", choices=("report", "subtract")),
         "permeability": _k("str", "kozeny-carman", "permeability law (Sauter-mean diameter per cell)",
                            choices=("kozeny-carman", "ergun", "constant")),
-        "permeability_value": _k("float", None, "K for permeability = \"constant\"", "m^2", lo=0.0, lo_open=True),
-        "porosity_cap": _k("float", 0.7, "K(porosity) = K(cap) above the cap", "-", lo=0.0, hi=1.0, lo_open=True,
-                           hi_open=True),
+        "permeability_value": _k("float", None, "K for permeability = \"constant\"", "m^2", lo=0.0,
+                                 lo_open=True),
+        "porosity_cap": _k("float", 0.7, "K(porosity) = K(cap) above the cap", "-", lo=0.0, hi=1.0,
+                           lo_open=True, hi_open=True),
         "regime": _k("str", "darcy", "flow law: Darcy, Forchheimer (Ergun beta), or auto (Forchheimer where "
                                      "the cell Reynolds number exceeds 1)",
                      choices=("darcy", "forchheimer", "auto")),
@@ -527,11 +528,12 @@ def _fluid_boundary(fl: dict) -> dict[str, tuple[str, float | bool]]:
             if key not in FLUID_BCS:
                 raise CaseError(f"{p}.{key}: unknown condition; {_suggest(key, FLUID_BCS)}")
         if len(bc) != 1:
-            raise CaseError(f"{p}: give exactly one of {', '.join(FLUID_BCS)} (got {', '.join(bc) or 'none'})")
+            raise CaseError(f"{p}: give exactly one of {', '.join(FLUID_BCS)} "
+                            f"(got {', '.join(bc) or 'none'})")
         (kind, v), = bc.items()
         if kind == "impermeable":
             if v is not True:
-                raise CaseError(f"{p}.impermeable = {_fmt(v)}: must be true (leave the face out for the same)")
+                raise CaseError(f"{p}.impermeable = {_fmt(v)}: must be true (or leave the face out)")
         elif not _is_num(v) or not math.isfinite(v):
             unit = {"velocity": "m/s", "flow_rate": "m^3/s", "pressure": "Pa"}[kind]
             raise CaseError(f"{p}.{kind} = {_fmt(v)}: expected a finite number [{unit}]")
@@ -585,26 +587,26 @@ def _check_fluid(case: dict, warnings: list[str]) -> None:
         raise CaseError(f"fluid.permeability_value = {fl['permeability_value']!r}: only used with "
                         f"permeability = 'constant' (got {fl['permeability']!r})")
     if fl["correction"] and fl["porosity_method"] != "centre":
-        raise CaseError("fluid.correction = true: the porosity correction factor belongs to porosity_method = "
-                        "'centre'")
+        raise CaseError("fluid.correction = true: the porosity correction factor belongs to "
+                        "porosity_method = 'centre'")
     bcs = _fluid_boundary(fl)
     grid = fluid_grid(case)
     if not any(kind == "pressure" for kind, _ in bcs.values()):
-        net = sum(v * grid.face_area(f) if kind == "velocity" else v for f, (kind, v) in bcs.items()
-                  if kind in ("velocity", "flow_rate"))
-        scale = sum(abs(v * grid.face_area(f)) if kind == "velocity" else abs(v) for f, (kind, v) in bcs.items()
-                    if kind in ("velocity", "flow_rate"))
+        flows = [v * grid.face_area(f) if kind == "velocity" else v for f, (kind, v) in bcs.items()
+                 if kind in ("velocity", "flow_rate")]
+        net, scale = sum(flows), sum(abs(v) for v in flows)
         if abs(net) > 1e-9 * max(scale, 1e-300):
             raise CaseError(f"fluid.boundary: no pressure face and a net inflow of {net:.4g} m^3/s; give one "
                             f"face a pressure, or balance inflow and outflow")
     fl["boundary"] = {f: {kind: v} for f, (kind, v) in bcs.items()}
     if "fluid" in {m["name"] for m in case["measurements"]}:
-        raise CaseError("measurements: the name 'fluid' is taken by the [fluid] columns; rename the measurement")
+        raise CaseError("measurements: the name 'fluid' is taken by the [fluid] columns; rename the "
+                        "measurement")
     rmax = max(g.rmax for g in _size_groups(case))
     ratio = float(grid.spacing.min()) / (2.0 * rmax)
     if fl["porosity_method"] == "centre" and ratio < centre_min:
-        warnings.append(f"fluid.porosity_method = 'centre' with R = cell size / largest diameter = {ratio:.3g} "
-                        f"< {centre_min:g}: the goaf study found the centre method inaccurate there (a big "
+        warnings.append(f"fluid.porosity_method = 'centre' with R = cell size / largest diameter = "
+                        f"{ratio:.3g} < {centre_min:g}: the goaf study found the centre method inaccurate there (a big "
                         f"ball lands whole in one cell); use 'exact' or larger cells")
     elif ratio < 1.0:
         warnings.append(f"fluid: cells ({float(grid.spacing.min()):g} m) smaller than the largest ball "
@@ -612,8 +614,8 @@ def _check_fluid(case: dict, warnings: list[str]) -> None:
                         f"fraction, not the average the permeability and drag laws assume")
     blo, bhi = (np.asarray(v, float) for v in _container(case).bounds)
     if np.any(grid.lo > blo + 1e-12) or np.any(grid.hi < bhi - 1e-12):
-        warnings.append(f"fluid: the grid [{grid.lo.tolist()}, {grid.hi.tolist()}] does not cover the specimen "
-                        f"[{blo.tolist()}, {bhi.tolist()}]: balls outside it get no fluid force")
+        warnings.append(f"fluid: the grid [{grid.lo.tolist()}, {grid.hi.tolist()}] does not cover the "
+                        f"specimen [{blo.tolist()}, {bhi.tolist()}]: balls outside it get no fluid force")
 
 
 def _cross_check(case: dict, warnings: list[str]) -> None:
@@ -943,11 +945,11 @@ def _coupling(m, case):
     if fl["correction"]:
         porosity["correction"] = True
     try:
-        return Coupling(m, fluid_grid(case), boundary, fluid=Fluid(fl["density"], fl["viscosity"]), drag=fl["drag"],
-                        velocity=fl["velocity"], closure=fl["closure"], porosity_every=fl["porosity_interval"],
-                        solve_every=fl["solve_interval"], porosity_method=fl["porosity_method"],
-                        porosity_options=porosity, medium_options=medium, flow_options={"regime": fl["regime"]},
-                        gravity="model" if fl["gravity"] else None)
+        return Coupling(m, fluid_grid(case), boundary, fluid=Fluid(fl["density"], fl["viscosity"]),
+                        drag=fl["drag"], velocity=fl["velocity"], closure=fl["closure"],
+                        porosity_every=fl["porosity_interval"], solve_every=fl["solve_interval"],
+                        porosity_method=fl["porosity_method"], porosity_options=porosity, medium_options=medium,
+                        flow_options={"regime": fl["regime"]}, gravity="model" if fl["gravity"] else None)
     except (ValueError, TypeError) as exc:
         raise CaseError(f"fluid: {exc}") from None
 

@@ -198,7 +198,8 @@ def plot_results(columns: dict, out_dir, *, case: dict | None = None, layer_axis
     prof = found["pressure_profile"]
     rows = [i for i in range(len(t)) if prof and np.all(np.isfinite([columns[c][i] for c in prof]))]
     if rows:                                     # samples before the first solve are NaN
-        x = np.arange(len(prof), dtype=float) if profile_positions is None else np.asarray(profile_positions, float)
+        x = np.arange(len(prof), dtype=float) if profile_positions is None else \
+            np.asarray(profile_positions, float)
         if len(x) != len(prof):
             raise ValueError(f"profile_positions: {len(x)} values for {len(prof)} profile columns")
         fig, (ax,) = _figure("Pressure along the flow axis",
@@ -221,7 +222,8 @@ def plot_timeseries(csv_path, out_dir=None) -> dict[str, Path]:
     fluid = meta.get("fluid") or {}
     axis = fluid.get("axis", _gravity_axis(meta.get("case")))
     return plot_results(read_columns(csv_path), out_dir if out_dir is not None else csv_path.parent,
-                        case=meta.get("case"), layer_axis=axis, profile_positions=fluid.get("profile_positions"))
+                        case=meta.get("case"), layer_axis=axis,
+                        profile_positions=fluid.get("profile_positions"))
 
 
 def _gravity_axis(case) -> int:

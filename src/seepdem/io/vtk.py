@@ -287,7 +287,8 @@ def fluid_arrays(porosity=None, medium=None, flow=None) -> dict[str, np.ndarray]
     return out
 
 
-def write_fluid_vti(path, grid, arrays: dict | None = None, *, coupling=None, field: dict | None = None) -> Path:
+def write_fluid_vti(path, grid, arrays: dict | None = None, *, coupling=None,
+                    field: dict | None = None) -> Path:
     """Write the fluid grid as ``.vti`` image data with cell arrays.
 
     Args:
@@ -302,8 +303,11 @@ def write_fluid_vti(path, grid, arrays: dict | None = None, *, coupling=None, fi
     if coupling is not None:
         arrays = {**fluid_arrays(coupling.porosity, coupling.medium, coupling.flow), **(arrays or {})}
     app = _Appended()
-    cells = "".join(app.array(k, _cell_order(np.broadcast_to(np.asarray(v, float), shape)
-                                             if np.ndim(v) == 0 else v, shape)) for k, v in (arrays or {}).items())
+    cells = []
+    for k, v in (arrays or {}).items():
+        v = np.broadcast_to(np.asarray(v, float), shape) if np.ndim(v) == 0 else v
+        cells.append(app.array(k, _cell_order(v, shape)))
+    cells = "".join(cells)
     ext = f"0 {shape[0]} 0 {shape[1]} 0 {shape[2]}"
     origin = " ".join(repr(float(x)) for x in grid.lo)
     spacing = " ".join(repr(float(x)) for x in grid.spacing)
@@ -335,8 +339,8 @@ def write_vtk(model, path, *, reference=None, coupling=None, box=None) -> dict[s
         out["walls"] = write_walls_vtp(path.with_name(path.name + "_walls.vtp"), model,
                                        box=box if box is not None else scene_box(model, coupling))
     if coupling is not None and (coupling.porosity is not None or coupling.flow is not None):
-        out["fluid"] = write_fluid_vti(path.with_name(path.name + "_fluid.vti"), coupling.grid, coupling=coupling,
-                                       field={"time": model.time, "step": model.step})
+        out["fluid"] = write_fluid_vti(path.with_name(path.name + "_fluid.vti"), coupling.grid,
+                                       coupling=coupling, field={"time": model.time, "step": model.step})
     return out
 
 
@@ -378,7 +382,8 @@ class VTKSeries:
         m, c = self.model, self.coupling
         if self.box is None:
             self.box = scene_box(m, c)
-        files = {"balls": write_balls_vtp(self._name("balls", ".vtp"), m, reference=self.reference, coupling=c)}
+        files = {"balls": write_balls_vtp(self._name("balls", ".vtp"), m, reference=self.reference,
+                                          coupling=c)}
         if m.walls:
             files["walls"] = write_walls_vtp(self._name("walls", ".vtp"), m, box=self.box)
         if c is not None and (c.porosity is not None or c.flow is not None):
