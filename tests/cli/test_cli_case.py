@@ -51,6 +51,10 @@ def test_run_writes_timeseries_and_sidecar(tmp_path):
     # the balls fell: the mean height dropped, kinetic energy appeared
     ke = [float(x[rows[0].index("ke")]) for x in rows[1:]]
     assert ke[-1] > 0.0
+    # the shipped case asks for VTK frames (every 10000 steps: the first and the last state here) and plots
+    assert sorted(f.name for f in (tmp_path / "vtk").iterdir()) == \
+        ["balls.pvd", "balls_000000.vtp", "balls_000001.vtp", "walls.pvd", "walls_000000.vtp", "walls_000001.vtp"]
+    assert sorted(f.name for f in (tmp_path / "plots").iterdir()) == ["displacement.png", "porosity_layers.png"]
 
 
 def test_run_is_reproducible(tmp_path):
@@ -71,6 +75,9 @@ def test_run_goaf_until_equilibrium_short(tmp_path):
     assert "equilibrium NOT reached" in r.stdout
     side = json.loads((tmp_path / "goaf_small.json").read_text())
     assert side["converged"] is False and side["steps"] == 400 and side["complete"]
+    assert (tmp_path / "vtk" / "balls_000001.vtp").is_file() and (tmp_path / "vtk" / "walls.pvd").is_file()
+    assert sorted(f.name for f in (tmp_path / "plots").iterdir()) == ["displacement.png", "porosity_layers.png",
+                                                                     "roof.png"]
 
 
 def test_bad_threads_and_set():
