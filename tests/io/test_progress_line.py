@@ -44,8 +44,10 @@ def test_terminal_redraws_one_line():
     assert not p.update(60)
     clock.t = 2.0
     p.update(100)
-    p.close(120)
+    p.close(120)                                           # at equilibrium before the limit
     text = out.getvalue()
+    last = text.rstrip("\n").split("\r")[-1]
+    assert last.startswith("[############--------]  60%  step 120 (at most 200)  done")
     assert text.count("\r") == 3 and text.endswith("\n") and text.count("\n") == 1
     first = text.split("\r")[1]
     assert "step 50 (at most 200)" in first and "ETA <= 3.0 s" in first and "force ratio 0.3" in first

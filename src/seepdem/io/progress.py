@@ -59,13 +59,14 @@ class Progress:
         """Whether ``update`` would print now."""
         return self._last is None or self.clock() - self._last >= self.interval
 
-    def line(self, done: int, figures: dict | None = None) -> str:
-        """The text of the progress line after ``done`` steps."""
+    def line(self, done: int, figures: dict | None = None, finished: bool = False) -> str:
+        """The text of the progress line after ``done`` steps (``finished``: the run is over,
+        e.g. at equilibrium before ``total``)."""
         frac = min(max(done / self.total, 0.0), 1.0)
         fill = int(round(frac * self.width))
         elapsed = self.clock() - self.t0
         rate = done / elapsed if elapsed > 0 else 0.0
-        if done >= self.total:
+        if finished or done >= self.total:
             eta = "done"
         elif rate > 0:
             eta = ("ETA " if self.exact else "ETA <= ") + format_duration((self.total - done) / rate)
@@ -77,11 +78,12 @@ class Progress:
         parts += [f"{k} {v}" for k, v in (figures or {}).items()]
         return "  ".join(parts)
 
-    def update(self, done: int, figures: dict | None = None, force: bool = False) -> bool:
+    def update(self, done: int, figures: dict | None = None, force: bool = False,
+               finished: bool = False) -> bool:
         """Print the line if it is due (or ``force``); returns whether it printed."""
         if not (force or self.due()):
             return False
-        text = self.line(done, figures)
+        text = self.line(done, figures, finished)
         if self.tty:
             pad = max(0, self._len - len(text))
             self.stream.write("\r" + text + " " * pad)
@@ -95,7 +97,7 @@ class Progress:
 
     def close(self, done: int, figures: dict | None = None) -> None:
         """Print the final line (and end it on a terminal)."""
-        self.update(done, figures, force=True)
+        self.update(done, figures, force=True, finished=True)
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
