@@ -165,10 +165,12 @@ def test_check_summary_names_the_grid(tmp_path, capsys):
     assert "flow solved every 50 steps (4 solves), porosity every 25" in out
 
 
-def test_coupled_run_columns_vtk_and_plot(tmp_path):
+def test_coupled_run_columns_vtk_and_plot(tmp_path, capsys):
     case, _ = resolve()
-    s = C.run_case(case, tmp_path, threads=1, quiet=True)
+    s = C.run_case(case, tmp_path, threads=1, quiet=True, progress=True)
     assert s["fluid_solves"] == 4 and s["steps"] == 200
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("[####################] 100%  step 200/200  done") and "fluid dp range" in last
     col = read_columns(tmp_path / "seep.csv")
     # rows at steps 0, 50, ..., 200; no flow before the first solve (which runs in the first cycle)
     np.testing.assert_array_equal(col["step"], [0, 50, 100, 150, 200])

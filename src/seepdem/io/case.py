@@ -1095,8 +1095,10 @@ def _chunk_steps(balls: int, threads: int) -> int:
     return int(min(10_000, max(10, 0.5 * SPEED_PER_THREAD * threads / max(balls, 1))))
 
 
-def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "") -> dict[str, str]:
-    """The progress line's figures: time, largest ball speed, servo stress, mass lost, criterion."""
+def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "",
+                  coupling=None) -> dict[str, str]:
+    """The progress line's figures: time, largest ball speed, servo stress, mass lost, the range
+    of the fluid's dynamic pressure, the equilibrium criterion."""
     v = np.asarray(m.balls.velocity)
     vmax = float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v)))) if len(v) else 0.0
     out = {"t": f"{m.time:.4g} s", "v_max": f"{vmax:.3g} m/s"}
@@ -1106,6 +1108,9 @@ def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "") 
             break
     if outlets:
         out["lost"] = f"{sum(m.mass_lost_by_group().values()):.4g} kg"
+    if coupling is not None and coupling.flow is not None:
+        p = coupling.flow.dynamic_pressure
+        out["fluid dp range"] = _pascal(float(p.max() - p.min()))
     if inner is not None:
         v = getattr(inner, "value", None)
         v = getattr(inner, "increment", None) if v is None else v
@@ -1207,7 +1212,7 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
                     converged = True
                     break
             if bar is not None and bar.due():
-                bar.update(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"]))
+                bar.update(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"], coupling))
         if m.step % rec.interval:
             rec.sample()
         if series is not None and series.frames and series.frames["balls"][-1][0] != m.time:
@@ -1221,7 +1226,7 @@ def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = Fals
                 pass
         raise
     if bar is not None:
-        bar.close(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"]))
+        bar.close(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"], coupling))
     wall = time.perf_counter() - t_run
     meta.update({"steps": m.step, "time": m.time, "converged": converged, "wall_seconds": wall,
                  "setup_seconds": t_run - t0})
