@@ -1,4 +1,9 @@
-"""The ``seepdem`` command line."""
+"""The ``seepdem`` command line.
+
+Exit codes: 0 done; 1 a run-time error; 2 bad input (case file, arguments), with one line
+naming the key; 3 the run diverged (output so far and a checkpoint of the last sane state
+kept); 130 interrupted by Ctrl-C / SIGTERM (checkpoint written: ``seepdem run --resume DIR``).
+"""
 from __future__ import annotations
 
 import argparse
@@ -56,14 +61,33 @@ def _check(args) -> int:
 
 def _run(args) -> int:
     from .io.case import run_case
+    from .io.runner import Diverged, Interrupted, resume_run
 
-    case, warnings = _load(args)
-    for w in warnings:
-        print(f"seepdem: warning: {w}", file=sys.stderr)
-    out = Path(args.out) if args.out else Path(case["case"]["name"])
-    if not args.quiet:
-        print(f"seepdem {__version__}: running case {case['case']['name']!r} into {out}/")
-    s = run_case(case, out, threads=args.threads, quiet=args.quiet)
+    try:
+        if args.resume is not None:
+            if args.case is not None or args.set:
+                print("seepdem: error: --resume DIR continues the run saved in DIR: give no case file and no "
+                      "--set", file=sys.stderr)
+                return 2
+            out = Path(args.resume)
+            s = resume_run(out, threads=args.threads, quiet=args.quiet)
+        else:
+            if args.case is None:
+                print("seepdem: error: run: give a case file (or --resume DIR)", file=sys.stderr)
+                return 2
+            case, warnings = _load(args)
+            for w in warnings:
+                print(f"seepdem: warning: {w}", file=sys.stderr)
+            out = Path(args.out) if args.out else Path(case["case"]["name"])
+            if not args.quiet:
+                print(f"seepdem {__version__}: running case {case['case']['name']!r} into {out}/")
+            s = run_case(case, out, threads=args.threads, quiet=args.quiet)
+    except Interrupted as exc:
+        print(f"seepdem: {exc}", file=sys.stderr)
+        return 130
+    except Diverged as exc:
+        print(f"seepdem: error: the run diverged: {exc}", file=sys.stderr)
+        return 3
     if not args.quiet:
         conv = "" if s["converged"] is None else (", equilibrium reached" if s["converged"]
                                                    else ", equilibrium NOT reached")
@@ -95,13 +119,15 @@ def main(argv=None) -> int:
     for name, func, text in (("check", _check, "validate a case file and print a summary"),
                              ("run", _run, "run a case file")):
         c = sub.add_parser(name, help=text)
-        c.add_argument("case", help="the case file (TOML)")
+        c.add_argument("case", nargs="?" if name == "run" else None, help="the case file (TOML)")
         c.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a key before validation, e.g. run.steps=1000 (repeatable)")
         c.add_argument("--threads", type=int, default=None, help="OpenMP threads")
         if name == "run":
             c.add_argument("--out", default=None, help="output folder (default: the case name)")
             c.add_argument("--quiet", action="store_true", help="no progress line or messages (for scripts)")
+            c.add_argument("--resume", metavar="DIR", default=None,
+                           help="continue the interrupted run whose output folder (and checkpoint) is DIR")
         c.set_defaults(func=func)
     args = ap.parse_args(argv)
     if getattr(args, "threads", None) is not None and args.threads < 1:
@@ -116,7 +142,7 @@ def main(argv=None) -> int:
         where = f"{args.case}: " if getattr(args, "case", None) and not str(exc).startswith(str(args.case)) else ""
         print(f"seepdem: error: {where}{exc}", file=sys.stderr)
         return 2
-    except (ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, FileNotFoundError) as exc:
         msg = " ".join(str(exc).split())
         print(f"seepdem: error: {msg}", file=sys.stderr)
         return 2

@@ -10,6 +10,7 @@ import seepdem
 from seepdem import measure
 from seepdem.fluid import make_grid as fluid_grid
 from seepdem import LinearContact
+from seepdem.io import atomic as A
 from seepdem.io import vtk as V
 
 vtk_io = pytest.importorskip("vtkmodules.vtkIOXML")
@@ -182,7 +183,7 @@ def test_series_pvd_lists_complete_frames(tmp_path, monkeypatch):
 
     def crash(src, dst):
         raise OSError("disk full")
-    monkeypatch.setattr(V.os, "replace", crash)
+    monkeypatch.setattr(A.os, "replace", crash)
     with pytest.raises(OSError, match="disk full"):
         s.write()
     assert s.pvd("balls").read_bytes() == before                    # the old collection is intact

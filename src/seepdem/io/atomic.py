@@ -21,7 +21,7 @@ def atomic_write(path, write: Callable[[IO], None], binary: bool = True) -> Path
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
-        tmp.replace(path)
+        os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()

@@ -25,6 +25,7 @@ import math
 import sys
 import time
 import tomllib
+from functools import partial
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
@@ -235,6 +236,9 @@ SCHEMA: dict[str, Section] = {
                  lo_open=True),
         "dt_factor": _k("float", 0.5, "dt as a fraction of the critical time step", "-", lo=0.0, hi=1.0,
                         lo_open=True),
+        "allow_large_dt": _k("bool", False, "accept a `dt` above the critical time step estimate (PFC's estimate "
+                                            "is conservative; well beyond it a run diverges, and stops with a "
+                                            "message and a checkpoint of its last sane state)"),
         "steps": _k("int", None, "cycles to run", "steps", lo=1),
         "time": _k("float", None, "physical time to simulate", "s", lo=0.0, lo_open=True),
         "until": _k("str", None, "stop criterion", choices=("equilibrium",)),
@@ -258,6 +262,10 @@ SCHEMA: dict[str, Section] = {
                                   "displacement, porosity per layer, roof, mass loss, pressure profile; those "
                                   "without their measurements are skipped)"),
         "plots_dir": _k("str", "plots", "folder of the PNG plots"),
+        "checkpoint_interval": _k("int", 0, "steps between checkpoints of the whole run (checkpoint.pkl in the "
+                                            "output folder, for `seepdem run --resume`); one is also written on "
+                                            "Ctrl-C/SIGTERM and, holding the last sane state, when a run diverges; "
+                                            "0: only then", "steps", lo=0),
         "progress_interval": _k("float", 10.0, "seconds between progress lines when stderr is not a terminal "
                                                "(a terminal gets one line redrawn)", "s", lo=0.0, lo_open=True),
     }),
@@ -910,10 +918,14 @@ def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
     crit = m.critical_timestep()
     warnings = []
     if run["dt"] is not None:
-        if run["dt"] > crit:
+        if run["dt"] > crit and run["allow_large_dt"]:
+            warnings.append(f"run.dt = {run['dt']:g}: {run['dt'] / crit:.2f} times the critical time step "
+                            f"{crit:.4g} s (allowed by run.allow_large_dt)")
+            m.allow_large_timestep = True
+        elif run["dt"] > crit:
             raise CaseError(f"run.dt = {run['dt']!r}: exceeds the critical time step {crit:.4g} s of the built "
-                            f"model; lower it (or use dt_factor)")
-        if run["dt"] > 0.8 * crit:
+                            f"model; lower it (or use dt_factor, or set run.allow_large_dt)")
+        elif run["dt"] > 0.8 * crit:
             warnings.append(f"run.dt = {run['dt']:g}: {run['dt'] / crit:.2f} of the critical time step "
                             f"{crit:.4g} s; 0.5 or less is safer")
         m.dt = run["dt"]
@@ -956,22 +968,67 @@ def _coupling(m, case):
 
 def _fluid_quantity(c, axis: int, inlet_min: bool):
     """Recorder quantity of the coupled flow (columns fluid.*; NaN before the first solve)."""
+    return partial(_q_fluid, c, axis, inlet_min)
+
+
+def _q_fluid(c, axis: int, inlet_min: bool, mm):
     layers = c.grid.shape[axis]
     across = tuple(a for a in range(3) if a != axis)
+    f = c.flow
+    if f is None:
+        nan = float("nan")
+        return {"pressure_drop": nan, "flow_rate": nan, "relative_imbalance": nan, "max_reynolds": nan,
+                "mean_porosity": nan, "pressure_profile": np.full(layers, nan)}
+    dyn = f.dynamic_pressure.mean(axis=across)
+    return {"pressure_drop": float(dyn[0] - dyn[-1]) if inlet_min else float(dyn[-1] - dyn[0]),
+            "flow_rate": float(sum(v for v in f.boundary_inflow.values() if v > 0)),
+            "relative_imbalance": c.solves[-1].relative_imbalance if c.solves else float("nan"),
+            "max_reynolds": f.max_reynolds, "mean_porosity": float(np.mean(c.medium.porosity)),
+            "pressure_profile": f.pressure.mean(axis=across)}
 
-    def q(mm):
-        f = c.flow
-        if f is None:
-            nan = float("nan")
-            return {"pressure_drop": nan, "flow_rate": nan, "relative_imbalance": nan, "max_reynolds": nan,
-                    "mean_porosity": nan, "pressure_profile": np.full(layers, nan)}
-        dyn = f.dynamic_pressure.mean(axis=across)
-        return {"pressure_drop": float(dyn[0] - dyn[-1]) if inlet_min else float(dyn[-1] - dyn[0]),
-                "flow_rate": float(sum(v for v in f.boundary_inflow.values() if v > 0)),
-                "relative_imbalance": c.solves[-1].relative_imbalance if c.solves else float("nan"),
-                "max_reynolds": f.max_reynolds, "mean_porosity": float(np.mean(c.medium.porosity)),
-                "pressure_profile": f.pressure.mean(axis=across)}
-    return q
+
+# The recorder's quantities are module-level functions bound with functools.partial (not
+# lambdas), so that a run's state pickles whole into a checkpoint.
+def _q_coordination(group, mm):
+    from .. import measure
+    return measure.coordination_number(mm, group=group)
+
+
+def _q_grid_coordination(grid, group, mm):
+    return grid.coordination_number(mm, group=group)
+
+
+def _q_displacement(disp, mm):
+    return disp.stats()
+
+
+def _q_mass(tracker, mm):
+    return {"remaining": tracker.remaining(), "lost": tracker.lost()}
+
+
+def _q_kinetic_energy(mm):
+    return mm.kinetic_energy()
+
+
+def _q_unbalanced(mm):
+    from .. import measure
+    return measure.unbalanced_force_ratio(mm)
+
+
+def _q_weight(mm):
+    return float(np.sum(mm.balls.mass)) * float(np.linalg.norm(mm.gravity))
+
+
+def _q_wall_component(name, attr, i, mm):
+    return float(getattr(mm.walls[name], attr)[i])
+
+
+def _q_wall_normal_force(name, mm):
+    return mm.walls[name].normal_force
+
+
+def _q_wall_stress(name, area, mm):
+    return mm.walls[name].normal_force / (mm.walls[name].area or area)
 
 
 def _quantity(m, q, areas):
@@ -979,34 +1036,28 @@ def _quantity(m, q, areas):
     kind = q["kind"]
     if kind in ("porosity", "coordination"):
         if q["lo"] is None:
-            grp = q["group"]
-            return lambda mm: measure.coordination_number(mm, group=grp)
+            return partial(_q_coordination, q["group"])
         grid = measure.region_grid(q["lo"], q["hi"], q["shape"], kind=q["region"], radius=q["radius"])
         if kind == "porosity":
             return grid.porosity
-        grp = q["group"]
-        return lambda mm: grid.coordination_number(mm, group=grp)
+        return partial(_q_grid_coordination, grid, q["group"])
     if kind == "displacement":
-        disp = measure.Displacements(m)
-        return lambda mm: disp.stats()
+        return partial(_q_displacement, measure.Displacements(m))
     if kind == "mass":
-        tr = measure.MassTracker(m)
-        return lambda mm: {"remaining": tr.remaining(), "lost": tr.lost()}
+        return partial(_q_mass, measure.MassTracker(m))
     if kind == "kinetic_energy":
-        return lambda mm: mm.kinetic_energy()
+        return _q_kinetic_energy
     if kind == "unbalanced_force_ratio":
-        return lambda mm: measure.unbalanced_force_ratio(mm)
+        return _q_unbalanced
     if kind == "weight":
-        return lambda mm: float(np.sum(mm.balls.mass)) * float(np.linalg.norm(mm.gravity))
+        return _q_weight
     name, quant = q["wall"], q["quantity"]
     if quant.startswith("position_") or quant.startswith("force_"):
         attr, ax = quant.split("_")
-        i = "xyz".index(ax)
-        return lambda mm: float(getattr(mm.walls[name], attr)[i])
+        return partial(_q_wall_component, name, attr, "xyz".index(ax))
     if quant == "normal_force":
-        return lambda mm: mm.walls[name].normal_force
-    area = areas.get(name)
-    return lambda mm: mm.walls[name].normal_force / (mm.walls[name].area or area)
+        return partial(_q_wall_normal_force, name)
+    return partial(_q_wall_stress, name, areas.get(name))
 
 
 # ---------------------------------------------------------------------------- check and run
@@ -1089,165 +1140,11 @@ def _duration(sec: float) -> str:
     return f"{sec / 3600:.3g} h"
 
 
-def _chunk_steps(balls: int, threads: int) -> int:
-    """Steps per chunk of the run loop: about half a second of cycling at seepdem's rough speed
-    (a function of the case only, so the chunks, and with them the run, are reproducible)."""
-    return int(min(10_000, max(10, 0.5 * SPEED_PER_THREAD * threads / max(balls, 1))))
-
-
-def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "",
-                  coupling=None) -> dict[str, str]:
-    """The progress line's figures: time, largest ball speed, servo stress, mass lost, the range
-    of the fluid's dynamic pressure, the equilibrium criterion."""
-    v = np.asarray(m.balls.velocity)
-    vmax = float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v)))) if len(v) else 0.0
-    out = {"t": f"{m.time:.4g} s", "v_max": f"{vmax:.3g} m/s"}
-    for w in m.walls.values():
-        if w.servo_active and w.area is not None:
-            out[f"{w.name} stress"] = _pascal(w.stress)
-            break
-    if outlets:
-        out["lost"] = f"{sum(m.mass_lost_by_group().values()):.4g} kg"
-    if coupling is not None and coupling.flow is not None:
-        p = coupling.flow.dynamic_pressure
-        out["fluid dp range"] = _pascal(float(p.max() - p.min()))
-    if inner is not None:
-        v = getattr(inner, "value", None)
-        v = getattr(inner, "increment", None) if v is None else v
-        if v is not None:
-            out["force ratio" if name == "force_ratio" else "growth"] = f"{v:.3g}"
-        if criterion is not inner and getattr(criterion, "value", None) is not None:
-            out["servo error"] = f"{criterion.value:.3g}"
-    return out
-
-
-def _pascal(p: float) -> str:
-    """A stress for people: 1.02 MPa, 350 kPa, 12 Pa."""
-    for scale, unit in ((1e9, "GPa"), (1e6, "MPa"), (1e3, "kPa")):
-        if abs(p) >= scale:
-            return f"{p / scale:.3g} {unit}"
-    return f"{p + 0.0:.3g} Pa"
-
-
 def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = False, log=None,
-             progress: bool | None = None) -> dict:
-    """Build and run a resolved case; writes the time series (+ sidecar) into ``out_dir``, and,
-    as ``[output]`` asks, VTK frames (``vtk_interval``) and PNG plots (``plots``).
-    ``progress`` (default: not ``quiet``) draws a progress line on stderr.
-    Returns a summary dict.  An interruption (Ctrl-C) or an error while cycling writes what
-    was recorded so far, marked ``complete: false``, and re-raises (the VTK frames written so
-    far stay, listed in their .pvd)."""
-    from .. import __version__
-    from .. import measure
-    from .progress import Progress
-    from .timeseries import write_timeseries
-
-    say = (lambda s: None) if quiet else (log or print)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    built = build_case(case, threads=threads, log=say)
-    for w in built.warnings:
-        print(f"seepdem: warning: {w}", file=sys.stderr)
-    m, rec, coupling = built.model, built.recorder, built.coupling
-    rep = built.specimen.report
-    say(f"{len(m.balls)} balls ({', '.join(f'{k} {g.count}' for k, g in rep.groups.items())}), "
-        f"porosity {rep.porosity:.4f}; dt = {m.dt:.4g} s (critical {built.critical_dt:.4g} s)")
-    run, output = case["run"], case["output"]
-    steps, exact = planned_steps(case, m.dt)
-    meta = {"case": case, "seed": case["case"]["seed"], "threads": m.threads, "dt": m.dt,
-            "critical_dt": built.critical_dt, "balls": len(m.balls),
-            "specimen": {"method": rep.method, "porosity": rep.porosity,
-                         "groups": {k: g.count for k, g in rep.groups.items()}}}
-    csv_path = out_dir / output["timeseries"]
-    series = None
-    if output["vtk_interval"] > 0:
-        from .vtk import VTKSeries
-        series = VTKSeries(out_dir / output["vtk_dir"], m, coupling=coupling)
-    crit = inner = None
-    if not exact:
-        if run["criterion"] == "force_ratio":
-            inner = measure.ForceRatioCriterion(run["ratio"])
-        else:
-            inner = measure.DisplacementCriterion(run["group"], run["tol"], run["window"])
-        crit = inner
-        if any(w.servo_active for w in m.walls.values()):
-            crit = measure.ServoCriterion(inner)      # settled only once the servos hold their stress
-    bar = Progress(steps, exact=exact, interval=output["progress_interval"]) \
-        if (progress if progress is not None else not quiet) else None
-    rec.sample()
-    if series is not None:
-        series.write()
-    t_run = time.perf_counter()
-    converged = None if exact else False
-    start, chunk = m.step, _chunk_steps(len(m.balls), m.threads)
-    end = start + steps
-    next_check = start + run["check_interval"]
-    vtk_every = output["vtk_interval"]
-    outlets = bool(case["outlets"])
-    advance = coupling.run if coupling is not None else m.cycle
-    if coupling is not None:
-        axis, _ = flow_axis(case)
-        meta["fluid"] = {"axis": axis, "cells": list(coupling.grid.shape),
-                         "profile_positions": coupling.grid.centers_1d(axis).tolist()}
-    try:
-        while m.step < end:
-            s = m.step
-            targets = [end, s + chunk, (s // rec.interval + 1) * rec.interval]
-            if vtk_every:
-                targets.append((s // vtk_every + 1) * vtk_every)
-            if crit is not None:
-                targets.append(next_check)
-            k = min(targets) - s
-            tc = time.perf_counter()
-            advance(k)
-            rec.seconds_cycling += time.perf_counter() - tc
-            if m.step % rec.interval == 0:
-                rec.sample()
-            if vtk_every and m.step % vtk_every == 0:
-                series.write()
-            if crit is not None and m.step >= next_check:
-                next_check += run["check_interval"]
-                if crit(m):
-                    converged = True
-                    break
-            if bar is not None and bar.due():
-                bar.update(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"], coupling))
-        if m.step % rec.interval:
-            rec.sample()
-        if series is not None and series.frames and series.frames["balls"][-1][0] != m.time:
-            series.write()
-    except BaseException:
-        write_timeseries(csv_path, rec.names, list(rec._rows), {**meta, "steps": m.step}, complete=False)
-        if bar is not None:
-            try:
-                bar.close(m.step - start, _live_figures(m, outlets))
-            except Exception:           # the state may be broken: the original error matters
-                pass
-        raise
-    if bar is not None:
-        bar.close(m.step - start, _live_figures(m, outlets, crit, inner, run["criterion"], coupling))
-    wall = time.perf_counter() - t_run
-    meta.update({"steps": m.step, "time": m.time, "converged": converged, "wall_seconds": wall,
-                 "setup_seconds": t_run - t0})
-    if coupling is not None:
-        meta["fluid"].update({"solves": len(coupling.solves), "timers": dict(coupling.timers),
-                              "fluid_share": coupling.fluid_share})
-    write_timeseries(csv_path, rec.names, list(rec._rows), meta)
-    summary = {"balls": len(m.balls), "steps": m.step, "time": m.time, "converged": converged,
-               "wall_seconds": wall, "timeseries": str(csv_path), "version": __version__, "vtk": None,
-               "plots": []}
-    if series is not None:
-        summary["vtk"] = [str(series.pvd(kind)) for kind in series.frames]
-    if coupling is not None:
-        summary["fluid_solves"] = len(coupling.solves)
-    if output["plots"]:
-        from .plots import plot_results
-        axis, _ = flow_axis(case)
-        drawn = plot_results(rec.columns, out_dir / output["plots_dir"], case=case, layer_axis=axis,
-                             profile_positions=meta.get("fluid", {}).get("profile_positions"))
-        summary["plots"] = [str(f) for f in drawn.values()]
-    return summary
+             progress: bool | None = None, _stop_at: int | None = None) -> dict:
+    """Build and run a resolved case (the loop, checkpoints and faults: :mod:`seepdem.io.runner`)."""
+    from .runner import run_case as _run
+    return _run(case, out_dir, threads=threads, quiet=quiet, log=log, progress=progress, _stop_at=_stop_at)
 
 
 # ---------------------------------------------------------------------------- documentation

@@ -13,9 +13,10 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+
+from .atomic import atomic_write
 
 __all__ = ["atomic_write_text", "read_sidecar", "sidecar_path", "write_timeseries"]
 
@@ -25,23 +26,10 @@ def sidecar_path(path) -> Path:
     return path.with_suffix(".json")
 
 
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        with tmp.open("w", newline="") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def atomic_write_text(path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file and a rename."""
     path = Path(path)
-    _atomic_write(path, lambda fh: fh.write(text))
+    atomic_write(path, lambda fh: fh.write(text), binary=False)
     return path
 
 
@@ -71,7 +59,7 @@ def write_timeseries(path, names: Sequence[str], rows: Sequence[Sequence[float]]
         for row in rows:
             w.writerow([repr(float(v)) for v in row])
 
-    _atomic_write(path, write)
+    atomic_write(path, write, binary=False)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     side = {"seepdem_version": __version__, **dict(meta or {}), "file": path.name, "columns": names,
             "rows": len(rows), "sha256": digest, "complete": bool(complete)}

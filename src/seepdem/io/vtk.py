@@ -26,11 +26,12 @@ never leaves a truncated file under the final name (a ``.pvd`` lists only comple
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+
+from .atomic import atomic_write
 
 __all__ = ["VTKSeries", "clip_plane_to_box", "scene_box", "write_balls_vtp", "write_fluid_vti", "write_pvd",
            "write_vtk", "write_walls_vtp"]
@@ -88,15 +89,7 @@ def _document(kind: str, body: str, app: _Appended) -> bytes:
 def _atomic_write_bytes(path: Path, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        with tmp.open("wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return atomic_write(path, lambda fh: fh.write(data))
 
 
 def _polydata(app: _Appended, points, point_data: dict, cell_data: dict, verts=None, polys=None,

@@ -1,0 +1,361 @@
+"""Running a case: the step loop of ``seepdem run``, its checkpoints, resume and fault handling.
+
+The loop advances the model (or its fluid coupling) in chunks that end on the case's own
+step grid: recorder samples, VTK frames, equilibrium checks and checkpoints fall on fixed
+step numbers, so a run split anywhere by a checkpoint gives the same numbers as one that
+never stopped.
+
+- **Checkpoints**: the whole state of the run (the built case: model, recorder, measurement
+  helpers, coupling; the VTK series; the loop's counters) pickled into
+  ``<out>/checkpoint.pkl`` every ``output.checkpoint_interval`` steps, on Ctrl-C / SIGTERM,
+  and when a run diverges (then the last state that passed the divergence check).
+  ``seepdem run --resume <out>`` (:func:`resume_run`) continues it; with the same thread
+  count the result is bit-identical to the run that was never interrupted.
+- **Divergence**: after every chunk the balls are checked: a non-finite position or velocity,
+  a ball moving more than a tenth of its radius in one step, or a ball far outside the
+  container stops the run with :class:`Diverged`, naming the ball, the step and the likely
+  cause.  The time series written so far stays (marked incomplete).
+"""
+from __future__ import annotations
+
+import pickle
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_write, read_pickle, write_pickle
+
+__all__ = ["CHECKPOINT", "Diverged", "Interrupted", "check_divergence", "resume_run", "run_case"]
+
+#: checkpoint file name inside the output folder
+CHECKPOINT = "checkpoint.pkl"
+#: format of the checkpoint's run state
+_FORMAT = 1
+#: a ball moving more than this fraction of its radius in one step is diverging
+MAX_STEP_FRACTION = 0.1
+#: seconds of wall time between in-memory snapshots (the state kept for a divergence)
+SNAPSHOT_SECONDS = 5.0
+
+
+class Interrupted(RuntimeError):
+    """The run was stopped by Ctrl-C or SIGTERM; a checkpoint was written."""
+
+
+class Diverged(RuntimeError):
+    """The run blew up; the message names the ball, the step and the likely cause."""
+
+
+def _chunk_steps(balls: int, threads: int) -> int:
+    """Steps per chunk of the run loop: about half a second of cycling at seepdem's rough speed
+    (a function of the case only, so the chunks, and with them the run, are reproducible)."""
+    from .case import SPEED_PER_THREAD
+    return int(min(10_000, max(10, 0.5 * SPEED_PER_THREAD * threads / max(balls, 1))))
+
+
+def _pascal(p: float) -> str:
+    """A stress for people: 1.02 MPa, 350 kPa, 12 Pa."""
+    for scale, unit in ((1e9, "GPa"), (1e6, "MPa"), (1e3, "kPa")):
+        if abs(p) >= scale:
+            return f"{p / scale:.3g} {unit}"
+    return f"{p + 0.0:.3g} Pa"
+
+
+def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "",
+                  coupling=None) -> dict[str, str]:
+    """The progress line's figures: time, largest ball speed, servo stress, mass lost, the range
+    of the fluid's dynamic pressure, the equilibrium criterion."""
+    v = np.asarray(m.balls.velocity)
+    vmax = float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v)))) if len(v) else 0.0
+    out = {"t": f"{m.time:.4g} s", "v_max": f"{vmax:.3g} m/s"}
+    for w in m.walls.values():
+        if w.servo_active and w.area is not None:
+            out[f"{w.name} stress"] = _pascal(w.stress)
+            break
+    if outlets:
+        out["lost"] = f"{sum(m.mass_lost_by_group().values()):.4g} kg"
+    if coupling is not None and coupling.flow is not None:
+        p = coupling.flow.dynamic_pressure
+        out["fluid dp range"] = _pascal(float(p.max() - p.min()))
+    if inner is not None:
+        v = getattr(inner, "value", None)
+        v = getattr(inner, "increment", None) if v is None else v
+        if v is not None:
+            out["force ratio" if name == "force_ratio" else "growth"] = f"{v:.3g}"
+        if criterion is not inner and getattr(criterion, "value", None) is not None:
+            out["servo error"] = f"{criterion.value:.3g}"
+    return out
+
+
+def check_divergence(m, box=None) -> str | None:
+    """None if the balls look sane, else one line naming the first offending ball, the step
+    and the likely cause.  ``box`` = (lo, hi) of the container: a ball further outside it
+    than the container's own size has left the domain."""
+    n = len(m.balls)
+    if n == 0:
+        return None
+    x, v, r = m.balls.position, m.balls.velocity, m.balls.radius
+    ids = m.balls.id
+    cause = (f"likely cause: a time step too large for the contact stiffness (dt = {m.dt:.3g} s) or balls "
+             f"starting with a large overlap; reduce dt or the stiffness")
+    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
+    if bad.any():
+        i = int(np.argmax(bad))
+        return f"ball id {int(ids[i])} has a non-finite position or velocity at step {m.step}; {cause}"
+    frac = np.sqrt(np.einsum("ij,ij->i", v, v)) * m.dt / r
+    i = int(np.argmax(frac))
+    if frac[i] > MAX_STEP_FRACTION:
+        return (f"ball id {int(ids[i])} moves {frac[i]:.3g} of its radius per step (speed "
+                f"{frac[i] * r[i] / m.dt:.3g} m/s) at step {m.step}; {cause}")
+    if box is not None:
+        lo, hi = np.asarray(box[0], float), np.asarray(box[1], float)
+        size = hi - lo
+        out = np.any((x < lo - size) | (x > hi + size), axis=1)
+        if out.any():
+            i = int(np.argmax(out))
+            return (f"ball id {int(ids[i])} left the domain (at {np.round(x[i], 6).tolist()} m, container "
+                    f"{lo.tolist()} .. {hi.tolist()} m) at step {m.step}; {cause}")
+    return None
+
+
+class _StopFlag:
+    """Ctrl-C and SIGTERM set a flag that the loop checks between chunks (a consistent point for
+    a checkpoint); a second Ctrl-C interrupts at once."""
+
+    def __init__(self):
+        self.requested = None
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        if self.requested is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.requested = signal.Signals(signum).name
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        return False
+
+
+def _container_box(case):
+    from .case import _container
+    return _container(case).bounds
+
+
+def _new_state(case: dict, out_dir: Path, threads, say) -> dict:
+    """Build the case and the loop's state for a fresh run."""
+    from .. import measure
+    from .case import build_case, flow_axis, planned_steps
+
+    t0 = time.perf_counter()
+    built = build_case(case, threads=threads, log=say)
+    for w in built.warnings:
+        print(f"seepdem: warning: {w}", file=sys.stderr)
+    m, coupling = built.model, built.coupling
+    rep = built.specimen.report
+    say(f"{len(m.balls)} balls ({', '.join(f'{k} {g.count}' for k, g in rep.groups.items())}), "
+        f"porosity {rep.porosity:.4f}; dt = {m.dt:.4g} s (critical {built.critical_dt:.4g} s)")
+    run, output = case["run"], case["output"]
+    steps, exact = planned_steps(case, m.dt)
+    meta = {"case": case, "seed": case["case"]["seed"], "threads": m.threads, "dt": m.dt,
+            "critical_dt": built.critical_dt, "balls": len(m.balls),
+            "specimen": {"method": rep.method, "porosity": rep.porosity,
+                         "groups": {k: g.count for k, g in rep.groups.items()}}}
+    series = None
+    if output["vtk_interval"] > 0:
+        from .vtk import VTKSeries
+        series = VTKSeries(out_dir / output["vtk_dir"], m, coupling=coupling)
+    crit = inner = None
+    if not exact:
+        if run["criterion"] == "force_ratio":
+            inner = measure.ForceRatioCriterion(run["ratio"])
+        else:
+            inner = measure.DisplacementCriterion(run["group"], run["tol"], run["window"])
+        crit = inner
+        if any(w.servo_active for w in m.walls.values()):
+            crit = measure.ServoCriterion(inner)      # settled only once the servos hold their stress
+    if coupling is not None:
+        axis, _ = flow_axis(case)
+        meta["fluid"] = {"axis": axis, "cells": list(coupling.grid.shape),
+                         "profile_positions": coupling.grid.centers_1d(axis).tolist()}
+    built.recorder.sample()
+    if series is not None:
+        series.write()
+    start = m.step
+    return {"format": _FORMAT, "case": case, "built": built, "series": series, "crit": crit, "inner": inner,
+            "meta": meta, "exact": exact, "start": start, "end": start + steps,
+            "next_check": start + run["check_interval"], "converged": None if exact else False,
+            "setup_seconds": time.perf_counter() - t0, "wall_seconds": 0.0, "resumed": 0}
+
+
+def _save(path: Path, state: dict) -> None:
+    write_pickle(path, state)
+
+
+def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = False, log=None,
+             progress: bool | None = None, _stop_at: int | None = None) -> dict:
+    """Build and run a resolved case; writes the time series (+ sidecar) into ``out_dir``, and,
+    as ``[output]`` asks, VTK frames (``vtk_interval``), PNG plots (``plots``) and checkpoints
+    (``checkpoint_interval``).  ``progress`` (default: not ``quiet``) draws a progress line on
+    stderr.  Returns a summary dict.
+
+    Ctrl-C or SIGTERM stops the run at the end of the current chunk, writes a checkpoint and
+    the time series so far (``complete: false``) and raises :class:`Interrupted`; a diverging
+    run raises :class:`Diverged` after writing the same, with the checkpoint of the last sane
+    state.  ``_stop_at`` (tests) requests the stop at that step as a signal would."""
+    say = (lambda s: None) if quiet else (log or print)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    state = _new_state(case, out_dir, threads, say)
+    return _loop(state, out_dir, quiet, progress, _stop_at)
+
+
+def resume_run(out_dir, threads: int | None = None, quiet: bool = False, progress: bool | None = None,
+               _stop_at: int | None = None) -> dict:
+    """Continue the run whose checkpoint is in ``out_dir`` (see :func:`run_case`).  The thread
+    count defaults to the one the run had (needed for a bit-identical continuation)."""
+    out_dir = Path(out_dir)
+    path = out_dir / CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(f"{out_dir}: no {CHECKPOINT} to resume from (the run wrote none: it finished, "
+                                f"or ran without checkpoint_interval and was not interrupted)")
+    state = read_pickle(path)
+    if not isinstance(state, dict) or state.get("format") != _FORMAT:
+        raise ValueError(f"{path}: not a seepdem run checkpoint (format {state.get('format')!r} "
+                         f"if a dict), this version reads format {_FORMAT}")
+    m = state["built"].model
+    if threads is not None and threads != m.threads:
+        print(f"seepdem: warning: resuming with {threads} threads instead of {m.threads}: the result will "
+              f"differ from the uninterrupted run beyond round-off", file=sys.stderr)
+        m.threads = threads
+    state["resumed"] += 1
+    if not quiet:
+        print(f"seepdem: resuming {state['case']['case']['name']!r} at step {m.step}", file=sys.stderr)
+    return _loop(state, out_dir, quiet, progress, _stop_at)
+
+
+def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
+    from .. import __version__
+    from .case import flow_axis
+    from .progress import Progress
+    from .timeseries import write_timeseries
+
+    case, built, series = state["case"], state["built"], state["series"]
+    crit, inner, meta = state["crit"], state["inner"], state["meta"]
+    m, rec, coupling = built.model, built.recorder, built.coupling
+    run, output = case["run"], case["output"]
+    csv_path = out_dir / output["timeseries"]
+    ck_path = out_dir / CHECKPOINT
+    ck_every = output["checkpoint_interval"]
+    vtk_every = output["vtk_interval"]
+    outlets = bool(case["outlets"])
+    box = _container_box(case)
+    end = state["end"]
+    chunk = _chunk_steps(len(m.balls), m.threads)
+    advance = coupling.run if coupling is not None else m.cycle
+    bar = Progress(end - m.step, exact=state["exact"], interval=output["progress_interval"]) \
+        if (progress if progress is not None else not quiet) else None
+    first = m.step
+    snapshot, snap_step, t_snap = pickle.dumps(state, protocol=5), m.step, time.perf_counter()
+    t_run = time.perf_counter()
+
+    def partial_result(at_step):
+        write_timeseries(csv_path, rec.names, list(rec._rows), {**meta, "steps": at_step}, complete=False)
+
+    with _StopFlag() as stop:
+        try:
+            while m.step < end:
+                s = m.step
+                if stop_at is not None and s >= stop_at and stop.requested is None:
+                    stop.requested = "test stop"
+                if stop.requested is not None:
+                    state["wall_seconds"] += time.perf_counter() - t_run
+                    _save(ck_path, state)
+                    partial_result(s)
+                    raise Interrupted(f"interrupted ({stop.requested}) at step {s}; checkpoint {ck_path}; "
+                                      f"continue with: seepdem run --resume {out_dir}")
+                if ck_every and s > first and s % ck_every == 0:
+                    state["wall_seconds"] += time.perf_counter() - t_run
+                    t_run = time.perf_counter()
+                    _save(ck_path, state)
+                targets = [end, (s // chunk + 1) * chunk, (s // rec.interval + 1) * rec.interval]
+                if vtk_every:
+                    targets.append((s // vtk_every + 1) * vtk_every)
+                if ck_every:
+                    targets.append((s // ck_every + 1) * ck_every)
+                if crit is not None:
+                    targets.append(state["next_check"])
+                k = min(targets) - s
+                tc = time.perf_counter()
+                advance(k)
+                rec.seconds_cycling += time.perf_counter() - tc
+                bad = check_divergence(m, box)
+                if bad is not None:
+                    atomic_write(ck_path, lambda fh: fh.write(snapshot))
+                    partial_result(m.step)
+                    raise Diverged(f"{bad}. Output so far kept in {out_dir}; the checkpoint {ck_path} holds the "
+                                   f"last sane state (step {snap_step})")
+                if m.step % rec.interval == 0:
+                    rec.sample()
+                if vtk_every and m.step % vtk_every == 0:
+                    series.write()
+                if crit is not None and m.step >= state["next_check"]:
+                    state["next_check"] += run["check_interval"]
+                    if crit(m):
+                        state["converged"] = True
+                        break
+                if time.perf_counter() - t_snap > SNAPSHOT_SECONDS:
+                    snapshot, snap_step, t_snap = pickle.dumps(state, protocol=5), m.step, time.perf_counter()
+                if bar is not None and bar.due():
+                    bar.update(m.step - first, _live_figures(m, outlets, crit, inner, run["criterion"], coupling))
+            if m.step % rec.interval:
+                rec.sample()
+            if series is not None and series.frames and series.frames["balls"][-1][0] != m.time:
+                series.write()
+        except (Interrupted, Diverged):
+            if bar is not None:
+                bar.close(m.step - first, _live_figures(m, outlets))
+            raise
+        except BaseException:
+            partial_result(m.step)
+            if bar is not None:
+                try:
+                    bar.close(m.step - first, _live_figures(m, outlets))
+                except Exception:           # the state may be broken: the original error matters
+                    pass
+            raise
+    if bar is not None:
+        bar.close(m.step - first, _live_figures(m, outlets, crit, inner, run["criterion"], coupling))
+    wall = state["wall_seconds"] + time.perf_counter() - t_run
+    converged = state["converged"]
+    meta.update({"steps": m.step, "time": m.time, "converged": converged, "wall_seconds": wall,
+                 "setup_seconds": state["setup_seconds"], "resumed": state["resumed"]})
+    if coupling is not None:
+        meta["fluid"].update({"solves": len(coupling.solves), "timers": dict(coupling.timers),
+                              "fluid_share": coupling.fluid_share})
+    write_timeseries(csv_path, rec.names, list(rec._rows), meta)
+    if ck_path.exists():
+        ck_path.unlink()          # finished: nothing to resume
+    summary = {"balls": len(m.balls), "steps": m.step, "time": m.time, "converged": converged,
+               "wall_seconds": wall, "timeseries": str(csv_path), "version": __version__, "vtk": None,
+               "plots": []}
+    if series is not None:
+        summary["vtk"] = [str(series.pvd(kind)) for kind in series.frames]
+    if coupling is not None:
+        summary["fluid_solves"] = len(coupling.solves)
+    if output["plots"]:
+        from .plots import plot_results
+        axis, _ = flow_axis(case)
+        drawn = plot_results(rec.columns, out_dir / output["plots_dir"], case=case, layer_axis=axis,
+                             profile_positions=meta.get("fluid", {}).get("profile_positions"))
+        summary["plots"] = [str(f) for f in drawn.values()]
+    return summary
