@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..contact import SUBMODELS, ContactModel
+from ..contact import SUBMODELS, ContactModel, Material, mix
 
 __all__ = ["CaseError", "SCHEMA", "build_case", "check_case", "flow_axis", "fluid_grid", "load_case",
            "resolve", "run_case", "schema_markdown"]
@@ -145,7 +145,24 @@ SCHEMA: dict[str, Section] = {
         "between": _k("strs", None, "two group names (default: every pair)"),
         **{slot: _k("table", REQUIRED if slot == "normal" else None, f"{slot} sub-model") for slot in SLOTS},
         "no_tension": _k("bool", False, "dashpot never pulls (full dashpot otherwise)"),
-    }, form="array", required=True),
+    }, form="array"),
+    "materials": Section("Contact properties per group (`[materials.<group>]`, `\"wall\"` for the walls). A pair "
+                         "of groups that both have a material gets the model mixed from the two "
+                         "(seepdem.mix: linear springs in series as PFC, Hertz-Mindlin E*/G* as LIGGGHTS, the "
+                         "smaller friction, the geometric mean of the restitutions), unless a [[contacts]] "
+                         "table with `between` names the pair. Give either kn (linear springs) or young + "
+                         "poisson (Hertz-Mindlin).", {
+        "kn": _k("float", None, "normal stiffness of this body (a pair: kn1 kn2 / (kn1 + kn2))", "N/m", lo=0.0,
+                 lo_open=True),
+        "ks": _k("float", None, "shear stiffness of this body (default kn)", "N/m", lo=0.0, lo_open=True),
+        "young": _k("float", None, "Young's modulus (Hertz-Mindlin)", "Pa", lo=0.0, lo_open=True),
+        "poisson": _k("float", None, "Poisson's ratio (Hertz-Mindlin)", "-", lo=0.0, hi=0.5, hi_open=True),
+        "friction": _k("float", 0.0, "Coulomb friction (a pair: the smaller)", "-", lo=0.0),
+        "rolling_friction": _k("float", None, "rolling friction mu_r (rrlinear for springs, epsd for Hertz; a "
+                                              "pair: the smaller); none: no rolling resistance", "-", lo=0.0),
+        "restitution": _k("float", None, "restitution (viscous dashpot for springs, Tsuji for Hertz; a pair: "
+                                         "sqrt(e1 e2)); none: no dashpot", "-", lo=0.0, hi=1.0, lo_open=True),
+    }, form="named"),
     "servos": Section("Stress servos on walls (PFC's servo, `Wall.servo`), active for the whole run.", {
         "wall": _k("str", doc="wall name"),
         "stress": _k("float", doc="target normal stress (compression +)", unit="Pa", lo=0.0),
@@ -696,8 +713,30 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
                 if gname not in names:
                     raise CaseError(f"{p}.between: group {gname!r} is unknown; {_suggest(gname, names)}")
         _contact_model(p, c)
-    if not case["contacts"]:
-        raise CaseError("contacts: no contact model; give at least one [[contacts]] table")
+    for label, mat in case["materials"].items():
+        if label not in names:
+            raise CaseError(f"materials.{label}: group {label!r} is unknown; {_suggest(label, names)}")
+        _material(f"materials.{label}", mat)
+    if not case["contacts"] and not case["materials"]:
+        raise CaseError("contacts: no contact model; give at least one [[contacts]] table or [materials.<group>]")
+    if case["materials"]:
+        # every pair of groups (walls included) needs a model: a default, a named pair or two materials
+        labels = sorted(names)
+        pairs = {tuple(sorted(c["between"])) for c in case["contacts"] if c["between"] is not None}
+        has_default = defaults > 0
+        for a in labels:
+            for b in labels:
+                if a > b or has_default or tuple(sorted((a, b))) in pairs:
+                    continue
+                if a not in case["materials"] or b not in case["materials"]:
+                    missing = a if a not in case["materials"] else b
+                    raise CaseError(f"materials: groups {a!r} and {b!r} have no contact model: give "
+                                    f"[materials.{missing}], a default [[contacts]] or one with "
+                                    f"between = [{a!r}, {b!r}]")
+                try:
+                    mix(_material("", case["materials"][a]), _material("", case["materials"][b]), (a, b))
+                except ValueError as exc:
+                    raise CaseError(f"materials: {exc}") from None
     if defaults > 1:
         raise CaseError("contacts: more than one [[contacts]] without `between`; only one default is allowed")
 
@@ -765,7 +804,8 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
         warnings.append(f"run.dt_factor = {run['dt_factor']:g}: close to the critical time step; "
                         f"0.5 or less is safer with many contacts per ball")
     if case["model"]["local_damping"] == 0.0 and run["until"] == "equilibrium" \
-            and not any(c["damping"] for c in case["contacts"]):
+            and not any(c["damping"] for c in case["contacts"]) \
+            and not any(mt["restitution"] is not None for mt in case["materials"].values()):
         warnings.append("model.local_damping = 0 and no contact damping: the run may never reach equilibrium")
     if case["fluid"] is not None:
         _check_fluid(case, warnings)
@@ -865,6 +905,13 @@ def _contacts_probe_dt(case, threads=1) -> float:
     return m.critical_timestep()
 
 
+def _material(path: str, spec: dict) -> Material:
+    try:
+        return Material(**spec)
+    except (ValueError, TypeError) as exc:
+        raise CaseError(f"{path}: {exc}") from None
+
+
 def _set_contacts(m, case) -> None:
     for i, c in enumerate(case["contacts"]):
         if c["between"] is None:
@@ -872,6 +919,8 @@ def _set_contacts(m, case) -> None:
     for i, c in enumerate(case["contacts"]):
         if c["between"] is not None:
             m.set_contact(_contact_model(f"contacts[{i}]", c), between=tuple(c["between"]))
+    for label, spec in case["materials"].items():     # after the named pairs, which take precedence
+        m.set_material(label, _material(f"materials.{label}", spec))
 
 
 def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
