@@ -64,7 +64,8 @@ from ._validate import finite_array, positive, vector3, whole_number
 from .geometry import deposit_sphere_volumes, sphere_box_volume, sphere_lens_volume
 
 __all__ = [
-    "BoxRegion", "DisplacementCriterion", "Displacements", "ForceRatioCriterion", "MassTracker", "Recorder",
+    "BoxRegion", "DisplacementCriterion", "Displacements", "FollowingGrid", "ForceRatioCriterion", "MassTracker",
+    "Recorder",
     "RegionGrid", "RunResult", "SphereRegion", "contact_counts", "coordination_number", "cycle_until",
     "group_mass", "porosity", "region_grid", "solid_fraction", "stress", "unbalanced_force_ratio",
 ]
@@ -354,6 +355,71 @@ def region_grid(lo, hi, shape, kind: str = "sphere", radius: float | None = None
                     c = lo + (np.array([i, j, k]) + 0.5) * cell
                     regs.append(SphereRegion(tuple(c), R))
     return RegionGrid(tuple(regs), shp, edges, kind)
+
+
+class FollowingGrid:
+    """A :class:`RegionGrid` whose extent along one axis follows walls: the measurement layers
+    of a specimen under a moving roof (the goaf study's 10 layers keep spanning the specimen as
+    the servo compacts it).  At every measurement the grid's ``lo`` and ``hi`` along ``axis``
+    are shifted by the displacement of ``lo_wall`` and ``hi_wall`` since the grid was made
+    (a wall not given stays put), so each layer keeps its share of the specimen's height; the
+    other axes and the sphere radius stay fixed.
+
+    Args:
+        model: the Model whose walls are followed.
+        lo, hi: (3,) corners at creation [m].
+        shape: (nx, ny, nz).
+        axis: 0, 1 or 2 (default z).
+        hi_wall, lo_wall: names of the walls followed by the grid's upper and lower faces.
+        kind, radius: as :func:`region_grid` (radius fixed at its initial value).
+    """
+
+    def __init__(self, model, lo, hi, shape, axis: int = 2, hi_wall: str | None = None,
+                 lo_wall: str | None = None, kind: str = "sphere", radius: float | None = None):
+        if axis not in (0, 1, 2):
+            raise ValueError(f"axis = {axis!r}: must be 0, 1 or 2")
+        self._walls = {}
+        for side, name in (("hi", hi_wall), ("lo", lo_wall)):
+            if name is None:
+                continue
+            if name not in model.walls:
+                raise ValueError(f"{side}_wall = {name!r}: no such wall; walls: {', '.join(model.walls)}")
+            self._walls[side] = (name, float(model.walls[name].position[axis]))
+        if not self._walls:
+            raise ValueError("FollowingGrid: give hi_wall and/or lo_wall (else use region_grid)")
+        self.model, self.axis = model, axis
+        self.lo0, self.hi0 = vector3("lo", lo), vector3("hi", hi)
+        base = region_grid(self.lo0, self.hi0, shape, kind=kind, radius=radius)
+        self.shape, self.kind = base.shape, base.kind
+        self.radius = base.regions[0].radius if kind == "sphere" else None
+
+    def grid(self) -> RegionGrid:
+        """The grid at the walls' current positions."""
+        lo, hi = self.lo0.copy(), self.hi0.copy()
+        for side, (name, x0) in self._walls.items():
+            shift = float(self.model.walls[name].position[self.axis]) - x0
+            (hi if side == "hi" else lo)[self.axis] += shift
+        if hi[self.axis] <= lo[self.axis]:
+            raise RuntimeError(f"FollowingGrid: the followed walls crossed (extent {lo[self.axis]:.6g} .. "
+                               f"{hi[self.axis]:.6g} m along axis {self.axis})")
+        return region_grid(lo, hi, self.shape, kind=self.kind, radius=self.radius)
+
+    @property
+    def centers(self) -> np.ndarray:
+        return self.grid().centers
+
+    def solid_fraction(self, source, group: str | None = None) -> np.ndarray:
+        return self.grid().solid_fraction(source, group)
+
+    def porosity(self, source) -> np.ndarray:
+        return self.grid().porosity(source)
+
+    def coordination_number(self, model, group: str | None = None, walls: bool = False,
+                            mechanical: bool = False) -> np.ndarray:
+        return self.grid().coordination_number(model, group=group, walls=walls, mechanical=mechanical)
+
+    def stress(self, model, group: str | None = None) -> np.ndarray:
+        return self.grid().stress(model, group=group)
 
 
 def porosity(source, region: _Region | RegionGrid):

@@ -192,6 +192,10 @@ SCHEMA: dict[str, Section] = {
         "radius": _k("float", None, "sphere radius (default: half the smallest cell side)", "m", lo=0.0,
                      lo_open=True),
         "group": _k("str", None, "only this group (coordination)"),
+        "follow": _k("strs", None, "porosity / coordination grids: walls the grid's top and bottom follow along "
+                                   "`follow_axis`, as [top] or [top, bottom] (e.g. [\"zmax\"]: the layers keep "
+                                   "spanning a specimen under a moving roof); default: a fixed grid"),
+        "follow_axis": _k("str", "z", "axis along which the grid follows the walls", choices=("x", "y", "z")),
         "wall": _k("str", None, "wall name (kind wall)"),
         "quantity": _k("str", "position_z", "wall quantity",
                        choices=("position_x", "position_y", "position_z", "force_x", "force_y", "force_z",
@@ -783,6 +787,14 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
                 raise CaseError(f"{p}: kind {m['kind']!r} needs lo and hi (the region grid) [m]")
             if m["lo"] is not None and any(h <= lo for lo, h in zip(m["lo"], m["hi"])):
                 raise CaseError(f"{p}.hi = {m['hi']}: must exceed {p}.lo = {m['lo']} on every axis")
+            if m["follow"] is not None:
+                if m["lo"] is None or not 1 <= len(m["follow"]) <= 2:
+                    raise CaseError(f"{p}.follow = {m['follow']!r}: give [top] or [top, bottom] wall names, "
+                                    f"with lo and hi")
+                for wname in m["follow"]:
+                    if wname not in walls:
+                        raise CaseError(f"{p}.follow: wall {wname!r} is unknown; "
+                                        f"{_suggest(wname, walls) if walls else 'there are no walls'}")
         if m["kind"] == "wall" and m["wall"] not in walls:
             raise CaseError(f"{p}.wall = {m['wall']!r}: no such wall; "
                             f"{_suggest(str(m['wall']), walls) if walls else 'there are no walls'}")
@@ -1086,7 +1098,12 @@ def _quantity(m, q, areas):
     if kind in ("porosity", "coordination"):
         if q["lo"] is None:
             return partial(_q_coordination, q["group"])
-        grid = measure.region_grid(q["lo"], q["hi"], q["shape"], kind=q["region"], radius=q["radius"])
+        if q["follow"] is not None:
+            top, bottom = (list(q["follow"]) + [None])[:2]
+            grid = measure.FollowingGrid(m, q["lo"], q["hi"], q["shape"], axis="xyz".index(q["follow_axis"]),
+                                         hi_wall=top, lo_wall=bottom, kind=q["region"], radius=q["radius"])
+        else:
+            grid = measure.region_grid(q["lo"], q["hi"], q["shape"], kind=q["region"], radius=q["radius"])
         if kind == "porosity":
             return grid.porosity
         return partial(_q_grid_coordination, grid, q["group"])
