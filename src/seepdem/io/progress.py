@@ -59,14 +59,16 @@ class Progress:
         """Whether ``update`` would print now."""
         return self._last is None or self.clock() - self._last >= self.interval
 
-    def line(self, done: int, figures: dict | None = None, finished: bool = False) -> str:
+    def line(self, done: int, figures: dict | None = None, finished: bool | str = False) -> str:
         """The text of the progress line after ``done`` steps (``finished``: the run is over,
-        e.g. at equilibrium before ``total``)."""
+        e.g. at equilibrium before ``total``; a string says how, e.g. "interrupted")."""
         frac = min(max(done / self.total, 0.0), 1.0)
         fill = int(round(frac * self.width))
         elapsed = self.clock() - self.t0
         rate = done / elapsed if elapsed > 0 else 0.0
-        if finished or done >= self.total:
+        if isinstance(finished, str):
+            eta = finished
+        elif finished or done >= self.total:
             eta = "done"
         elif rate > 0:
             eta = ("ETA " if self.exact else "ETA <= ") + format_duration((self.total - done) / rate)
@@ -79,7 +81,7 @@ class Progress:
         return "  ".join(parts)
 
     def update(self, done: int, figures: dict | None = None, force: bool = False,
-               finished: bool = False) -> bool:
+               finished: bool | str = False) -> bool:
         """Print the line if it is due (or ``force``); returns whether it printed."""
         if not (force or self.due()):
             return False
@@ -95,9 +97,9 @@ class Progress:
         self.lines += 1
         return True
 
-    def close(self, done: int, figures: dict | None = None) -> None:
-        """Print the final line (and end it on a terminal)."""
-        self.update(done, figures, force=True, finished=True)
+    def close(self, done: int, figures: dict | None = None, status: str = "done") -> None:
+        """Print the final line (and end it on a terminal); ``status`` replaces the ETA."""
+        self.update(done, figures, force=True, finished=status)
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()

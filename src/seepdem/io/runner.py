@@ -321,15 +321,16 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
                 rec.sample()
             if series is not None and series.frames and series.frames["balls"][-1][0] != m.time:
                 series.write()
-        except (Interrupted, Diverged):
+        except (Interrupted, Diverged) as exc:
             if bar is not None:
-                bar.close(m.step - first, _live_figures(m, outlets))
+                bar.close(m.step - first, _live_figures(m, outlets),
+                          status="interrupted" if isinstance(exc, Interrupted) else "diverged")
             raise
         except BaseException:
             partial_result(m.step)
             if bar is not None:
                 try:
-                    bar.close(m.step - first, _live_figures(m, outlets))
+                    bar.close(m.step - first, _live_figures(m, outlets), status="stopped by an error")
                 except Exception:           # the state may be broken: the original error matters
                     pass
             raise
