@@ -1,5 +1,7 @@
 // Bindings of the fluid coupling (cpp/seepdem/coupling/fluid_force.hpp): push the per-cell
-// fields of a flow solve into an engine, switch the fluid force off, and evaluate it.
+// fields of a flow solve into an engine, switch the fluid force off, and evaluate it; and the
+// porosity deposition (cpp/seepdem/coupling/porosity.hpp) behind fluid/porosity.py.
+#include "../seepdem/coupling/porosity.hpp"
 #include "../seepdem/engine.hpp"
 #include "common.hpp"
 
@@ -13,7 +15,37 @@ namespace seepdem::bind {
 namespace {
 using Arr1 = nb::ndarray<const double, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
 using Arr3 = nb::ndarray<const double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+using ArrI = nb::ndarray<const std::int64_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
 Vec3 vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
+
+// The deposition grid from Python's Grid: lo, hi, cell size and counts (edges set by the caller).
+DepositGrid deposit_grid(const std::array<double, 3>& lo, const std::array<double, 3>& hi,
+                         const std::array<double, 3>& h, const std::array<int, 3>& n, const char* fn) {
+    DepositGrid g;
+    for (int a = 0; a < 3; ++a) {
+        if (n[a] < 1)
+            throw std::invalid_argument(std::string(fn) + ": shape[" + std::to_string(a) + "] = " +
+                                        std::to_string(n[a]) + ": must be >= 1");
+        if (!(h[a] > 0.0) || !std::isfinite(h[a]))
+            throw std::invalid_argument(std::string(fn) + ": cell_size[" + std::to_string(a) + "] = " +
+                                        std::to_string(h[a]) + ": must be finite and > 0");
+        g.n[a] = n[a];
+    }
+    g.lo = vec(lo); g.hi = vec(hi); g.h = vec(h);
+    return g;
+}
+
+int clamp_threads(int threads, const char* fn) {
+    if (threads < 1)
+        throw std::invalid_argument(std::string(fn) + ": threads = " + std::to_string(threads) + ": must be >= 1");
+    return threads;
+}
+
+nb::object cells_or_none(std::vector<double>& cells, bool per_cell) {
+    if (!per_cell) return nb::none();
+    const size_t nc = cells.size();
+    return owned_array(std::move(cells), {nc});
+}
 }  // namespace
 
 void bind_coupling(nb::module_& m) {
@@ -80,6 +112,61 @@ void bind_coupling(nb::module_& m) {
         const size_t n = static_cast<size_t>(e.balls.size());
         return owned_array(std::move(f), {n, 3});
     }, nb::arg("engine"), "Fluid force on every ball at the current state [N], (N, 3); no side effects.");
+
+    m.attr("POROSITY_EXACT") = static_cast<int>(kPorosityExact);
+    m.attr("POROSITY_CENTRE") = static_cast<int>(kPorosityCentre);
+    m.def("deposit_spheres", [](Arr1 ex, Arr1 ey, Arr1 ez, std::array<double, 3> lo, std::array<double, 3> hi,
+                                std::array<double, 3> h, Arr3 centers, Arr1 radii, int method, int threads) {
+        const char* fn = "deposit_spheres";
+        std::array<int, 3> n{static_cast<int>(ex.shape(0)) - 1, static_cast<int>(ey.shape(0)) - 1,
+                             static_cast<int>(ez.shape(0)) - 1};
+        DepositGrid g = deposit_grid(lo, hi, h, n, fn);
+        g.edges[0] = ex.data(); g.edges[1] = ey.data(); g.edges[2] = ez.data();
+        if (method != kPorosityExact && method != kPorosityCentre)
+            throw std::invalid_argument("deposit_spheres: method = " + std::to_string(method) +
+                                        ": must be 0 (exact) or 1 (centre)");
+        if (radii.shape(0) != centers.shape(0))
+            throw std::invalid_argument("deposit_spheres: radii: expected " + std::to_string(centers.shape(0)) +
+                                        " values, got " + std::to_string(radii.shape(0)));
+        const int nt = clamp_threads(threads, fn);
+        DepositSums s;
+        {
+            nb::gil_scoped_release release;
+            s = deposit_spheres(g, method, static_cast<std::int64_t>(radii.shape(0)), centers.data(), radii.data(), nt);
+        }
+        const size_t nc = s.volume.size();
+        return nb::make_tuple(owned_array(std::move(s.volume), {nc}), owned_array(std::move(s.w2), {nc}),
+                              owned_array(std::move(s.w3), {nc}), s.outside, s.total);
+    }, nb::arg("edges_x"), nb::arg("edges_y"), nb::arg("edges_z"), nb::arg("lo"), nb::arg("hi"), nb::arg("cell_size"),
+       nb::arg("centers"), nb::arg("radii"), nb::arg("method"), nb::arg("threads"),
+       "Per-cell solid volume, sum f r^2, sum f r^3 (flat C-order cells), outside volume and total volume.");
+    m.def("lens_volumes", [](std::array<double, 3> lo, std::array<double, 3> hi, std::array<double, 3> h,
+                             std::array<int, 3> n, Arr3 centers, Arr1 radii, ArrI i, ArrI j, bool per_cell,
+                             int threads) {
+        const char* fn = "lens_volumes";
+        const DepositGrid g = deposit_grid(lo, hi, h, n, fn);
+        const int nt = clamp_threads(threads, fn);
+        if (i.shape(0) != j.shape(0))
+            throw std::invalid_argument("lens_volumes: pairs: i and j differ in length (" +
+                                        std::to_string(i.shape(0)) + " and " + std::to_string(j.shape(0)) + ")");
+        const std::int64_t nb_ = static_cast<std::int64_t>(radii.shape(0));
+        for (size_t k = 0; k < i.shape(0); ++k)
+            for (const std::int64_t q : {i.data()[k], j.data()[k]})
+                if (q < 0 || q >= nb_)
+                    throw std::invalid_argument("lens_volumes: pairs: index " + std::to_string(q) +
+                                                " out of range [0, " + std::to_string(nb_) + ")");
+        std::vector<double> cells;
+        double total;
+        {
+            nb::gil_scoped_release release;
+            total = deposit_lenses(g, centers.data(), radii.data(), static_cast<std::int64_t>(i.shape(0)), i.data(),
+                                   j.data(), per_cell ? &cells : nullptr, nt);
+        }
+        return nb::make_tuple(total, cells_or_none(cells, per_cell));
+    }, nb::arg("lo"), nb::arg("hi"), nb::arg("cell_size"), nb::arg("shape"), nb::arg("centers"), nb::arg("radii"),
+       nb::arg("i"), nb::arg("j"), nb::arg("per_cell"), nb::arg("threads"),
+       "Total lens volume of the overlapping candidate pairs, and (per_cell) the lens volume per cell of the "
+       "lens centres.");
 }
 
 }  // namespace seepdem::bind

@@ -144,7 +144,8 @@ class Coupling:
         t0 = time.perf_counter()
         b = self.model.balls
         # the engine's neighbour list holds every overlapping pair: no k-d tree needed
-        options = {"pairs": self.model._engine.neighbor_pairs(), **self.porosity_options}
+        options = {"pairs": self.model._engine.neighbor_pairs(), "threads": self.model.threads,
+                   **self.porosity_options}
         self.porosity = compute_porosity(self.grid, b.position, b.radius, method=self.porosity_method,
                                          warn=self.warn, **options)
         self.medium = make_medium(self.porosity, **self.medium_options)

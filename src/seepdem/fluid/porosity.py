@@ -14,6 +14,11 @@ Two methods (METHOD.md, "Coarse-grid fluid"):
 Overlapping spheres (DEM contacts overlap slightly) would count their common lens twice. The
 total lens volume is always computed and reported (``PorosityField.overlap_volume``); with
 ``overlap="subtract"`` the lens volumes are removed from the cells holding the lens centres.
+
+Two implementations of the same arithmetic: ``backend="cpp"`` (default; the core's
+``cpp/seepdem/coupling/porosity.hpp``, OpenMP over ``threads`` with per-thread partial grids
+added in thread order, so a given thread count is bit-identical) and ``backend="python"`` (the
+numpy reference, ``seepdem.geometry``). They agree to round-off (the tests hold them to 1e-12).
 """
 
 from __future__ import annotations
@@ -23,16 +28,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import geometry
-from .._validate import finite_array, in_range, one_of
+from .. import _core, geometry
+from .._validate import finite_array, in_range, one_of, whole_number
 from .errors import FluidAccuracyWarning
 from .grid import Grid
 
 METHODS = ("exact", "centre")
+BACKENDS = ("cpp", "python")
 
 CENTRE_MIN_RATIO = 3.0
 CENTRE_MIN_POROSITY = 0.25
 EXACT_MIN_RATIO = 1.0
+EMPTY_CELL = 1e-12          # solid fraction below which a cell's Sauter diameter is the global one
 
 
 @dataclass
@@ -45,7 +52,7 @@ class PorosityField:
             subtraction when asked for; before the floor and the correction).
         sauter_diameter: (nx, ny, nz) Sauter-mean diameter d32 = 2 Σ w r³ / Σ w r² of the
             particles in each cell [m] (w: the fraction of a particle's volume in the cell);
-            cells without particles get the Sauter mean of all particles.
+            cells without particles (solid fraction <= 1e-12) get the Sauter mean of all particles.
         method: "exact" or "centre".
         correction: the porosity correction factor applied (1.0 when none).
         overlap_volume: total volume of the pairwise lenses of overlapping spheres [m³].
@@ -111,7 +118,7 @@ def pair_overlaps(centers, radii, pairs=None):
 
 def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor: float = 0.005,
                      correction=False, overlap: str = "report", warn: bool = True,
-                     pairs=None) -> PorosityField:
+                     pairs=None, backend: str = "cpp", threads: int = 1) -> PorosityField:
     """Porosity of every cell of ``grid`` from spheres.
 
     Args:
@@ -128,11 +135,15 @@ def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor
         overlap: "report" (compute the total lens volume of overlapping pairs) or "subtract"
             (also remove each lens volume from the cell holding the lens centre).
         warn: issue ``FluidAccuracyWarning`` where the method is known to be inaccurate.
+        backend: "cpp" (the C++ core, default) or "python" (the numpy reference).
+        threads: OpenMP threads of the C++ backend (results are bit-identical for a given count).
 
     Returns:
         PorosityField.
     """
     one_of("method", method, METHODS)
+    one_of("backend", backend, BACKENDS)
+    whole_number("threads", threads, 1)
     if overlap not in ("report", "subtract"):
         raise ValueError(f"overlap = {overlap!r}: must be 'report' or 'subtract'")
     floor = in_range("floor", floor, 0.0, 1.0, hi_open=True)
@@ -147,7 +158,15 @@ def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor
     edges = [grid.edges(a) for a in range(3)]
     total = float(geometry.sphere_volume(r).sum())
 
-    if method == "exact":
+    if backend == "cpp":
+        c = np.ascontiguousarray(c)
+        r = np.ascontiguousarray(r)
+        vol, w2, w3, _, _ = _core.deposit_spheres(
+            *edges, grid.lo.tolist(), grid.hi.tolist(), grid.spacing.tolist(), c, r,
+            _core.POROSITY_EXACT if method == "exact" else _core.POROSITY_CENTRE, int(threads))
+        solid, w2, w3 = vol.reshape(shape), w2.reshape(shape), w3.reshape(shape)
+        outside = total - float(solid.sum())
+    elif method == "exact":
         dep = geometry.deposit_sphere_volumes(edges, c, r, weights=np.stack([r**2, r**3], axis=1))
         solid = dep.volume
         w2, w3 = dep.weights[..., 0], dep.weights[..., 1]
@@ -162,16 +181,23 @@ def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor
         w3 = np.bincount(flat, weights=r[inside] ** 3, minlength=n).reshape(shape)
         outside = total - float(vp.sum())
 
-    _, _, lens, lens_centre = pair_overlaps(c, r, pairs=pairs)
-    overlap_volume = float(lens.sum())
-    if overlap == "subtract" and lens.size:
-        at = grid.contains(lens_centre)
-        solid = solid - np.bincount(grid.flat_index(lens_centre[at]), weights=lens[at],
-                                    minlength=grid.n_cells).reshape(shape)
+    if backend == "cpp":
+        overlap_volume, lens_cells = _lens_volumes_cpp(grid, c, r, pairs, overlap == "subtract", int(threads))
+        if lens_cells is not None:
+            solid = solid - lens_cells.reshape(shape)
+    else:
+        _, _, lens, lens_centre = pair_overlaps(c, r, pairs=pairs)
+        overlap_volume = float(lens.sum())
+        if overlap == "subtract" and lens.size:
+            at = grid.contains(lens_centre)
+            solid = solid - np.bincount(grid.flat_index(lens_centre[at]), weights=lens[at],
+                                        minlength=grid.n_cells).reshape(shape)
 
     d_all = 2.0 * float(np.sum(r**3) / np.sum(r**2)) if r.size else np.nan
+    # a cell whose solid volume is round-off (a sphere grazing its face) counts as empty
+    holds = (w2 > 0) & (solid > EMPTY_CELL * vcell)
     with np.errstate(invalid="ignore", divide="ignore"):
-        d32 = np.where(w2 > 0, 2.0 * w3 / np.where(w2 > 0, w2, 1.0), d_all)
+        d32 = np.where(holds, 2.0 * w3 / np.where(holds, w2, 1.0), d_all)
 
     phi = np.maximum(1.0 - solid / vcell, floor)
     factor = 1.0
@@ -194,6 +220,24 @@ def compute_porosity(grid: Grid, centers, radii, *, method: str = "exact", floor
     if warn and r.size:
         _warn_accuracy(field)
     return field
+
+
+def _lens_volumes_cpp(grid, c, r, pairs, per_cell, threads):
+    """Total lens volume of the overlapping pairs (candidates ``pairs`` or a k-d tree's) and, with
+    ``per_cell``, the lens volume per cell of the lens centres, by the C++ core."""
+    if c.shape[0] < 2:
+        return 0.0, (np.zeros(grid.n_cells) if per_cell else None)
+    if pairs is None:
+        from scipy.spatial import cKDTree
+
+        found = cKDTree(c).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+        i, j = found[:, 0], found[:, 1]
+    else:
+        i, j = pairs
+    i = np.ascontiguousarray(i, dtype=np.int64).reshape(-1)
+    j = np.ascontiguousarray(j, dtype=np.int64).reshape(-1)
+    return _core.lens_volumes(grid.lo.tolist(), grid.hi.tolist(), grid.spacing.tolist(), list(grid.shape), c, r,
+                              i, j, per_cell, threads)
 
 
 def _warn_accuracy(field: PorosityField) -> None:
