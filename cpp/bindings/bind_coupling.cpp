@@ -51,22 +51,30 @@ nb::object cells_or_none(std::vector<double>& cells, bool per_cell) {
 void bind_coupling(nb::module_& m) {
     m.attr("CLOSURE_DRAG") = static_cast<int>(kClosureDrag);
     m.attr("CLOSURE_MOMENTUM") = static_cast<int>(kClosureMomentum);
+    m.attr("DRAG_DI_FELICE") = static_cast<int>(kDragDiFelice);
+    m.attr("DRAG_GIDASPOW") = static_cast<int>(kDragGidaspow);
+    m.attr("DRAG_KOCH_HILL") = static_cast<int>(kDragKochHill);
+    m.attr("DRAG_BEETSTRA") = static_cast<int>(kDragBeetstra);
     m.def("set_fluid_grid", [](Engine& e, std::array<double, 3> lo, std::array<double, 3> h, std::array<int, 3> n,
                                double density, double viscosity, std::array<double, 3> rho_g, int closure,
-                               bool interstitial) {
+                               bool interstitial, int drag) {
         for (int a = 0; a < 3; ++a) {
             if (n[a] < 1) throw std::invalid_argument("set_fluid_grid: cell counts must be >= 1");
             if (!(h[a] > 0.0) || !std::isfinite(h[a])) throw std::invalid_argument("set_fluid_grid: cell sizes must be > 0");
         }
         if (closure != kClosureDrag && closure != kClosureMomentum)
-            throw std::invalid_argument("set_fluid_grid: closure must be 0 (drag) or 1 (momentum)");
+            throw std::invalid_argument("set_fluid_grid: closure = " + std::to_string(closure) +
+                                        ": must be 0 (drag) or 1 (momentum)");
+        if (drag < kDragDiFelice || drag > kDragBeetstra)
+            throw std::invalid_argument("set_fluid_grid: drag = " + std::to_string(drag) +
+                                        ": must be 0 (di_felice), 1 (gidaspow), 2 (koch_hill) or 3 (beetstra)");
         if (!(density > 0.0) || !(viscosity > 0.0))
             throw std::invalid_argument("set_fluid_grid: density and viscosity must be > 0");
         FluidField& f = e.fluid;
         f.lo = vec(lo); f.h = vec(h);
         for (int a = 0; a < 3; ++a) f.n[a] = n[a];
         f.density = density; f.viscosity = viscosity; f.rho_g = vec(rho_g);
-        f.closure = closure; f.interstitial = interstitial;
+        f.closure = closure; f.interstitial = interstitial; f.drag = drag;
         const size_t nc = static_cast<size_t>(f.cells());
         f.flux.assign(3 * nc, 0.0);
         f.grad_p.assign(3 * nc, 0.0);
@@ -78,6 +86,7 @@ void bind_coupling(nb::module_& m) {
         e.fluid_changed();
     }, nb::arg("engine"), nb::arg("lo"), nb::arg("cell_size"), nb::arg("shape"), nb::arg("density"),
        nb::arg("viscosity"), nb::arg("rho_g"), nb::arg("closure"), nb::arg("interstitial"),
+       nb::arg("drag") = static_cast<int>(kDragDiFelice),
        "Enable the fluid force on a grid (fields zero, porosity 1 until set_fluid_fields).")
     .def("set_fluid_fields", [](Engine& e, Arr3 flux, Arr1 porosity, Arr3 grad_p) {
         FluidField& f = e.fluid;
@@ -88,8 +97,8 @@ void bind_coupling(nb::module_& m) {
         for (size_t c = 0; c < nc; ++c)
             if (!(porosity.data()[c] > 0.0)) throw std::invalid_argument("set_fluid_fields: porosity must be > 0");
         f.flux.assign(flux.data(), flux.data() + 3 * nc);
-        f.set_porosity(porosity.data());
         f.grad_p.assign(grad_p.data(), grad_p.data() + 3 * nc);
+        f.set_porosity(porosity.data());      // also refreshes the per-cell terms
         e.fluid_changed();
     }, nb::arg("engine"), nb::arg("flux"), nb::arg("porosity"), nb::arg("grad_p"),
        "Per-cell superficial velocity q (C-order flat cells, 3), porosity, dynamic pressure gradient.")

@@ -12,8 +12,9 @@ The loop (issue 5; METHOD.md "Coarse-grid fluid"):
   lies in the grid gets the fluid force of its cell (``cpp/seepdem/coupling/fluid_force.hpp``),
   the same formulas as ``fluid.forces.particle_forces``; balls outside the grid get none.
 
-Closures: ``"drag"`` (Di Felice on u − v plus −V_p ∇P; the goaf study's combination, not
-momentum-consistent) and ``"momentum"`` (the cell's −V_cell ∇P shared by particle volume). The
+Closures: ``"drag"`` (a drag law on u − v plus −V_p ∇P: ``drag="di_felice"`` is the goaf study's
+combination, not momentum-consistent; ``"gidaspow"``, ``"koch_hill"`` and ``"beetstra"`` are the
+other laws of ``fluid.drag``, in the C++ kernel too) and ``"momentum"`` (the cell's −V_cell ∇P shared by particle volume). The
 fluid velocity fed to the drag law is ``velocity="superficial"`` (q, as PFC) or
 ``"interstitial"`` (q/φ). Buoyancy −V_p ρ_f g is added when the flow carries gravity (by default
 the model's), so the hydrostatic part is counted once.
@@ -41,7 +42,10 @@ from .fluid.porosity import PorosityField, compute_porosity
 from .fluid.properties import WATER, Fluid
 from ._validate import one_of, whole_number
 
-DRAGS = ("di_felice",)
+DRAGS = ("di_felice", "gidaspow", "koch_hill", "beetstra")
+"""The drag laws of ``fluid.drag.DRAG_LAWS`` that the C++ force kernel has (all of them)."""
+_DRAG_CODES = {"di_felice": _core.DRAG_DI_FELICE, "gidaspow": _core.DRAG_GIDASPOW,
+               "koch_hill": _core.DRAG_KOCH_HILL, "beetstra": _core.DRAG_BEETSTRA}
 
 
 class CouplingError(RuntimeError):
@@ -119,9 +123,8 @@ class Coupling:
             raise ValueError(f"velocity = {self.velocity!r}: must be one of {', '.join(VELOCITIES)}")
         if self.closure not in CLOSURES:
             raise ValueError(f"closure = {self.closure!r}: must be one of {', '.join(CLOSURES)}")
-        if self.closure == "drag" and self.drag not in DRAGS:
-            raise ValueError(f"drag = {self.drag!r}: the C++ coupling has {', '.join(DRAGS)} "
-                             "(other laws of fluid.drag are not in the core yet)")
+        if self.closure == "drag":
+            one_of("drag", self.drag, DRAGS)
         self.solve_every = _count("solve_every", self.solve_every)
         if self.porosity_every is None:
             self.porosity_every = self.solve_every
@@ -171,7 +174,8 @@ class Coupling:
         t1 = time.perf_counter()
         self.timers["solve"] += t1 - t0
         self.flow = flow
-        push_fields(self.model, self.grid, flow, self.medium, velocity=self.velocity, closure=self.closure)
+        push_fields(self.model, self.grid, flow, self.medium, velocity=self.velocity, closure=self.closure,
+                    drag=self.drag)
         self.timers["push"] += time.perf_counter() - t1
         self.solves.append(self._record(step, flow))
         return flow
@@ -225,18 +229,22 @@ class Coupling:
         _core.clear_fluid(self.model._engine)
 
 
-def push_fields(model, grid: Grid, flow: FlowField, medium: Medium, *, velocity: str, closure: str) -> None:
+def push_fields(model, grid: Grid, flow: FlowField, medium: Medium, *, velocity: str, closure: str,
+                drag: str = "di_felice") -> None:
     """Put a solved flow into the engine: from now on every force evaluation adds the fluid force
-    (``closure`` "drag" with Di Felice on the ``velocity`` "superficial"/"interstitial" slip, or
-    "momentum"), with buoyancy when the flow was solved with gravity."""
+    (``closure`` "drag" with the ``drag`` law, one of ``DRAGS``, on the ``velocity``
+    "superficial"/"interstitial" slip, or "momentum"), with buoyancy when the flow was solved with
+    gravity."""
     one_of("velocity", velocity, VELOCITIES)
     one_of("closure", closure, CLOSURES)
+    if closure == "drag":
+        one_of("drag", drag, DRAGS)
     e = model._engine
     g = np.zeros(3) if flow.gravity is None else np.asarray(flow.gravity, float)
     rho = flow.fluid.density
     _core.set_fluid_grid(e, grid.lo.tolist(), grid.spacing.tolist(), list(grid.shape), rho, flow.fluid.viscosity,
                          (rho * g).tolist(), _core.CLOSURE_MOMENTUM if closure == "momentum" else _core.CLOSURE_DRAG,
-                         velocity == "interstitial")
+                         velocity == "interstitial", _DRAG_CODES.get(drag, _core.DRAG_DI_FELICE))
     phi = np.broadcast_to(np.asarray(medium.porosity, float), grid.shape)
     _core.set_fluid_fields(e, np.ascontiguousarray(flow.flux.reshape(-1, 3), dtype=float),
                            np.ascontiguousarray(phi.ravel(), dtype=float),
@@ -259,7 +267,7 @@ def couple(model, grid: Grid, boundary: dict, *, steps: int, fluid: Fluid = WATE
         boundary: face -> ``Pressure`` / ``Velocity`` / ``FlowRate`` / ``Impermeable`` (``solve_flow``).
         steps: DEM steps to run.
         fluid: density and viscosity.
-        drag: "di_felice" (closure="drag").
+        drag: "di_felice", "gidaspow", "koch_hill" or "beetstra" (closure="drag"; ``fluid.drag``).
         velocity: "superficial" (q) or "interstitial" (q/φ) fed to the drag law.
         closure: "drag" or "momentum" (see ``fluid.forces``).
         porosity_every: M, steps between porosity deposits (default N).

@@ -197,4 +197,4 @@ def test_arguments_are_checked():
     with pytest.raises(ValueError, match="solve_every"):
         Coupling(m, grid, {}, solve_every=0)
     with pytest.raises(ValueError, match="drag"):
-        Coupling(m, grid, {}, drag="koch_hill")
+        Coupling(m, grid, {}, drag="stokes")
