@@ -122,6 +122,20 @@ void bind_coupling(nb::module_& m) {
         return owned_array(std::move(f), {n, 3});
     }, nb::arg("engine"), "Fluid force on every ball at the current state [N], (N, 3); no side effects.");
 
+    // the kernels' inline exp and ln (coupling/fast_math.hpp), elementwise, for the tests
+    m.def("_fast_exp", [](Arr1 x) {
+        std::vector<double> y(x.shape(0));
+        for (size_t k = 0; k < y.size(); ++k) y[k] = fast_exp(x.data()[k]);
+        const size_t n = y.size();
+        return owned_array(std::move(y), {n});
+    }, nb::arg("x"));
+    m.def("_fast_log", [](Arr1 x) {
+        std::vector<double> y(x.shape(0));
+        for (size_t k = 0; k < y.size(); ++k) y[k] = fast_log(x.data()[k]);
+        const size_t n = y.size();
+        return owned_array(std::move(y), {n});
+    }, nb::arg("x"));
+
     m.attr("POROSITY_EXACT") = static_cast<int>(kPorosityExact);
     m.attr("POROSITY_CENTRE") = static_cast<int>(kPorosityCentre);
     m.def("deposit_spheres", [](Arr1 ex, Arr1 ey, Arr1 ez, std::array<double, 3> lo, std::array<double, 3> hi,

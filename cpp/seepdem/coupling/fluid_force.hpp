@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "../common.hpp"
+#include "fast_math.hpp"
 
 namespace seepdem {
 
@@ -81,14 +82,16 @@ struct FluidField {
 };
 
 // Flat index of the cell holding x, or -1 outside the grid. Same arithmetic as
-// Grid.cell_index: floor((x - lo) / h).
+// Grid.cell_index: floor(t), t = (x - lo) / h. floor(t) >= 0 exactly when t >= 0 and
+// floor(t) < n exactly when t < n (n whole), and for 0 <= t < n the integer conversion
+// truncates to floor(t): no floor call (a library call without SSE4.1).
 SEEPDEM_HD std::int64_t fluid_cell(Vec3 lo, Vec3 h, const int* n, Vec3 x) {
-    const double fx = std::floor((x.x - lo.x) / h.x);
-    const double fy = std::floor((x.y - lo.y) / h.y);
-    const double fz = std::floor((x.z - lo.z) / h.z);
-    if (!(fx >= 0.0 && fy >= 0.0 && fz >= 0.0 && fx < n[0] && fy < n[1] && fz < n[2])) return -1;
-    return (static_cast<std::int64_t>(fx) * n[1] + static_cast<std::int64_t>(fy)) * n[2] +
-           static_cast<std::int64_t>(fz);
+    const double tx = (x.x - lo.x) / h.x;
+    const double ty = (x.y - lo.y) / h.y;
+    const double tz = (x.z - lo.z) / h.z;
+    if (!(tx >= 0.0 && ty >= 0.0 && tz >= 0.0 && tx < n[0] && ty < n[1] && tz < n[2])) return -1;
+    return (static_cast<std::int64_t>(tx) * n[1] + static_cast<std::int64_t>(ty)) * n[2] +
+           static_cast<std::int64_t>(tz);
 }
 
 constexpr double kLn10 = 2.302585092994045684;
@@ -152,22 +155,22 @@ inline void FluidField::refresh() {
 // with C_d |w| = (0.63 sqrt|w| + 4.8 sqrt(mu / (2 rho r)))^2 expanded as
 // 0.3969 |w| + 6.048 sqrt(|w| mu / (2 rho r)) + 23.04 mu / (2 rho r) (one square root fewer),
 // finite as |w| -> 0; log10 Re = ln Re / ln 10; phi^(-chi) = exp(-chi ln phi) with ln phi given
-// (kept per cell).
+// (kept per cell); exp and ln inline (fast_math.hpp, ~1 ulp).
 SEEPDEM_HD Vec3 di_felice_drag(double r, Vec3 w, double log_phi, double rho, double mu) {
     const double wmag = std::sqrt(norm2(w));
     const double re = 2.0 * rho * r * wmag / mu;
     double chi = 3.7;
     if (re > 0.0) {
-        const double a = 1.5 - std::log(re) / kLn10;
-        chi = 3.7 - 0.65 * std::exp(-0.5 * a * a);
+        const double a = 1.5 - fast_log(re) * (1.0 / kLn10);
+        chi = 3.7 - 0.65 * fast_exp(-0.5 * a * a);
     }
     const double m = mu / (2.0 * rho * r);
     const double cdw = 0.3969 * wmag + 6.048 * std::sqrt(wmag * m) + 23.04 * m;
-    const double coef = 0.5 * cdw * rho * kPi * r * r * std::exp(-chi * log_phi);
+    const double coef = 0.5 * cdw * rho * kPi * r * r * fast_exp(-chi * log_phi);
     return coef * w;
 }
 
-// Gidaspow (drag.py:gidaspow), t = its cell terms: Ergun for phi <= 0.8,
+// Gidaspow (drag.py:gidaspow; Re^0.687 as exp(0.687 ln Re)), t = its cell terms: Ergun for phi <= 0.8,
 // F = V_p (150 (1 - phi) mu / (phi d^2) + 1.75 rho |w| / d) w; Wen-Yu above,
 // F = V_p 0.75 C_d |w| phi^(1 - 2.65) rho / d w, C_d |w| = 24 mu / (phi rho d) (1 + 0.15 Re^0.687)
 // for Re = phi rho d |w| / mu < 1000, else 0.44 |w|.
@@ -181,7 +184,8 @@ SEEPDEM_HD Vec3 gidaspow_drag(double r, Vec3 w, const double* t, double rho, dou
         beta = t[1] * mu / (d * d) + 1.75 * rho * wmag / d;
     } else {
         const double re = phi * rho * d * wmag / mu;
-        const double cdw = re < 1000.0 ? t[3] * mu / (rho * d) * (1.0 + 0.15 * std::pow(re, 0.687)) : 0.44 * wmag;
+        const double re687 = re > 0.0 ? fast_exp(0.687 * fast_log(re)) : 0.0;   // Re^0.687
+        const double cdw = re < 1000.0 ? t[3] * mu / (rho * d) * (1.0 + 0.15 * re687) : 0.44 * wmag;
         beta = t[2] * cdw * rho / d;
     }
     return (beta * vp) * w;
@@ -205,9 +209,9 @@ SEEPDEM_HD Vec3 beetstra_drag(double r, Vec3 w, const double* t, double rho, dou
     const double re = phi * rho * d * wmag / mu;
     double fb = t[1];
     if (re > 0.0) {
-        const double lre = std::log(re);
-        const double rem = std::exp(t[2] * lre);
-        fb += t[4] * rem * (t[5] * re + 8.4 * std::exp(0.657 * lre)) / (rem + t[3]);
+        const double lre = fast_log(re);
+        const double rem = fast_exp(t[2] * lre);
+        fb += t[4] * rem * (t[5] * re + 8.4 * fast_exp(0.657 * lre)) / (rem + t[3]);
     }
     return (3.0 * kPi * mu * d * phi * fb) * w;
 }
