@@ -19,6 +19,11 @@ fluid velocity fed to the drag law is ``velocity="superficial"`` (q, as PFC) or
 ``"interstitial"`` (q/φ). Buoyancy −V_p ρ_f g is added when the flow carries gravity (by default
 the model's), so the hydrostatic part is counted once.
 
+With ``porosity_source=True`` (off by default) the flow is solved with the solid-volume change as
+a mass source (METHOD.md: ∇·q = −∂φ/∂t): s = −(φ − φ_prev)/Δt from the porosity of the previous
+solve, Δt the model time between the two (``fluid.darcy.porosity_rate_source``; the first solve has
+none). Fluid is expelled where the solid packs. The centre method makes this term noisy.
+
 Every solve is recorded (``Coupling.solves``): step, solve time, iterations, largest Reynolds
 number, and the momentum imbalance Σ F_fluid,dynamic − (−Σ V_cell ∇P) over the particles at that
 moment. ``Coupling.timers`` splits the wall time into fluid (porosity, solve, push) and DEM
@@ -34,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _core
-from .fluid.darcy import FlowField, solve_flow
+from .fluid.darcy import FlowField, porosity_rate_source, solve_flow
 from .fluid.forces import CLOSURES, VELOCITIES
 from .fluid.grid import Grid
 from .fluid.permeability import Medium, make_medium
@@ -70,6 +75,7 @@ class SolveRecord:
         imbalance: fluid_on_solid − pressure_drop_force [N].
         relative_imbalance: |imbalance| / |pressure_drop_force| (0 without flow).
         inflow: face name -> volumetric inflow [m³/s].
+        source_rate: Σ_cells s V_cell [m³/s] of the porosity source (0 without one).
     """
 
     step: int
@@ -81,6 +87,7 @@ class SolveRecord:
     imbalance: np.ndarray
     relative_imbalance: float
     inflow: dict
+    source_rate: float = 0.0
 
 
 @dataclass
@@ -110,6 +117,7 @@ class Coupling:
     flow_options: dict = field(default_factory=dict)
     gravity: object = "model"
     warn: bool = True
+    porosity_source: bool = False
 
     porosity: PorosityField | None = field(default=None, init=False)
     medium: Medium | None = field(default=None, init=False)
@@ -131,8 +139,13 @@ class Coupling:
         self.porosity_every = _count("porosity_every", self.porosity_every)
         if not isinstance(self.grid, Grid):
             raise TypeError(f"grid: expected a seepdem.fluid.Grid, got {type(self.grid).__name__}")
+        if not isinstance(self.porosity_source, bool):
+            raise ValueError(f"porosity_source = {self.porosity_source!r}: must be True or False")
+        if self.porosity_source and "source" in self.flow_options:
+            raise ValueError("porosity_source = True: cannot be combined with flow_options['source']")
         self._next_porosity = self.model.step
         self._next_solve = self.model.step
+        self._previous = None        # (porosity, model time) of the last solve, for porosity_source
 
     # ------------------------------------------------------------------ parts
     @property
@@ -165,19 +178,30 @@ class Coupling:
             self.deposit()
         step = self.model.step
         t0 = time.perf_counter()
+        options = dict(self.flow_options)
+        now = self.model.time
+        source = None
+        if self.porosity_source and self._previous is not None and now > self._previous[1]:
+            source = porosity_rate_source(self.porosity.porosity, self._previous[0], now - self._previous[1])
+            options["source"] = source
         try:
             flow = solve_flow(self.grid, self.medium, self.boundary, fluid=self.fluid, gravity=self.flow_gravity,
-                              warn=self.warn, **self.flow_options)
+                              warn=self.warn, **options)
         except Exception as exc:
             self.timers["solve"] += time.perf_counter() - t0
             raise CouplingError(f"flow solve at step {step} failed: {exc}", step) from exc
         t1 = time.perf_counter()
         self.timers["solve"] += t1 - t0
         self.flow = flow
+        if self.porosity_source:
+            self._previous = (self.porosity.porosity.copy(), now)
         push_fields(self.model, self.grid, flow, self.medium, velocity=self.velocity, closure=self.closure,
                     drag=self.drag)
         self.timers["push"] += time.perf_counter() - t1
-        self.solves.append(self._record(step, flow))
+        rec = self._record(step, flow)
+        if source is not None:
+            rec.source_rate = float(np.sum(source) * self.grid.cell_volume)
+        self.solves.append(rec)
         return flow
 
     def _record(self, step, flow):
@@ -275,7 +299,8 @@ def couple(model, grid: Grid, boundary: dict, *, steps: int, fluid: Fluid = WATE
         **options: porosity_method ("exact" | "centre"), porosity_options, medium_options
             (``make_medium``), flow_options (``solve_flow``), gravity ("model": the model's, None
             or a vector, for the flow's hydrostatics and the buoyancy), warn (the fluid package's
-            accuracy and regime warnings, default on).
+            accuracy and regime warnings, default on), porosity_source (the −∂φ/∂t mass source in
+            the flow solve, default off).
     """
     c = Coupling(model, grid, boundary, fluid=fluid, drag=drag, velocity=velocity, closure=closure,
                  porosity_every=porosity_every, solve_every=solve_every, **options)
