@@ -16,12 +16,12 @@
 
 namespace seepdem {
 
-SEEPDEM_HD double bits_to_double(std::uint64_t u) {
+SEEPDEM_INLINE double bits_to_double(std::uint64_t u) {
     double d;
     std::memcpy(&d, &u, sizeof d);
     return d;
 }
-SEEPDEM_HD std::uint64_t double_to_bits(double d) {
+SEEPDEM_INLINE std::uint64_t double_to_bits(double d) {
     std::uint64_t u;
     std::memcpy(&u, &d, sizeof u);
     return u;
@@ -32,7 +32,7 @@ constexpr double kLn2Lo = 1.90821492927058770002e-10;   // ln 2 - kLn2Hi
 
 // e^x: x = k ln 2 + r, |r| <= ln 2 / 2; e^r = 1 + r + r c / (2 - c), c = r - r^2 P(r^2);
 // times 2^k by the exponent bits.
-SEEPDEM_HD double fast_exp(double x) {
+SEEPDEM_INLINE double fast_exp(double x) {
     if (!(x > -708.0 && x < 709.0)) return std::exp(x);
     const double shifter = 6755399441055744.0;   // 1.5 * 2^52: adding it rounds to an integer
     const double k = (x * 1.4426950408889634074 + shifter) - shifter;
@@ -51,7 +51,7 @@ SEEPDEM_HD double fast_exp(double x) {
 
 // ln x: x = 2^e m, m in [sqrt(2)/2, sqrt(2)), f = m - 1, s = f / (2 + f);
 // ln m = f - f^2/2 + s (f^2/2 + R(s^2)).
-SEEPDEM_HD double fast_log(double x) {
+SEEPDEM_INLINE double fast_log(double x) {
     if (!(x >= 2.2250738585072014e-308 && x <= 1.7976931348623157e308)) return std::log(x);
     std::uint64_t u = double_to_bits(x);
     std::int64_t e = static_cast<std::int64_t>(u >> 52) - 1023;

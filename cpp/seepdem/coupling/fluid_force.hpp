@@ -85,7 +85,7 @@ struct FluidField {
 // Grid.cell_index: floor(t), t = (x - lo) / h. floor(t) >= 0 exactly when t >= 0 and
 // floor(t) < n exactly when t < n (n whole), and for 0 <= t < n the integer conversion
 // truncates to floor(t): no floor call (a library call without SSE4.1).
-SEEPDEM_HD std::int64_t fluid_cell(Vec3 lo, Vec3 h, const int* n, Vec3 x) {
+SEEPDEM_INLINE std::int64_t fluid_cell(Vec3 lo, Vec3 h, const int* n, Vec3 x) {
     const double tx = (x.x - lo.x) / h.x;
     const double ty = (x.y - lo.y) / h.y;
     const double tz = (x.z - lo.z) / h.z;
@@ -156,7 +156,7 @@ inline void FluidField::refresh() {
 // 0.3969 |w| + 6.048 sqrt(|w| mu / (2 rho r)) + 23.04 mu / (2 rho r) (one square root fewer),
 // finite as |w| -> 0; log10 Re = ln Re / ln 10; phi^(-chi) = exp(-chi ln phi) with ln phi given
 // (kept per cell); exp and ln inline (fast_math.hpp, ~1 ulp).
-SEEPDEM_HD Vec3 di_felice_drag(double r, Vec3 w, double log_phi, double rho, double mu) {
+SEEPDEM_INLINE Vec3 di_felice_drag(double r, Vec3 w, double log_phi, double rho, double mu) {
     const double wmag = std::sqrt(norm2(w));
     const double re = 2.0 * rho * r * wmag / mu;
     double chi = 3.7;
@@ -174,7 +174,7 @@ SEEPDEM_HD Vec3 di_felice_drag(double r, Vec3 w, double log_phi, double rho, dou
 // F = V_p (150 (1 - phi) mu / (phi d^2) + 1.75 rho |w| / d) w; Wen-Yu above,
 // F = V_p 0.75 C_d |w| phi^(1 - 2.65) rho / d w, C_d |w| = 24 mu / (phi rho d) (1 + 0.15 Re^0.687)
 // for Re = phi rho d |w| / mu < 1000, else 0.44 |w|.
-SEEPDEM_HD Vec3 gidaspow_drag(double r, Vec3 w, const double* t, double rho, double mu) {
+SEEPDEM_INLINE Vec3 gidaspow_drag(double r, Vec3 w, const double* t, double rho, double mu) {
     const double wmag = std::sqrt(norm2(w));
     const double d = 2.0 * r;
     const double vp = kPi * (d * d * d) / 6.0;
@@ -192,7 +192,7 @@ SEEPDEM_HD Vec3 gidaspow_drag(double r, Vec3 w, const double* t, double rho, dou
 }
 
 // Koch-Hill (drag.py:koch_hill): F = 3 pi mu d phi^2 (F0 + F3 Re / 2) w, Re = phi rho d |w| / mu.
-SEEPDEM_HD Vec3 koch_hill_drag(double r, Vec3 w, const double* t, double rho, double mu) {
+SEEPDEM_INLINE Vec3 koch_hill_drag(double r, Vec3 w, const double* t, double rho, double mu) {
     const double wmag = std::sqrt(norm2(w));
     const double d = 2.0 * r;
     const double re = t[0] * rho * d * wmag / mu;
@@ -202,7 +202,7 @@ SEEPDEM_HD Vec3 koch_hill_drag(double r, Vec3 w, const double* t, double rho, do
 // Beetstra (drag.py:beetstra): F = 3 pi mu d phi F_B w with the inertial part of F_B written
 // multiplied through by Re^m, m = (1 + 4 phi_s) / 2 (zero at Re = 0); Re^m and Re^0.657 as
 // exp(. ln Re).
-SEEPDEM_HD Vec3 beetstra_drag(double r, Vec3 w, const double* t, double rho, double mu) {
+SEEPDEM_INLINE Vec3 beetstra_drag(double r, Vec3 w, const double* t, double rho, double mu) {
     const double wmag = std::sqrt(norm2(w));
     const double d = 2.0 * r;
     const double phi = t[0];
@@ -216,7 +216,7 @@ SEEPDEM_HD Vec3 beetstra_drag(double r, Vec3 w, const double* t, double rho, dou
     return (3.0 * kPi * mu * d * phi * fb) * w;
 }
 
-SEEPDEM_HD Vec3 drag_law_force(int law, double r, Vec3 w, const double* t, double rho, double mu) {
+SEEPDEM_INLINE Vec3 drag_law_force(int law, double r, Vec3 w, const double* t, double rho, double mu) {
     switch (law) {
         case kDragGidaspow: return gidaspow_drag(r, w, t, rho, mu);
         case kDragKochHill: return koch_hill_drag(r, w, t, rho, mu);
@@ -229,7 +229,7 @@ SEEPDEM_HD double sphere_volume(double r) { return 4.0 / 3.0 * kPi * (r * r * r)
 
 // Drag closure from the cell terms t (kCellTerms): the drag law on the slip u - v, plus the
 // pressure-gradient force and buoyancy, -V_p (grad P + rho_f g).
-SEEPDEM_HD Vec3 fluid_force_drag_terms(int law, double r, Vec3 v, const double* t, double rho, double mu) {
+SEEPDEM_INLINE Vec3 fluid_force_drag_terms(int law, double r, Vec3 v, const double* t, double rho, double mu) {
     const Vec3 u = {t[kCellU], t[kCellU + 1], t[kCellU + 2]};
     const Vec3 fd = drag_law_force(law, r, u - v, t + kCellLaw, rho, mu);
     const double c = -(4.0 / 3.0) * kPi * (r * r * r);
@@ -237,7 +237,7 @@ SEEPDEM_HD Vec3 fluid_force_drag_terms(int law, double r, Vec3 v, const double* 
 }
 
 // Momentum closure: the ball's volume share of the cell's -V_cell grad P, plus buoyancy.
-SEEPDEM_HD Vec3 fluid_force_momentum(double r, double vsum_cell, double vcell, Vec3 grad, Vec3 rho_g) {
+SEEPDEM_INLINE Vec3 fluid_force_momentum(double r, double vsum_cell, double vcell, Vec3 grad, Vec3 rho_g) {
     const double share = sphere_volume(r) / vsum_cell;
     const Vec3 fc = {-vcell * grad.x, -vcell * grad.y, -vcell * grad.z};
     const double c = -(4.0 / 3.0) * kPi * (r * r * r);
@@ -254,7 +254,9 @@ inline void fluid_cell_volumes(FluidField& f, std::int64_t nballs, const double*
 }
 
 // Fluid force on a ball in cell c (c >= 0). vsum must be current for the momentum closure.
-inline Vec3 fluid_force_in_cell(const FluidField& f, std::int64_t c, Vec3 v, double r) {
+// Forced inline (with the laws): called per ball inside the engine's force loop, where a call
+// costs register spills and hides the independent work of neighbouring balls.
+SEEPDEM_INLINE Vec3 fluid_force_in_cell(const FluidField& f, std::int64_t c, Vec3 v, double r) {
     if (f.closure == kClosureMomentum)
         return fluid_force_momentum(r, f.vsum[c], f.cell_volume(), load3(f.grad_p.data(), c), f.rho_g);
     return fluid_force_drag_terms(f.drag, r, v, f.cell_terms.data() + c * kCellTerms, f.density, f.viscosity);
