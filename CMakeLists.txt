@@ -17,7 +17,8 @@ find_package(nanobind CONFIG REQUIRED)
 add_library(seepdem_core STATIC
   cpp/seepdem/engine.cpp
   cpp/seepdem/neighbor/neighbor.cpp
-  cpp/seepdem/coupling/porosity.cpp)
+  cpp/seepdem/coupling/porosity.cpp
+  cpp/seepdem/coupling/fluid_balance.cpp)
 set_target_properties(seepdem_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(seepdem_core PUBLIC cpp)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")

@@ -120,7 +120,14 @@ void bind_coupling(nb::module_& m) {
         std::vector<double> f = e.fluid_forces();
         const size_t n = static_cast<size_t>(e.balls.size());
         return owned_array(std::move(f), {n, 3});
-    }, nb::arg("engine"), "Fluid force on every ball at the current state [N], (N, 3); no side effects.");
+    }, nb::arg("engine"), "Fluid force on every ball at the current state [N], (N, 3); no side effects.")
+    .def("fluid_force_sum", [](Engine& e) {
+        double vol = 0.0;
+        const Vec3 s = fluid_force_total(e.fluid, e.balls.size(), e.balls.pos.data(), e.balls.vel.data(),
+                                         e.balls.radius.data(), e.nthreads, &vol);
+        return nb::make_tuple(std::array<double, 3>{s.x, s.y, s.z}, vol);
+    }, nb::arg("engine"),
+       "(sum of the fluid force over the balls in the grid [N], their volume [m^3]) at the current state.");
 
     // the kernels' inline exp and ln (coupling/fast_math.hpp), elementwise, for the tests
     m.def("_fast_exp", [](Arr1 x) {

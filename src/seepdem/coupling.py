@@ -205,12 +205,10 @@ class Coupling:
         return flow
 
     def _record(self, step, flow):
-        e = self.model._engine
-        f = _core.fluid_forces(e)
-        inside = self.grid.contains(e.pos)
+        # Σ F over the balls in the grid and their volume, summed in C++ (threaded)
+        total, vp_sum = _core.fluid_force_sum(self.model._engine)
         g = np.zeros(3) if flow.gravity is None else np.asarray(flow.gravity, float)
-        vp = 4.0 / 3.0 * np.pi * e.radius[inside] ** 3
-        on_solid = f[inside].sum(axis=0) + (vp.sum() * self.fluid.density) * g
+        on_solid = np.asarray(total, float) + (vp_sum * self.fluid.density) * g
         expected = -self.grid.cell_volume * flow.grad_p_dynamic.reshape(-1, 3).sum(axis=0)
         imb = on_solid - expected
         norm = float(np.linalg.norm(expected))

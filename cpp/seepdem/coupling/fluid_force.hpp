@@ -269,4 +269,10 @@ inline Vec3 fluid_force_on(const FluidField& f, Vec3 x, Vec3 v, double r) {
     return fluid_force_in_cell(f, c, v, r);
 }
 
+// Sum of the fluid force over the balls inside the grid [N] and their volume [m^3]
+// (fluid_balance.cpp; threaded, deterministic for a given thread count). Updates vsum for the
+// momentum closure, like Engine::fluid_forces.
+Vec3 fluid_force_total(FluidField& f, std::int64_t n, const double* x, const double* v, const double* r,
+                       int nthreads, double* inside_volume);
+
 }  // namespace seepdem
