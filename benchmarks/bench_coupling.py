@@ -14,8 +14,10 @@ every N steps (default M = N = 100), forces every step. Per closure ("drag" with
     deposit  porosity deposit + medium per step / dem [%]
     solve    flow solve + field push per step / dem [%]
 
-Runs alternate DEM-alone and coupled windows and report medians over ``--repeat`` windows: the
-machine may be shared, so single wall-time figures are noisy.
+Runs alternate DEM-alone and coupled windows and report medians (or, with ``--stat min``, the
+minimum, closer to an unloaded machine) over ``--repeat`` windows: the machine may be shared, so
+single wall-time figures are noisy. benchmarks/coupling_instructions.py gives the kernel share as
+callgrind instruction counts, which do not depend on the load.
 
     python benchmarks/bench_coupling.py                         # all closures, 2 threads
     python benchmarks/bench_coupling.py --closures di_felice momentum --repeat 7 --steps 500
@@ -47,7 +49,7 @@ def coupling_for(model, meta, closure: str, every: int, porosity_every: int) -> 
 
 
 def measure(bench_dir: Path, name: str, closures, threads: int, nwarm: int, steps: int, repeat: int,
-            every: int, porosity_every: int) -> dict:
+            every: int, porosity_every: int, stat=statistics.median) -> dict:
     meta, pos, rad = bench_core.load(bench_dir, name)
     dem_model = bench_core.build(meta, pos, rad, threads)
     dem_model.cycle(nwarm)
@@ -71,11 +73,11 @@ def measure(bench_dir: Path, name: str, closures, threads: int, nwarm: int, step
             d = {k: c.timers[k] - before[k] for k in before}
             rows[cl].append({"coupled": wall / steps, "cycle": d["dem"] / steps, "deposit": d["porosity"] / steps,
                              "solve": (d["solve"] + d["push"]) / steps})
-    dem_ms = statistics.median(dem) * 1e3
+    dem_ms = stat(dem) * 1e3
     out = {"specimen": name, "balls": len(rad), "threads": threads, "steps": steps, "repeat": repeat,
            "solve_every": every, "porosity_every": porosity_every, "dem_ms": dem_ms, "closures": {}}
     for cl in closures:
-        med = {k: statistics.median(r[k] for r in rows[cl]) * 1e3 for k in rows[cl][0]}
+        med = {k: stat([r[k] for r in rows[cl]]) * 1e3 for k in rows[cl][0]}
         out["closures"][cl] = {
             "coupled_ms": med["coupled"], "share_pct": 100 * (med["coupled"] - dem_ms) / dem_ms,
             "kernel_pct": 100 * (med["cycle"] - dem_ms) / dem_ms, "deposit_pct": 100 * med["deposit"] / dem_ms,
@@ -95,14 +97,15 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5, help="windows per variant (medians reported)")
     ap.add_argument("--every", type=int, default=100, help="N: steps between flow solves")
     ap.add_argument("--porosity-every", type=int, default=100, help="M: steps between porosity deposits")
+    ap.add_argument("--stat", choices=["median", "min"], default="median", help="statistic over the windows")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = measure(a.bench_dir, a.specimen, a.closures, a.threads, a.warm, a.steps, a.repeat, a.every,
-                      a.porosity_every)
+                      a.porosity_every, statistics.median if a.stat == "median" else min)
     print(f"{res['specimen']}: {res['balls']} balls, {a.threads} threads, M = {a.porosity_every}, N = {a.every}, "
-          f"medians of {a.repeat} windows of {a.steps} steps")
+          f"{a.stat} of {a.repeat} windows of {a.steps} steps")
     print(f"DEM alone: {res['dem_ms']:.3f} ms/step")
     print(f"{'closure':<10} {'coupled':>9} {'share':>7} {'kernel':>7} {'deposit':>8} {'solve':>7} "
           f"{'ms/deposit':>11} {'ms/solve':>9}")
