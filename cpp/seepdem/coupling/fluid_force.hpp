@@ -158,13 +158,13 @@ inline void FluidField::refresh() {
 // (kept per cell); exp and ln inline (fast_math.hpp, ~1 ulp).
 SEEPDEM_INLINE Vec3 di_felice_drag(double r, Vec3 w, double log_phi, double rho, double mu) {
     const double wmag = std::sqrt(norm2(w));
-    const double re = 2.0 * rho * r * wmag / mu;
+    const double m = mu / (2.0 * rho * r);
+    const double re = wmag / m;                     // 2 rho r |w| / mu
     double chi = 3.7;
     if (re > 0.0) {
         const double a = 1.5 - fast_log(re) * (1.0 / kLn10);
         chi = 3.7 - 0.65 * fast_exp(-0.5 * a * a);
     }
-    const double m = mu / (2.0 * rho * r);
     const double cdw = 0.3969 * wmag + 6.048 * std::sqrt(wmag * m) + 23.04 * m;
     const double coef = 0.5 * cdw * rho * kPi * r * r * fast_exp(-chi * log_phi);
     return coef * w;
