@@ -12,11 +12,17 @@ The loop (issue 5; METHOD.md "Coarse-grid fluid"):
   lies in the grid gets the fluid force of its cell (``cpp/seepdem/coupling/fluid_force.hpp``),
   the same formulas as ``fluid.forces.particle_forces``; balls outside the grid get none.
 
-Closures: ``"drag"`` (Di Felice on u − v plus −V_p ∇P; the goaf study's combination, not
-momentum-consistent) and ``"momentum"`` (the cell's −V_cell ∇P shared by particle volume). The
+Closures: ``"drag"`` (a drag law on u − v plus −V_p ∇P: ``drag="di_felice"`` is the goaf study's
+combination, not momentum-consistent; ``"gidaspow"``, ``"koch_hill"`` and ``"beetstra"`` are the
+other laws of ``fluid.drag``, in the C++ kernel too) and ``"momentum"`` (the cell's −V_cell ∇P shared by particle volume). The
 fluid velocity fed to the drag law is ``velocity="superficial"`` (q, as PFC) or
 ``"interstitial"`` (q/φ). Buoyancy −V_p ρ_f g is added when the flow carries gravity (by default
 the model's), so the hydrostatic part is counted once.
+
+With ``porosity_source=True`` (off by default) the flow is solved with the solid-volume change as
+a mass source (METHOD.md: ∇·q = −∂φ/∂t): s = −(φ − φ_prev)/Δt from the porosity of the previous
+solve, Δt the model time between the two (``fluid.darcy.porosity_rate_source``; the first solve has
+none). Fluid is expelled where the solid packs. The centre method makes this term noisy.
 
 Every solve is recorded (``Coupling.solves``): step, solve time, iterations, largest Reynolds
 number, and the momentum imbalance Σ F_fluid,dynamic − (−Σ V_cell ∇P) over the particles at that
@@ -33,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _core
-from .fluid.darcy import FlowField, solve_flow
+from .fluid.darcy import FlowField, porosity_rate_source, solve_flow
 from .fluid.forces import CLOSURES, VELOCITIES
 from .fluid.grid import Grid
 from .fluid.permeability import Medium, make_medium
@@ -41,7 +47,10 @@ from .fluid.porosity import PorosityField, compute_porosity
 from .fluid.properties import WATER, Fluid
 from ._validate import one_of, whole_number
 
-DRAGS = ("di_felice",)
+DRAGS = ("di_felice", "gidaspow", "koch_hill", "beetstra")
+"""The drag laws of ``fluid.drag.DRAG_LAWS`` that the C++ force kernel has (all of them)."""
+_DRAG_CODES = {"di_felice": _core.DRAG_DI_FELICE, "gidaspow": _core.DRAG_GIDASPOW,
+               "koch_hill": _core.DRAG_KOCH_HILL, "beetstra": _core.DRAG_BEETSTRA}
 
 
 class CouplingError(RuntimeError):
@@ -66,6 +75,7 @@ class SolveRecord:
         imbalance: fluid_on_solid − pressure_drop_force [N].
         relative_imbalance: |imbalance| / |pressure_drop_force| (0 without flow).
         inflow: face name -> volumetric inflow [m³/s].
+        source_rate: Σ_cells s V_cell [m³/s] of the porosity source (0 without one).
     """
 
     step: int
@@ -77,6 +87,7 @@ class SolveRecord:
     imbalance: np.ndarray
     relative_imbalance: float
     inflow: dict
+    source_rate: float = 0.0
 
 
 @dataclass
@@ -106,6 +117,7 @@ class Coupling:
     flow_options: dict = field(default_factory=dict)
     gravity: object = "model"
     warn: bool = True
+    porosity_source: bool = False
 
     porosity: PorosityField | None = field(default=None, init=False)
     medium: Medium | None = field(default=None, init=False)
@@ -119,17 +131,21 @@ class Coupling:
             raise ValueError(f"velocity = {self.velocity!r}: must be one of {', '.join(VELOCITIES)}")
         if self.closure not in CLOSURES:
             raise ValueError(f"closure = {self.closure!r}: must be one of {', '.join(CLOSURES)}")
-        if self.closure == "drag" and self.drag not in DRAGS:
-            raise ValueError(f"drag = {self.drag!r}: the C++ coupling has {', '.join(DRAGS)} "
-                             "(other laws of fluid.drag are not in the core yet)")
+        if self.closure == "drag":
+            one_of("drag", self.drag, DRAGS)
         self.solve_every = _count("solve_every", self.solve_every)
         if self.porosity_every is None:
             self.porosity_every = self.solve_every
         self.porosity_every = _count("porosity_every", self.porosity_every)
         if not isinstance(self.grid, Grid):
             raise TypeError(f"grid: expected a seepdem.fluid.Grid, got {type(self.grid).__name__}")
+        if not isinstance(self.porosity_source, bool):
+            raise ValueError(f"porosity_source = {self.porosity_source!r}: must be True or False")
+        if self.porosity_source and "source" in self.flow_options:
+            raise ValueError("porosity_source = True: cannot be combined with flow_options['source']")
         self._next_porosity = self.model.step
         self._next_solve = self.model.step
+        self._previous = None        # (porosity, model time) of the last solve, for porosity_source
 
     # ------------------------------------------------------------------ parts
     @property
@@ -144,7 +160,8 @@ class Coupling:
         t0 = time.perf_counter()
         b = self.model.balls
         # the engine's neighbour list holds every overlapping pair: no k-d tree needed
-        options = {"pairs": self.model._engine.neighbor_pairs(), **self.porosity_options}
+        options = {"pairs": self.model._engine.neighbor_pairs(), "threads": self.model.threads,
+                   **self.porosity_options}
         self.porosity = compute_porosity(self.grid, b.position, b.radius, method=self.porosity_method,
                                          warn=self.warn, **options)
         self.medium = make_medium(self.porosity, **self.medium_options)
@@ -161,27 +178,37 @@ class Coupling:
             self.deposit()
         step = self.model.step
         t0 = time.perf_counter()
+        options = dict(self.flow_options)
+        now = self.model.time
+        source = None
+        if self.porosity_source and self._previous is not None and now > self._previous[1]:
+            source = porosity_rate_source(self.porosity.porosity, self._previous[0], now - self._previous[1])
+            options["source"] = source
         try:
             flow = solve_flow(self.grid, self.medium, self.boundary, fluid=self.fluid, gravity=self.flow_gravity,
-                              warn=self.warn, **self.flow_options)
+                              warn=self.warn, **options)
         except Exception as exc:
             self.timers["solve"] += time.perf_counter() - t0
             raise CouplingError(f"flow solve at step {step} failed: {exc}", step) from exc
         t1 = time.perf_counter()
         self.timers["solve"] += t1 - t0
         self.flow = flow
-        push_fields(self.model, self.grid, flow, self.medium, velocity=self.velocity, closure=self.closure)
+        if self.porosity_source:
+            self._previous = (self.porosity.porosity.copy(), now)
+        push_fields(self.model, self.grid, flow, self.medium, velocity=self.velocity, closure=self.closure,
+                    drag=self.drag)
         self.timers["push"] += time.perf_counter() - t1
-        self.solves.append(self._record(step, flow))
+        rec = self._record(step, flow)
+        if source is not None:
+            rec.source_rate = float(np.sum(source) * self.grid.cell_volume)
+        self.solves.append(rec)
         return flow
 
     def _record(self, step, flow):
-        e = self.model._engine
-        f = _core.fluid_forces(e)
-        inside = self.grid.contains(e.pos)
+        # Σ F over the balls in the grid and their volume, summed in C++ (threaded)
+        total, vp_sum = _core.fluid_force_sum(self.model._engine)
         g = np.zeros(3) if flow.gravity is None else np.asarray(flow.gravity, float)
-        vp = 4.0 / 3.0 * np.pi * e.radius[inside] ** 3
-        on_solid = f[inside].sum(axis=0) + (vp.sum() * self.fluid.density) * g
+        on_solid = np.asarray(total, float) + (vp_sum * self.fluid.density) * g
         expected = -self.grid.cell_volume * flow.grad_p_dynamic.reshape(-1, 3).sum(axis=0)
         imb = on_solid - expected
         norm = float(np.linalg.norm(expected))
@@ -224,18 +251,22 @@ class Coupling:
         _core.clear_fluid(self.model._engine)
 
 
-def push_fields(model, grid: Grid, flow: FlowField, medium: Medium, *, velocity: str, closure: str) -> None:
+def push_fields(model, grid: Grid, flow: FlowField, medium: Medium, *, velocity: str, closure: str,
+                drag: str = "di_felice") -> None:
     """Put a solved flow into the engine: from now on every force evaluation adds the fluid force
-    (``closure`` "drag" with Di Felice on the ``velocity`` "superficial"/"interstitial" slip, or
-    "momentum"), with buoyancy when the flow was solved with gravity."""
+    (``closure`` "drag" with the ``drag`` law, one of ``DRAGS``, on the ``velocity``
+    "superficial"/"interstitial" slip, or "momentum"), with buoyancy when the flow was solved with
+    gravity."""
     one_of("velocity", velocity, VELOCITIES)
     one_of("closure", closure, CLOSURES)
+    if closure == "drag":
+        one_of("drag", drag, DRAGS)
     e = model._engine
     g = np.zeros(3) if flow.gravity is None else np.asarray(flow.gravity, float)
     rho = flow.fluid.density
     _core.set_fluid_grid(e, grid.lo.tolist(), grid.spacing.tolist(), list(grid.shape), rho, flow.fluid.viscosity,
                          (rho * g).tolist(), _core.CLOSURE_MOMENTUM if closure == "momentum" else _core.CLOSURE_DRAG,
-                         velocity == "interstitial")
+                         velocity == "interstitial", _DRAG_CODES.get(drag, _core.DRAG_DI_FELICE))
     phi = np.broadcast_to(np.asarray(medium.porosity, float), grid.shape)
     _core.set_fluid_fields(e, np.ascontiguousarray(flow.flux.reshape(-1, 3), dtype=float),
                            np.ascontiguousarray(phi.ravel(), dtype=float),
@@ -258,7 +289,7 @@ def couple(model, grid: Grid, boundary: dict, *, steps: int, fluid: Fluid = WATE
         boundary: face -> ``Pressure`` / ``Velocity`` / ``FlowRate`` / ``Impermeable`` (``solve_flow``).
         steps: DEM steps to run.
         fluid: density and viscosity.
-        drag: "di_felice" (closure="drag").
+        drag: "di_felice", "gidaspow", "koch_hill" or "beetstra" (closure="drag"; ``fluid.drag``).
         velocity: "superficial" (q) or "interstitial" (q/φ) fed to the drag law.
         closure: "drag" or "momentum" (see ``fluid.forces``).
         porosity_every: M, steps between porosity deposits (default N).
@@ -266,7 +297,8 @@ def couple(model, grid: Grid, boundary: dict, *, steps: int, fluid: Fluid = WATE
         **options: porosity_method ("exact" | "centre"), porosity_options, medium_options
             (``make_medium``), flow_options (``solve_flow``), gravity ("model": the model's, None
             or a vector, for the flow's hydrostatics and the buoyancy), warn (the fluid package's
-            accuracy and regime warnings, default on).
+            accuracy and regime warnings, default on), porosity_source (the −∂φ/∂t mass source in
+            the flow solve, default off).
     """
     c = Coupling(model, grid, boundary, fluid=fluid, drag=drag, velocity=velocity, closure=closure,
                  porosity_every=porosity_every, solve_every=solve_every, **options)
