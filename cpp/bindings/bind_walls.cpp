@@ -12,7 +12,8 @@ Vec3 vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
 }  // namespace
 
 void bind_walls(nb::module_& m) {
-    nb::enum_<WallKind>(m, "WallKind").value("Plane", WallKind::Plane).value("Rectangle", WallKind::Rectangle);
+    nb::enum_<WallKind>(m, "WallKind").value("Plane", WallKind::Plane).value("Rectangle", WallKind::Rectangle)
+        .value("Cylinder", WallKind::Cylinder);
     nb::class_<Wall>(m, "WallData")
         .def(nb::init<>())
         .def_rw("kind", &Wall::kind)
@@ -22,6 +23,9 @@ void bind_walls(nb::module_& m) {
         .def_prop_rw("v", [](const Wall& w) { return arr(w.v); }, [](Wall& w, std::array<double, 3> a) { w.v = vec(a); })
         .def_rw("half_u", &Wall::half_u)
         .def_rw("half_v", &Wall::half_v)
+        .def_rw("radius", &Wall::radius)
+        .def_rw("axial_min", &Wall::axial_min)
+        .def_rw("axial_max", &Wall::axial_max)
         .def_prop_rw("vel", [](const Wall& w) { return arr(w.vel); }, [](Wall& w, std::array<double, 3> a) { w.vel = vec(a); })
         .def_prop_ro("force", [](const Wall& w) { return arr(w.force); })
         .def_prop_ro("moment", [](const Wall& w) { return arr(w.moment); })

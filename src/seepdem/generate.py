@@ -38,12 +38,12 @@ The balls are then placed by one of two methods (``method=``):
 
 Deposition under gravity (:func:`deposit`) settles a generated specimen with a Model.
 
-Containers: :class:`Box` and the vertical :class:`Cylinder` of the inrush sample.  The core
-has plane and rectangle walls only, so a cylinder's positions are generated exactly inside it,
-while the relaxation and deposition here confine the balls with an inscribed polygon of
-``Cylinder.sides`` planes (its corners on the circle, so every ball stays inside the cylinder;
-the polygon's area is (sides / pi) sin(pi/sides) cos(pi/sides) of the circle's, 0.9984 for 64
-sides).  The cylinder wall of a simulation is the engine's business (issue 4, lead).
+Containers: :class:`Box` and the vertical :class:`Cylinder` of the inrush sample.  A
+cylinder's positions are generated exactly inside it, and its walls (relaxation, deposition,
+``add_specimen(walls=True)``) are the engine's true cylinder wall (``Model.add_cylinder_wall``)
+plus a floor and a top plane.  ``Cylinder(sides=k)`` asks for the old stand-in instead: an
+inscribed polygon of k planes (its corners on the circle, so every ball stays inside the
+cylinder; its area is (k / pi) sin(pi/k) cos(pi/k) of the circle's, 0.9984 for 64 sides).
 
 Everything is seeded (``seed=`` an int or a ``numpy.random.Generator``) and reproducible.
 Units are SI; lengths in [m].
@@ -141,15 +141,16 @@ class Cylinder:
         center: (x, y) of the axis [m].
         radius: [m].
         zmin, zmax: bottom and top [m], zmax > zmin.
-        sides: planes of the inscribed polygon that stands in for the curved wall during
-            relaxation and deposition (the core has no cylinder wall yet), >= 8.
+        sides: None (default): the walls are a true cylinder (``Model.add_cylinder_wall``);
+            a whole number >= 8: an inscribed polygon of that many planes instead (the
+            stand-in used before the core had a cylinder wall).
     """
 
     center: tuple[float, float]
     radius: float
     zmin: float
     zmax: float
-    sides: int = 64
+    sides: int | None = None
 
     def __post_init__(self):
         c = finite_array("Cylinder.center", self.center)
@@ -159,8 +160,10 @@ class Cylinder:
         object.__setattr__(self, "radius", positive("Cylinder.radius", self.radius))
         if not float(self.zmax) > float(self.zmin):
             raise ValueError(f"Cylinder: zmax = {self.zmax!r} must exceed zmin = {self.zmin!r}")
-        if isinstance(self.sides, bool) or not isinstance(self.sides, (int, np.integer)) or self.sides < 8:
-            raise ValueError(f"Cylinder.sides = {self.sides!r}: must be a whole number >= 8")
+        whole = isinstance(self.sides, (int, np.integer)) and not isinstance(self.sides, bool)
+        if self.sides is not None and not (whole and self.sides >= 8):
+            raise ValueError(f"Cylinder.sides = {self.sides!r}: must be None (a true cylinder wall) or a "
+                             f"whole number >= 8 (a polygon of planes)")
 
     @property
     def height(self) -> float:
@@ -201,12 +204,50 @@ class Cylinder:
         out = np.maximum.reduce([rho + r - self.radius, self.zmin - (x[:, 2] - r), x[:, 2] + r - self.zmax])
         return np.maximum(out, 0.0)
 
-    def add_walls(self, model, prefix: str = "") -> dict:
-        """Bottom and top planes plus the inscribed polygon of ``sides`` planes (normals
-        inward, distance R cos(pi / sides) from the axis) — a stand-in for a cylinder wall."""
+    def wall_names(self, prefix: str = "") -> list[str]:
+        """Names of the walls :meth:`add_walls` adds, in order."""
+        if self.sides is None:
+            return [prefix + "floor", prefix + "side", prefix + "piston"]
+        return [prefix + "zmin", prefix + "zmax"] + [f"{prefix}side{k}" for k in range(self.sides)]
+
+    def add_walls(self, model, prefix: str = "", hole_radius: float | None = None, hole_center=None) -> dict:
+        """Add the container's walls to a Model; returns name -> Wall.
+
+        With ``sides=None``: ``floor`` (the plane z = zmin, normal +z), ``side`` (the
+        cylinder wall of the radius, open-ended so that a lid lifted above zmax still holds
+        the balls) and ``piston`` (the plane z = zmax, normal -z: the lid a stress servo
+        loads).  With ``sides=k``: ``zmin``, ``zmax`` and the inscribed polygon ``side0`` ...
+        (normals inward, distance R cos(pi / k) from the axis).
+
+        Args:
+            prefix: prepended to every name.
+            hole_radius: a circular opening in the floor [m] (balls smaller than it pass;
+                an outlet region below removes them, ``Model.add_outlet``).
+            hole_center: (x, y) of the opening [m] (default: the axis).
+        """
         cx, cy = self.center
-        out = {prefix + "zmin": model.add_wall(prefix + "zmin", (cx, cy, self.zmin), (0, 0, 1)),
-               prefix + "zmax": model.add_wall(prefix + "zmax", (cx, cy, self.zmax), (0, 0, -1))}
+        names = self.wall_names(prefix)
+        floor, top = (names[0], names[2]) if self.sides is None else (names[0], names[1])
+        hole = {}
+        if hole_radius is not None:
+            hr = positive("hole_radius", hole_radius)
+            if hr >= self.radius:
+                raise ValueError(f"hole_radius = {hole_radius!r}: must be smaller than the cylinder radius "
+                                 f"{self.radius:g} m")
+            hc = (cx, cy) if hole_center is None else finite_array("hole_center", hole_center)
+            if np.shape(hc) != (2,):
+                raise ValueError(f"hole_center = {hole_center!r}: expected (x, y)")
+            if math.hypot(hc[0] - cx, hc[1] - cy) + hr > self.radius:
+                raise ValueError(f"hole_center = {list(map(float, hc))}: the opening of radius {hr:g} m "
+                                 f"must lie inside the cylinder (radius {self.radius:g} m about "
+                                 f"{list(self.center)})")
+            hole = {"hole_radius": hr, "hole_center": (float(hc[0]), float(hc[1]), self.zmin)}
+        out = {floor: model.add_wall(floor, (cx, cy, self.zmin), (0, 0, 1), **hole)}
+        if self.sides is None:
+            out[names[1]] = model.add_cylinder_wall(names[1], (cx, cy, self.zmin), self.radius)
+            out[top] = model.add_wall(top, (cx, cy, self.zmax), (0, 0, -1))
+            return out
+        out[top] = model.add_wall(top, (cx, cy, self.zmax), (0, 0, -1))
         a = self.radius * math.cos(math.pi / self.sides)
         for k in range(self.sides):
             t = 2.0 * math.pi * (k + 0.5) / self.sides
@@ -449,8 +490,8 @@ def add_specimen(model, specimen: Specimen, density=2600.0, walls: bool = False)
         model: a :class:`seepdem.Model`.
         specimen: from :func:`generate` or :func:`deposit`.
         density: [kg/m^3], one value or a mapping group name -> density.
-        walls: also add the container's walls (box: ``add_box_walls``; cylinder: the
-            polygon stand-in of :meth:`Cylinder.add_walls`).
+        walls: also add the container's walls (box: ``add_box_walls``; cylinder:
+            :meth:`Cylinder.add_walls`, the floor, the cylinder wall and the top plane).
     """
     out = {}
     for k, name in enumerate(specimen.group_names):

@@ -5,6 +5,7 @@ Units are SI throughout.  The engine keeps PFC's cycle order and its leapfrog in
 """
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable, Mapping
 
@@ -153,6 +154,10 @@ class Balls:
         return self._e.fixed
 
 
+_WALL_KIND_NAMES = {_core.WallKind.Plane: "plane", _core.WallKind.Rectangle: "rectangle",
+                    _core.WallKind.Cylinder: "cylinder"}
+
+
 class Wall:
     """A named wall of the model (a handle: it always shows the engine's current state)."""
 
@@ -164,11 +169,12 @@ class Wall:
 
     @property
     def kind(self) -> str:
-        return "plane" if self._data().kind == _core.WallKind.Plane else "rectangle"
+        """"plane", "rectangle" or "cylinder"."""
+        return _WALL_KIND_NAMES[self._data().kind]
 
     @property
     def position(self) -> np.ndarray:
-        """Reference point (plane) or centre (rectangle) [m]."""
+        """Reference point (plane), centre (rectangle) or axis point (cylinder) [m]."""
         return np.array(self._data().pos)
 
     @position.setter
@@ -177,8 +183,21 @@ class Wall:
 
     @property
     def normal(self) -> np.ndarray:
-        """Unit normal (for a plane: towards the balls)."""
+        """Unit normal (for a plane: towards the balls; for a cylinder: its axis)."""
         return np.array(self._data().normal)
+
+    @property
+    def radius(self) -> float | None:
+        """Radius of a cylinder [m] (None for the other kinds)."""
+        d = self._data()
+        return float(d.radius) if d.kind == _core.WallKind.Cylinder else None
+
+    @property
+    def axial_range(self) -> tuple[float, float] | None:
+        """(zmin, zmax) of a cylinder along its axis from ``position`` [m] (+-inf: open-ended;
+        None for the other kinds)."""
+        d = self._data()
+        return (float(d.axial_min), float(d.axial_max)) if d.kind == _core.WallKind.Cylinder else None
 
     @property
     def velocity(self) -> np.ndarray:
@@ -222,7 +241,9 @@ class Wall:
 
     @property
     def normal_force(self) -> float:
-        """Force with which the balls push the wall against its normal [N] (compression +)."""
+        """Force with which the balls push the wall against its normal [N] (compression +).
+        For a cylinder the radial pushes cancel: this is the axial force along -axis, the
+        share of the load that wall friction carries."""
         return float(-np.dot(self.force, self.normal))
 
     @property
@@ -248,6 +269,9 @@ class Wall:
         gain = in_range(f"walls[{self.name!r}].servo gain", gain, 0.0, 1.0, lo_open=True)
         vmax = positive(f"walls[{self.name!r}].servo max_velocity", max_velocity)
         d = self._data()
+        if d.kind == _core.WallKind.Cylinder:
+            raise ValueError(f"walls[{self.name!r}].servo: a servo on a cylinder wall is not supported; "
+                             f"servo a plane (a piston) instead")
         if area is None:
             if d.kind != _core.WallKind.Rectangle:
                 raise ValueError(f"walls[{self.name!r}].servo: area is required for an infinite plane")
@@ -478,6 +502,12 @@ class Model:
     def walls(self) -> Mapping[str, Wall]:
         return dict(self._walls)
 
+    def _check_new_wall_name(self, name) -> None:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"name = {name!r}: must be a non-empty string")
+        if name in self._walls:
+            raise ValueError(f"name = {name!r}: a wall of that name exists")
+
     def add_wall(self, name: str, point, normal, *, size=None, axis=None, hole_radius=None, hole_size=None,
                  hole_center=None) -> Wall:
         """Add a wall.
@@ -492,10 +522,7 @@ class Model:
         ``point``).  Balls pass through it and touch only its rim; with ``add_outlet`` behind
         it, those that pass are removed and counted.
         """
-        if not isinstance(name, str) or not name:
-            raise ValueError(f"name = {name!r}: must be a non-empty string")
-        if name in self._walls:
-            raise ValueError(f"name = {name!r}: a wall of that name exists")
+        self._check_new_wall_name(name)
         w = _core.WallData()
         w.pos = vector3("point", point)
         n = vector3("normal", normal, unit=True)
@@ -537,6 +564,41 @@ class Model:
                 u, v = np.asarray(w.u), np.asarray(w.v)
             self._engine.set_wall_hole(idx, hole[0], float(np.dot(off, u)), float(np.dot(off, v)), hole[1], hole[2], u, v)
         wall = Wall(self, name, idx)
+        self._walls[name] = wall
+        return wall
+
+    def add_cylinder_wall(self, name: str, center, radius: float, axis=(0.0, 0.0, 1.0), zmin=None,
+                          zmax=None) -> Wall:
+        """Add a cylinder wall that holds balls inside it.
+
+        A ball of radius r whose centre lies at distance rho from the axis overlaps the wall
+        by r - (R - rho) when that is positive (and rho < R + r), pushed towards the axis;
+        balls outside the cylinder are not touched (it is one-sided, as a plane).
+
+        Args:
+            name (str): wall name.
+            center: (3,) a point of the axis [m]; ``position`` of the wall.
+            radius (float): R [m], > 0.
+            axis: (3,) axis direction (normalised here) [-].
+            zmin, zmax (float): extent along the axis, measured from ``center`` [m] (default:
+                infinite).  Beyond an end only the rim circle touches.
+        """
+        self._check_new_wall_name(name)
+        c = vector3("center", center)
+        a = vector3("axis", axis, unit=True)
+        R = positive("radius", radius)
+        lo = -math.inf if zmin is None else float(finite_array("zmin", zmin))
+        hi = math.inf if zmax is None else float(finite_array("zmax", zmax))
+        if not hi > lo:
+            raise ValueError(f"zmax = {zmax!r}: must exceed zmin = {zmin!r}")
+        t = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        u = t - np.dot(t, a) * a
+        u /= np.linalg.norm(u)
+        w = _core.WallData()
+        w.kind = _core.WallKind.Cylinder
+        w.pos, w.normal, w.u, w.v = c, a, u, np.cross(a, u)
+        w.radius, w.axial_min, w.axial_max = R, lo, hi
+        wall = Wall(self, name, self._engine.add_wall(w))
         self._walls[name] = wall
         return wall
 

@@ -1,9 +1,17 @@
-// Walls: infinite planes and finite planar rectangles.
+// Walls: infinite planes, finite planar rectangles and cylinders.
 //
 // A plane is one-sided: its unit normal points to the side where the balls are, and a ball
 // whose centre lies at signed distance s < r (and s > -r) overlaps it by r - s.  A rectangle
 // is two-sided (as a PFC facet): the contact normal runs from the closest point of the
 // rectangle to the ball centre, so edges and corners are handled.
+//
+// A cylinder (the inrush sample's container) is touched from the inside: `pos` is a point of
+// its axis, `normal` the unit axis, `radius` R.  A ball at distance rho from the axis has the
+// signed distance s = R - rho to the wall (positive inside); like a plane it overlaps when
+// -r < s < r, by r - s, and the contact normal points from the wall towards the axis.  The
+// wall spans axial_min <= t <= axial_max, t = (x - pos) . axis (infinite by default); beyond
+// an end only the rim circle can touch (as a rectangle's edge, normal from the rim to the
+// centre).  A cylinder has no opening and no servo.
 //
 // A plane or rectangle may have an opening (circle or rectangle): a ball over it touches only
 // the opening's rim, so balls smaller than the opening pass (an outlet region behind it then
@@ -22,17 +30,22 @@
 
 namespace seepdem {
 
-enum class WallKind : int { Plane = 0, Rectangle = 1 };
+enum class WallKind : int { Plane = 0, Rectangle = 1, Cylinder = 2 };
 enum class HoleKind : int { None = 0, Circle = 1, Rectangle = 2 };
 
 struct Wall {
     WallKind kind = WallKind::Plane;
     Vec3 pos{0, 0, 0};      // a point of the plane / the rectangle centre [m]
-    Vec3 normal{0, 0, 1};   // unit normal
-    Vec3 u{1, 0, 0};        // rectangle in-plane unit axes (u, v, normal right-handed)
+    Vec3 normal{0, 0, 1};   // unit normal (cylinder: the unit axis)
+    Vec3 u{1, 0, 0};        // rectangle in-plane unit axes (u, v, normal right-handed); for a
+                            // cylinder u is a radial direction perpendicular to the axis (used
+                            // for a ball centred on the axis)
     Vec3 v{0, 1, 0};
     double half_u = 0.0;    // rectangle half-lengths along u and v [m]
     double half_v = 0.0;
+    double radius = 0.0;           // cylinder radius R [m]
+    double axial_min = -HUGE_VAL;  // cylinder extent along the axis from pos [m]
+    double axial_max = HUGE_VAL;
     Vec3 vel{0, 0, 0};      // translational velocity [m/s]
     Vec3 force{0, 0, 0};    // resultant force of the balls on the wall [N]
     Vec3 moment{0, 0, 0};   // resultant moment about pos [N m]
@@ -61,6 +74,7 @@ struct Wall {
 // elastic part of the balls' push: a contact dashpot would feed the wall's own velocity back
 // with a loop gain c alpha / (K_c dt) > 1 and make the servo chatter.  At rest both agree.
 SEEPDEM_HD Vec3 servo_velocity(const Wall& w, double dt) {
+    if (w.kind == WallKind::Cylinder) return {0.0, 0.0, 0.0};   // no servo on a cylinder
     const double f_meas = w.fn_elastic;
     const double f_target = w.servo_stress * w.servo_area;
     double v;
@@ -88,7 +102,27 @@ SEEPDEM_HD bool contact_from_point(Vec3 wv, double r, double reach, Vec3 fallbac
     return true;
 }
 
+// Cylinder touched from the inside (see the top of this file).
+SEEPDEM_HD bool cylinder_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
+    const Vec3 d = x - w.pos;
+    const double t = dot(d, w.normal);
+    const Vec3 radial = d - t * w.normal;
+    const double rho = std::sqrt(norm2(radial));
+    const Vec3 e = rho > 1e-300 ? (1.0 / rho) * radial : w.u;   // outward radial unit vector
+    if (t >= w.axial_min && t <= w.axial_max) {
+        const double s = w.radius - rho;
+        if (s >= r + reach || s <= -r) return false;
+        n = -e;
+        overlap = r - s;
+        return true;
+    }
+    const double te = t < w.axial_min ? w.axial_min : w.axial_max;
+    const Vec3 rim = w.pos + te * w.normal + w.radius * e;
+    return contact_from_point(x - rim, r, reach, -e, n, overlap);
+}
+
 SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
+    if (w.kind == WallKind::Cylinder) return cylinder_contact(w, x, r, reach, n, overlap);
     const Vec3 d = x - w.pos;
     const double dn = dot(d, w.normal);
     if (w.hole != HoleKind::None) {
