@@ -29,6 +29,11 @@ void bind_walls(nb::module_& m) {
         .def_prop_rw("vel", [](const Wall& w) { return arr(w.vel); }, [](Wall& w, std::array<double, 3> a) { w.vel = vec(a); })
         .def_prop_ro("force", [](const Wall& w) { return arr(w.force); })
         .def_prop_ro("moment", [](const Wall& w) { return arr(w.moment); })
+        .def_prop_ro("hole", [](const Wall& w) { return static_cast<int>(w.hole); })   // 0 none, 1 circle, 2 rectangle
+        .def_ro("hole_u", &Wall::hole_u)
+        .def_ro("hole_v", &Wall::hole_v)
+        .def_ro("hole_a", &Wall::hole_a)
+        .def_ro("hole_b", &Wall::hole_b)
         .def_rw("servo", &Wall::servo)
         .def_rw("servo_stress", &Wall::servo_stress)
         .def_rw("servo_area", &Wall::servo_area)

@@ -121,8 +121,13 @@ SCHEMA: dict[str, Section] = {
         "porosity": _k("float", doc="target porosity n = 1 - V_solid / V_container", unit="-", lo=0.26, hi=1.0,
                        hi_open=True),
         "method": _k("str", "auto", "placement method", choices=("auto", "insertion", "expansion")),
-        "walls": _k("bool", True, "add the container's walls (box: xmin ... zmax; cylinder: zmin, zmax and a "
-                                  "polygon side0 ...)"),
+        "walls": _k("bool", True, "add the container's walls (box: xmin ... zmax; cylinder: `floor` "
+                                  "(plane at zmin), `side` (the cylinder wall) and `piston` (plane at zmax, "
+                                  "the lid a servo loads))"),
+        "hole_radius": _k("float", None, "cylinder: a circular opening in the floor (an outlet screen; balls "
+                                         "smaller than it pass, an [[outlets]] box below removes them)", "m",
+                          lo=0.0, lo_open=True),
+        "hole_center": _k("vec2", None, "cylinder: (x, y) of the floor opening (default: the axis)", "m"),
         "max_overlap": _k("float", 0.01, "expansion: largest overlap / smaller radius", "-", lo=0.0, hi=0.5,
                           lo_open=True),
     }, required=True),
@@ -640,6 +645,21 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
                 raise CaseError(f"specimen.{key}: missing (required for container 'cylinder')")
         if sp["zmax"] <= sp["zmin"]:
             raise CaseError(f"specimen.zmax = {sp['zmax']!r}: must exceed specimen.zmin = {sp['zmin']!r} [m]")
+    for key in ("hole_radius", "hole_center"):
+        if sp[key] is not None and (sp["container"] != "cylinder" or not sp["walls"]):
+            raise CaseError(f"specimen.{key}: only for container 'cylinder' with walls = true (the floor "
+                            f"opening); got container {sp['container']!r}, "
+                            f"walls = {str(sp['walls']).lower()}")
+    if sp["hole_center"] is not None and sp["hole_radius"] is None:
+        raise CaseError("specimen.hole_center: give hole_radius too (the opening's radius) [m]")
+    if sp["hole_radius"] is not None:
+        c = sp["center"] if sp["hole_center"] is None else sp["hole_center"]
+        reach = math.hypot(c[0] - sp["center"][0], c[1] - sp["center"][1]) + sp["hole_radius"]
+        if reach > sp["radius"] or sp["hole_radius"] >= sp["radius"]:
+            key = "hole_radius" if sp["hole_center"] is None else "hole_center"
+            raise CaseError(f"specimen.{key} = {_fmt(sp[key])}: the floor opening must lie inside the "
+                            f"cylinder (its edge reaches {reach:g} m from the axis, the radius is "
+                            f"{sp['radius']:g} m)")
     if sp["method"] == "insertion" and sp["porosity"] < 0.45:
         raise CaseError(f"specimen.porosity = {sp['porosity']!r}: must lie in [0.45, 1) for method 'insertion' "
                         f"(random insertion jams above this; use 'auto' or 'expansion')")
@@ -728,6 +748,9 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
     for i, s in enumerate(case["servos"]):
         if s["wall"] not in walls:
             raise CaseError(f"servos[{i}].wall = {s['wall']!r}: no such wall; {_suggest(s['wall'], walls)}")
+        if s["wall"] in _cylinder_walls(case):
+            raise CaseError(f"servos[{i}].wall = {s['wall']!r}: a servo on the cylinder wall is not "
+                            f"supported; servo a plane such as the piston")
         if s["area"] is None and walls[s["wall"]] is None:
             raise CaseError(f"servos[{i}].area: missing (required for the infinite plane {s['wall']!r}) [m^2]")
     for i, o in enumerate(case["outlets"]):
@@ -747,6 +770,9 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
         if m["kind"] == "wall" and m["wall"] not in walls:
             raise CaseError(f"{p}.wall = {m['wall']!r}: no such wall; "
                             f"{_suggest(str(m['wall']), walls) if walls else 'there are no walls'}")
+        if m["kind"] == "wall" and m["quantity"] == "stress" and m["wall"] in _cylinder_walls(case):
+            raise CaseError(f"{p}.quantity = 'stress': the cylinder wall {m['wall']!r} has no normal stress "
+                            f"here (its radial pushes cancel); measure the piston or floor")
         if m["kind"] == "wall" and m["quantity"] == "stress" and walls[m["wall"]] is None:
             if not any(s["wall"] == m["wall"] and s["area"] is not None for s in case["servos"]):
                 raise CaseError(f"{p}.quantity = 'stress': the plane {m['wall']!r} has no area; give it a servo "
@@ -788,9 +814,8 @@ def _wall_names(case) -> dict[str, float | None]:
             box("", sp["lo"], sp["hi"])
         else:
             area = math.pi * sp["radius"] ** 2
-            out["zmin"] = out["zmax"] = area
-            for k in range(64):
-                out[f"side{k}"] = None
+            hole = math.pi * sp["hole_radius"] ** 2 if sp["hole_radius"] is not None else 0.0
+            out["floor"], out["side"], out["piston"] = area - hole, None, area
     for w in case["walls"]:
         if w["kind"] == "box":
             if w["lo"] is not None and w["hi"] is not None:
@@ -800,6 +825,12 @@ def _wall_names(case) -> dict[str, float | None]:
                 raise CaseError(f"walls: two walls are named {w['name']!r}")
             out[w["name"]] = (w["size"][0] * w["size"][1]) if w["size"] is not None else None
     return out
+
+
+def _cylinder_walls(case) -> set[str]:
+    """Names of the case's cylinder walls (a servo or a normal stress makes no sense on them)."""
+    sp = case["specimen"]
+    return {"side"} if sp["walls"] and sp["container"] == "cylinder" else set()
 
 
 def _contact_model(path: str, c: dict) -> ContactModel:
@@ -893,7 +924,15 @@ def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
     except ValueError as exc:
         raise CaseError(f"specimen: {exc}") from None
     density = {name: g["density"] for name, g in case["groups"].items()}
-    gen.add_specimen(m, spec, density=density, walls=sp["walls"])
+    gen.add_specimen(m, spec, density=density, walls=False)
+    if sp["walls"]:
+        hole = {}
+        if sp["hole_radius"] is not None:
+            hole = {"hole_radius": sp["hole_radius"], "hole_center": sp["hole_center"]}
+        try:
+            cont.add_walls(m, **hole)
+        except ValueError as exc:
+            raise CaseError(f"specimen: {exc}") from None
     for i, w in enumerate(case["walls"]):
         try:
             if w["kind"] == "box":
