@@ -137,3 +137,54 @@ def test_inrush_check_and_short_run_through_the_cli(tmp_path):
     # the piston came down onto the loose fill under its servo
     z = [float(x["roof_z"]) for x in rows]
     assert z[0] == 0.06 and z[-1] < z[0]
+
+
+CYL_WALLS = """
+[[walls]]
+kind = "cylinder"
+name = "tube"
+point = [0.0, 0.0, -0.01]
+axis = [0.0, 0.0, 2.0]
+radius = 0.0105
+zmin = 0.0
+zmax = 0.05
+[[walls]]
+kind = "plane"
+name = "base"
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+"""
+
+
+def test_walls_kind_cylinder(tmp_path):
+    p = tiny_cylinder_case(tmp_path, extra=CYL_WALLS, specimen_extra="walls = false", servo_wall="base")
+    text = p.read_text().replace('stress = 1000.0', 'stress = 1000.0\narea = 3.4e-4')
+    p.write_text(text)
+    case, _ = C.load_case(p)
+    m = C.build_case(case, threads=1).model
+    tube = m.walls["tube"]
+    assert tube.kind == "cylinder" and tube.radius == 0.0105
+    assert tube.normal.tolist() == [0.0, 0.0, 1.0] and tube.axial_range == (0.0, 0.05)
+    assert tube.position.tolist() == [0.0, 0.0, -0.01]
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ("radius = 0.0105\n", "", r"walls\[0\].radius: missing \(required for kind 'cylinder'\)"),
+    ("radius = 0.0105\n", "radius = 0.0105\nnormal = [0.0, 0.0, 1.0]\n",
+     r"walls\[0\].normal: not a key of kind 'cylinder'"),
+    ("zmax = 0.05", "zmax = -0.05", r"walls\[0\].zmax = -0.05: must exceed walls\[0\].zmin = 0.0"),
+    ("normal = [0.0, 0.0, 1.0]\n", "normal = [0.0, 0.0, 1.0]\nradius = 0.01\n",
+     r"walls\[1\].radius: only for kind 'cylinder'"),
+])
+def test_walls_kind_cylinder_refusals(tmp_path, old, new, match):
+    p = tiny_cylinder_case(tmp_path, extra=CYL_WALLS.replace(old, new, 1), specimen_extra="walls = false",
+                           servo_wall="base")
+    p.write_text(p.read_text().replace('stress = 1000.0', 'stress = 1000.0\narea = 3.4e-4'))
+    with pytest.raises(C.CaseError, match=match):
+        C.load_case(p)
+
+
+def test_servo_on_a_cylinder_of_walls_is_refused(tmp_path):
+    p = tiny_cylinder_case(tmp_path, extra=CYL_WALLS, specimen_extra="walls = false", servo_wall="tube")
+    with pytest.raises(C.CaseError, match=r"servos\[0\].wall = 'tube': a servo on the cylinder wall"):
+        C.load_case(p)

@@ -94,18 +94,24 @@ SCHEMA: dict[str, Section] = {
         "threads": _k("int", None, "OpenMP threads (default: all cores; `--threads` overrides)", lo=1),
     }),
     "walls": Section("Walls: `kind = \"box\"` (six inward planes xmin ... zmax on [lo, hi], names prefixed "
-                     "by `prefix`), `\"plane\"` (infinite, normal towards the balls) or `\"rectangle\"` "
-                     "(finite, two-sided). Planes and rectangles may have an opening (`hole_radius` or "
-                     "`hole_size`).", {
-        "kind": _k("str", doc="wall kind", choices=("box", "plane", "rectangle")),
+                     "by `prefix`), `\"plane\"` (infinite, normal towards the balls), `\"rectangle\"` "
+                     "(finite, two-sided) or `\"cylinder\"` (holds the balls inside it: `point` on the axis, "
+                     "`axis`, `radius`, optional `zmin`/`zmax` along the axis from `point`). Planes and "
+                     "rectangles may have an opening (`hole_radius` or `hole_size`).", {
+        "kind": _k("str", doc="wall kind", choices=("box", "plane", "rectangle", "cylinder")),
         "name": _k("str", None, "wall name (plane, rectangle)"),
         "prefix": _k("str", "", "name prefix (box)"),
         "lo": _k("vec3", None, "lower corner (box)", "m"),
         "hi": _k("vec3", None, "upper corner (box)", "m"),
-        "point": _k("vec3", None, "a point of the plane / centre of the rectangle", "m"),
+        "point": _k("vec3", None, "a point of the plane / centre of the rectangle / a point of the "
+                                  "cylinder's axis", "m"),
         "normal": _k("vec3", None, "unit normal (towards the balls for a plane)", "-"),
         "size": _k("vec2", None, "rectangle sides (a along axis, b across)", "m", lo=0.0, lo_open=True),
-        "axis": _k("vec3", None, "in-plane direction of side a", "-"),
+        "axis": _k("vec3", None, "in-plane direction of side a (rectangle); the axis (cylinder, default "
+                                 "[0, 0, 1])", "-"),
+        "radius": _k("float", None, "cylinder radius", "m", lo=0.0, lo_open=True),
+        "zmin": _k("float", None, "cylinder: start along the axis from point (default: open)", "m"),
+        "zmax": _k("float", None, "cylinder: end along the axis from point (default: open)", "m"),
         "hole_radius": _k("float", None, "circular opening radius", "m", lo=0.0, lo_open=True),
         "hole_size": _k("vec2", None, "rectangular opening sides", "m", lo=0.0, lo_open=True),
         "hole_center": _k("vec3", None, "opening centre (a point of the plane; default point)", "m"),
@@ -730,10 +736,25 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
                     raise CaseError(f"{p}.{key}: missing (required for kind 'box')")
             if any(h <= lo for lo, h in zip(w["lo"], w["hi"])):
                 raise CaseError(f"{p}.hi = {w['hi']}: must exceed {p}.lo = {w['lo']} on every axis [m]")
+        elif w["kind"] == "cylinder":
+            for key in ("name", "point", "radius"):
+                if w[key] is None:
+                    raise CaseError(f"{p}.{key}: missing (required for kind 'cylinder')")
+            for key in ("normal", "size", "hole_radius", "hole_size", "hole_center", "lo", "hi"):
+                if w[key] is not None:
+                    raise CaseError(f"{p}.{key}: not a key of kind 'cylinder' (point, axis, radius, zmin, "
+                                    f"zmax)")
+            if w["axis"] is not None and not any(w["axis"]):
+                raise CaseError(f"{p}.axis = {w['axis']}: must be a non-zero vector")
+            if w["zmin"] is not None and w["zmax"] is not None and w["zmax"] <= w["zmin"]:
+                raise CaseError(f"{p}.zmax = {w['zmax']!r}: must exceed {p}.zmin = {w['zmin']!r} [m]")
         else:
             for key in ("name", "point", "normal"):
                 if w[key] is None:
                     raise CaseError(f"{p}.{key}: missing (required for kind {w['kind']!r})")
+            for key in ("radius", "zmin", "zmax"):
+                if w[key] is not None:
+                    raise CaseError(f"{p}.{key}: only for kind 'cylinder'")
             if w["kind"] == "rectangle" and w["size"] is None:
                 raise CaseError(f"{p}.size: missing (required for kind 'rectangle')")
             if w["kind"] == "plane" and w["size"] is not None:
@@ -830,7 +851,8 @@ def _wall_names(case) -> dict[str, float | None]:
 def _cylinder_walls(case) -> set[str]:
     """Names of the case's cylinder walls (a servo or a normal stress makes no sense on them)."""
     sp = case["specimen"]
-    return {"side"} if sp["walls"] and sp["container"] == "cylinder" else set()
+    out = {"side"} if sp["walls"] and sp["container"] == "cylinder" else set()
+    return out | {w["name"] for w in case["walls"] if w["kind"] == "cylinder" and w["name"] is not None}
 
 
 def _contact_model(path: str, c: dict) -> ContactModel:
@@ -937,6 +959,9 @@ def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
         try:
             if w["kind"] == "box":
                 m.add_box_walls(w["lo"], w["hi"], prefix=w["prefix"])
+            elif w["kind"] == "cylinder":
+                m.add_cylinder_wall(w["name"], w["point"], w["radius"], axis=w["axis"] or (0.0, 0.0, 1.0),
+                                    zmin=w["zmin"], zmax=w["zmax"])
             else:
                 m.add_wall(w["name"], w["point"], w["normal"], size=w["size"], axis=w["axis"],
                            hole_radius=w["hole_radius"], hole_size=w["hole_size"], hole_center=w["hole_center"])
