@@ -94,18 +94,24 @@ SCHEMA: dict[str, Section] = {
         "threads": _k("int", None, "OpenMP threads (default: all cores; `--threads` overrides)", lo=1),
     }),
     "walls": Section("Walls: `kind = \"box\"` (six inward planes xmin ... zmax on [lo, hi], names prefixed "
-                     "by `prefix`), `\"plane\"` (infinite, normal towards the balls) or `\"rectangle\"` "
-                     "(finite, two-sided). Planes and rectangles may have an opening (`hole_radius` or "
-                     "`hole_size`).", {
-        "kind": _k("str", doc="wall kind", choices=("box", "plane", "rectangle")),
+                     "by `prefix`), `\"plane\"` (infinite, normal towards the balls), `\"rectangle\"` "
+                     "(finite, two-sided) or `\"cylinder\"` (holds the balls inside it: `point` on the axis, "
+                     "`axis`, `radius`, optional `zmin`/`zmax` along the axis from `point`). Planes and "
+                     "rectangles may have an opening (`hole_radius` or `hole_size`).", {
+        "kind": _k("str", doc="wall kind", choices=("box", "plane", "rectangle", "cylinder")),
         "name": _k("str", None, "wall name (plane, rectangle)"),
         "prefix": _k("str", "", "name prefix (box)"),
         "lo": _k("vec3", None, "lower corner (box)", "m"),
         "hi": _k("vec3", None, "upper corner (box)", "m"),
-        "point": _k("vec3", None, "a point of the plane / centre of the rectangle", "m"),
+        "point": _k("vec3", None, "a point of the plane / centre of the rectangle / a point of the "
+                                  "cylinder's axis", "m"),
         "normal": _k("vec3", None, "unit normal (towards the balls for a plane)", "-"),
         "size": _k("vec2", None, "rectangle sides (a along axis, b across)", "m", lo=0.0, lo_open=True),
-        "axis": _k("vec3", None, "in-plane direction of side a", "-"),
+        "axis": _k("vec3", None, "in-plane direction of side a (rectangle); the axis (cylinder, default "
+                                 "[0, 0, 1])", "-"),
+        "radius": _k("float", None, "cylinder radius", "m", lo=0.0, lo_open=True),
+        "zmin": _k("float", None, "cylinder: start along the axis from point (default: open)", "m"),
+        "zmax": _k("float", None, "cylinder: end along the axis from point (default: open)", "m"),
         "hole_radius": _k("float", None, "circular opening radius", "m", lo=0.0, lo_open=True),
         "hole_size": _k("vec2", None, "rectangular opening sides", "m", lo=0.0, lo_open=True),
         "hole_center": _k("vec3", None, "opening centre (a point of the plane; default point)", "m"),
@@ -121,8 +127,13 @@ SCHEMA: dict[str, Section] = {
         "porosity": _k("float", doc="target porosity n = 1 - V_solid / V_container", unit="-", lo=0.26, hi=1.0,
                        hi_open=True),
         "method": _k("str", "auto", "placement method", choices=("auto", "insertion", "expansion")),
-        "walls": _k("bool", True, "add the container's walls (box: xmin ... zmax; cylinder: zmin, zmax and a "
-                                  "polygon side0 ...)"),
+        "walls": _k("bool", True, "add the container's walls (box: xmin ... zmax; cylinder: `floor` "
+                                  "(plane at zmin), `side` (the cylinder wall) and `piston` (plane at zmax, "
+                                  "the lid a servo loads))"),
+        "hole_radius": _k("float", None, "cylinder: a circular opening in the floor (an outlet screen; balls "
+                                         "smaller than it pass, an [[outlets]] box below removes them)", "m",
+                          lo=0.0, lo_open=True),
+        "hole_center": _k("vec2", None, "cylinder: (x, y) of the floor opening (default: the axis)", "m"),
         "max_overlap": _k("float", 0.01, "expansion: largest overlap / smaller radius", "-", lo=0.0, hi=0.5,
                           lo_open=True),
     }, required=True),
@@ -661,6 +672,21 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
                 raise CaseError(f"specimen.{key}: missing (required for container 'cylinder')")
         if sp["zmax"] <= sp["zmin"]:
             raise CaseError(f"specimen.zmax = {sp['zmax']!r}: must exceed specimen.zmin = {sp['zmin']!r} [m]")
+    for key in ("hole_radius", "hole_center"):
+        if sp[key] is not None and (sp["container"] != "cylinder" or not sp["walls"]):
+            raise CaseError(f"specimen.{key}: only for container 'cylinder' with walls = true (the floor "
+                            f"opening); got container {sp['container']!r}, "
+                            f"walls = {str(sp['walls']).lower()}")
+    if sp["hole_center"] is not None and sp["hole_radius"] is None:
+        raise CaseError("specimen.hole_center: give hole_radius too (the opening's radius) [m]")
+    if sp["hole_radius"] is not None:
+        c = sp["center"] if sp["hole_center"] is None else sp["hole_center"]
+        reach = math.hypot(c[0] - sp["center"][0], c[1] - sp["center"][1]) + sp["hole_radius"]
+        if reach > sp["radius"] or sp["hole_radius"] >= sp["radius"]:
+            key = "hole_radius" if sp["hole_center"] is None else "hole_center"
+            raise CaseError(f"specimen.{key} = {_fmt(sp[key])}: the floor opening must lie inside the "
+                            f"cylinder (its edge reaches {reach:g} m from the axis, the radius is "
+                            f"{sp['radius']:g} m)")
     if sp["method"] == "insertion" and sp["porosity"] < 0.45:
         raise CaseError(f"specimen.porosity = {sp['porosity']!r}: must lie in [0.45, 1) for method 'insertion' "
                         f"(random insertion jams above this; use 'auto' or 'expansion')")
@@ -753,10 +779,25 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
                     raise CaseError(f"{p}.{key}: missing (required for kind 'box')")
             if any(h <= lo for lo, h in zip(w["lo"], w["hi"])):
                 raise CaseError(f"{p}.hi = {w['hi']}: must exceed {p}.lo = {w['lo']} on every axis [m]")
+        elif w["kind"] == "cylinder":
+            for key in ("name", "point", "radius"):
+                if w[key] is None:
+                    raise CaseError(f"{p}.{key}: missing (required for kind 'cylinder')")
+            for key in ("normal", "size", "hole_radius", "hole_size", "hole_center", "lo", "hi"):
+                if w[key] is not None:
+                    raise CaseError(f"{p}.{key}: not a key of kind 'cylinder' (point, axis, radius, zmin, "
+                                    f"zmax)")
+            if w["axis"] is not None and not any(w["axis"]):
+                raise CaseError(f"{p}.axis = {w['axis']}: must be a non-zero vector")
+            if w["zmin"] is not None and w["zmax"] is not None and w["zmax"] <= w["zmin"]:
+                raise CaseError(f"{p}.zmax = {w['zmax']!r}: must exceed {p}.zmin = {w['zmin']!r} [m]")
         else:
             for key in ("name", "point", "normal"):
                 if w[key] is None:
                     raise CaseError(f"{p}.{key}: missing (required for kind {w['kind']!r})")
+            for key in ("radius", "zmin", "zmax"):
+                if w[key] is not None:
+                    raise CaseError(f"{p}.{key}: only for kind 'cylinder'")
             if w["kind"] == "rectangle" and w["size"] is None:
                 raise CaseError(f"{p}.size: missing (required for kind 'rectangle')")
             if w["kind"] == "plane" and w["size"] is not None:
@@ -771,6 +812,9 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
     for i, s in enumerate(case["servos"]):
         if s["wall"] not in walls:
             raise CaseError(f"servos[{i}].wall = {s['wall']!r}: no such wall; {_suggest(s['wall'], walls)}")
+        if s["wall"] in _cylinder_walls(case):
+            raise CaseError(f"servos[{i}].wall = {s['wall']!r}: a servo on the cylinder wall is not "
+                            f"supported; servo a plane such as the piston")
         if s["area"] is None and walls[s["wall"]] is None:
             raise CaseError(f"servos[{i}].area: missing (required for the infinite plane {s['wall']!r}) [m^2]")
     for i, o in enumerate(case["outlets"]):
@@ -798,6 +842,9 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
         if m["kind"] == "wall" and m["wall"] not in walls:
             raise CaseError(f"{p}.wall = {m['wall']!r}: no such wall; "
                             f"{_suggest(str(m['wall']), walls) if walls else 'there are no walls'}")
+        if m["kind"] == "wall" and m["quantity"] == "stress" and m["wall"] in _cylinder_walls(case):
+            raise CaseError(f"{p}.quantity = 'stress': the cylinder wall {m['wall']!r} has no normal stress "
+                            f"here (its radial pushes cancel); measure the piston or floor")
         if m["kind"] == "wall" and m["quantity"] == "stress" and walls[m["wall"]] is None:
             if not any(s["wall"] == m["wall"] and s["area"] is not None for s in case["servos"]):
                 raise CaseError(f"{p}.quantity = 'stress': the plane {m['wall']!r} has no area; give it a servo "
@@ -840,9 +887,8 @@ def _wall_names(case) -> dict[str, float | None]:
             box("", sp["lo"], sp["hi"])
         else:
             area = math.pi * sp["radius"] ** 2
-            out["zmin"] = out["zmax"] = area
-            for k in range(64):
-                out[f"side{k}"] = None
+            hole = math.pi * sp["hole_radius"] ** 2 if sp["hole_radius"] is not None else 0.0
+            out["floor"], out["side"], out["piston"] = area - hole, None, area
     for w in case["walls"]:
         if w["kind"] == "box":
             if w["lo"] is not None and w["hi"] is not None:
@@ -852,6 +898,13 @@ def _wall_names(case) -> dict[str, float | None]:
                 raise CaseError(f"walls: two walls are named {w['name']!r}")
             out[w["name"]] = (w["size"][0] * w["size"][1]) if w["size"] is not None else None
     return out
+
+
+def _cylinder_walls(case) -> set[str]:
+    """Names of the case's cylinder walls (a servo or a normal stress makes no sense on them)."""
+    sp = case["specimen"]
+    out = {"side"} if sp["walls"] and sp["container"] == "cylinder" else set()
+    return out | {w["name"] for w in case["walls"] if w["kind"] == "cylinder" and w["name"] is not None}
 
 
 def _contact_model(path: str, c: dict) -> ContactModel:
@@ -954,11 +1007,22 @@ def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
     except ValueError as exc:
         raise CaseError(f"specimen: {exc}") from None
     density = {name: g["density"] for name, g in case["groups"].items()}
-    gen.add_specimen(m, spec, density=density, walls=sp["walls"])
+    gen.add_specimen(m, spec, density=density, walls=False)
+    if sp["walls"]:
+        hole = {}
+        if sp["hole_radius"] is not None:
+            hole = {"hole_radius": sp["hole_radius"], "hole_center": sp["hole_center"]}
+        try:
+            cont.add_walls(m, **hole)
+        except ValueError as exc:
+            raise CaseError(f"specimen: {exc}") from None
     for i, w in enumerate(case["walls"]):
         try:
             if w["kind"] == "box":
                 m.add_box_walls(w["lo"], w["hi"], prefix=w["prefix"])
+            elif w["kind"] == "cylinder":
+                m.add_cylinder_wall(w["name"], w["point"], w["radius"], axis=w["axis"] or (0.0, 0.0, 1.0),
+                                    zmin=w["zmin"], zmax=w["zmax"])
             else:
                 m.add_wall(w["name"], w["point"], w["normal"], size=w["size"], axis=w["axis"],
                            hole_radius=w["hole_radius"], hole_size=w["hole_size"], hole_center=w["hole_center"])
