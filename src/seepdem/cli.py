@@ -100,6 +100,40 @@ def _run(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .io.runner import Interrupted
+    from .sweep import parse_param, run_sweep
+
+    if args.resume and args.fresh:
+        print("seepdem: error: sweep: --resume and --fresh exclude each other (resume is the default)",
+              file=sys.stderr)
+        return 2
+    params: dict[str, list[str]] = {}
+    for text in args.param:
+        key, values = parse_param(text)
+        if key in params:
+            print(f"seepdem: error: --param {key}: given twice; list all its values in one --param "
+                  f"{key}=V1,V2,...", file=sys.stderr)
+            return 2
+        params[key] = values
+    if args.out:
+        out = Path(args.out)
+    else:
+        from .io.case import load_case
+        out = Path(f"{load_case(args.case, overrides=args.set or ())[0]['case']['name']}-sweep")
+    try:
+        s = run_sweep(args.case, params, out, scheduler=args.scheduler, workers=args.workers,
+                      threads_per_run=args.threads_per_run, resume=not args.fresh, quiet=args.quiet,
+                      overrides=args.set or (), plots=not args.no_plots)
+    except Interrupted:
+        return 130
+    if not args.quiet:
+        print(f"summary: {s['summary_csv']}; record: {s['sweep_json']}")
+        if s["plots"]:
+            print(f"plots: {', '.join(s['plots'])}")
+    return 1 if s["counts"]["failed"] or s["counts"]["pending"] else 0
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     print(f"seepdem: warning: {' '.join(str(message).split())} ({category.__name__})", file=sys.stderr)
 
@@ -129,6 +163,28 @@ def main(argv=None) -> int:
             c.add_argument("--resume", metavar="DIR", default=None,
                            help="continue the interrupted run whose output folder (and checkpoint) is DIR")
         c.set_defaults(func=func)
+    sw = sub.add_parser("sweep", help="run a case for every combination of parameter values (Dask)",
+                        description="Run CASE for the cartesian product of the --param values, in parallel on "
+                                    "Dask; see docs/sweeps.md. Exit code 1 if any run failed.")
+    sw.add_argument("case", help="the case file (TOML)")
+    sw.add_argument("--param", action="append", required=True, metavar="KEY=V1,V2,...",
+                    help="a swept key and its values, addressed as --set does, e.g. servos.0.stress=1e6,2e6,3e6 "
+                         "(repeatable: the runs are every combination)")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a key in every run, e.g. run.max_steps=5000 (repeatable)")
+    sw.add_argument("--out", default=None, help="sweep folder (default: <case name>-sweep)")
+    sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="an existing Dask scheduler (tcp://host:8786 or a scheduler file .json), or "
+                         "'synchronous' (in-process); default: a local cluster")
+    sw.add_argument("--workers", type=int, default=None,
+                    help="local cluster processes (default: cores // threads-per-run); 0: in-process")
+    sw.add_argument("--threads-per-run", type=int, default=1, metavar="T", help="OpenMP threads of each run")
+    sw.add_argument("--resume", action="store_true",
+                    help="skip complete runs, resume checkpointed ones (the default; stated for scripts)")
+    sw.add_argument("--fresh", action="store_true", help="run every combination from scratch")
+    sw.add_argument("--no-plots", action="store_true", help="no comparison plots (plots/ of the sweep folder)")
+    sw.add_argument("--quiet", action="store_true", help="no progress lines (failed runs are still reported)")
+    sw.set_defaults(func=_sweep)
     args = ap.parse_args(argv)
     if getattr(args, "threads", None) is not None and args.threads < 1:
         print(f"seepdem: error: --threads = {args.threads}: must be a whole number >= 1", file=sys.stderr)

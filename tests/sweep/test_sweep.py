@@ -1,0 +1,203 @@
+"""Parameter sweeps (seepdem.sweep, `seepdem sweep`): the runs of a cartesian product, their
+folders, sweep.json, summary.csv and comparison plots; failures that do not stop the others;
+resume (complete runs skipped, checkpointed runs resumed); the local Dask cluster.
+
+The runs are the tiny cases/sweep/servo_box.toml (about 140 balls) cut to 200 steps; all but one
+test run in-process (workers=0 / scheduler="synchronous") to stay fast."""
+import csv
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from seepdem import cli, sweep
+from seepdem.io import case as C
+from seepdem.io import runner as R
+from seepdem.io.plots import read_columns
+from seepdem.io.timeseries import read_sidecar
+
+CASE = Path(__file__).resolve().parents[2] / "cases" / "sweep" / "servo_box.toml"
+SHORT = ["run.steps=200", "recorder.interval=100", "specimen.porosity=0.75"]     # 100 balls, fast
+STRESSES = [1e4, 1e5, 1e6]
+
+
+def rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def record(out):
+    return json.loads((Path(out) / sweep.SWEEP_JSON).read_text())
+
+
+@pytest.fixture(scope="module")
+def stress_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "stress"
+    s = sweep.run_sweep(CASE, {"servos.0.stress": STRESSES}, out, workers=0, quiet=True, overrides=SHORT)
+    return out, s
+
+
+def test_one_parameter_sweep_writes_a_folder_per_run_the_record_summary_and_plots(stress_sweep):
+    out, s = stress_sweep
+    assert s["counts"]["done"] == 3 and s["counts"]["failed"] == 0
+    folders = sorted(p.name for p in out.iterdir() if p.is_dir() and p.name.startswith("run_"))
+    assert folders == ["run_000_servos.0.stress=10000", "run_001_servos.0.stress=100000",
+                       "run_002_servos.0.stress=1e6"]
+    rec = record(out)
+    assert rec["params"] == {"servos.0.stress": STRESSES}
+    for run, stress in zip(rec["runs"], STRESSES):
+        assert run["status"] == "done" and run["action"] == "fresh" and run["error"] is None
+        assert run["params"] == {"servos.0.stress": stress}
+        side = read_sidecar(Path(run["folder"]) / "servo_box.csv")
+        assert side["complete"] and side["steps"] == 200
+        assert side["case"]["servos"][0]["stress"] == stress          # the override reached the run
+    table = rows(out / sweep.SUMMARY_CSV)
+    assert len(table) == 3
+    for row, run in zip(table, rec["runs"]):
+        assert float(row["servos.0.stress"]) == run["params"]["servos.0.stress"]
+        assert row["status"] == "done" and int(row["steps"]) == 200
+        cols = read_columns(Path(run["folder"]) / "servo_box.csv")        # oracle: the run's own CSV
+        assert float(row["time"]) == pytest.approx(cols["time"][-1], rel=1e-12)
+        for name in ("disp.small.mean", "disp.big.max", "roof_stress", "porosity[0,0,1]"):
+            assert float(row[name]) == cols[name][-1]
+        assert float(row["roof_z.change"]) == cols["roof_z"][-1] - cols["roof_z"][0]
+    names = {Path(p).name for p in s["plots"]}
+    assert {"displacement.png", "roof_displacement.png", "wall_stress.png", "porosity.png"} <= names
+    assert "mass_loss.png" not in names                 # no mass measurement: skipped
+    for p in s["plots"]:
+        assert Path(p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_rerun_skips_complete_runs_and_reruns_a_deleted_one(stress_sweep, tmp_path):
+    src, _ = stress_sweep
+    out = tmp_path / "again"
+    shutil.copytree(src, out)
+    before = record(src)["runs"]
+    # the copy's folders moved: point its record at them, as if the sweep had been run here
+    (out / sweep.SWEEP_JSON).write_text((out / sweep.SWEEP_JSON).read_text().replace(str(src), str(out)))
+    shutil.rmtree(out / before[1]["name"])
+    s = sweep.run_sweep(CASE, {"servos.0.stress": STRESSES}, out, workers=0, quiet=True, overrides=SHORT,
+                        plots=False)
+    after = s["runs"]
+    assert [r["action"] for r in after] == ["skipped", "fresh", "skipped"]
+    assert all(r["status"] == "done" for r in after)
+    assert after[0]["finished"] == before[0]["finished"] and after[2]["finished"] == before[2]["finished"]
+    assert after[1]["finished"] > before[1]["finished"]
+    assert (out / before[1]["name"] / "servo_box.csv").is_file()
+    assert len(rows(out / sweep.SUMMARY_CSV)) == 3
+    # the same folder with another fixed override holds runs of another case: every run again
+    s = sweep.run_sweep(CASE, {"servos.0.stress": STRESSES}, out, workers=0, quiet=True,
+                        overrides=[*SHORT[1:], "run.steps=300"], plots=False)
+    assert [r["action"] for r in s["runs"]] == ["fresh"] * 3
+    assert all("another case" in r["note"] for r in s["runs"])
+    assert [int(r["steps"]) for r in rows(out / sweep.SUMMARY_CSV)] == [300] * 3
+
+
+def test_two_by_two_sweep_runs_every_combination(tmp_path):
+    params = {"servos.0.stress": ["1e4", "1e5"], "servos.0.max_velocity": ["0.05", "1.0"]}
+    s = sweep.run_sweep(CASE, params, tmp_path, scheduler="synchronous", quiet=True, overrides=SHORT)
+    assert s["counts"]["done"] == 4
+    combos = [(r["params"]["servos.0.stress"], r["params"]["servos.0.max_velocity"]) for r in s["runs"]]
+    assert combos == [(1e4, 0.05), (1e4, 1.0), (1e5, 0.05), (1e5, 1.0)]
+    assert [r["name"] for r in s["runs"]][1] == "run_001_servos.0.stress=1e4_servos.0.max_velocity=1.0"
+    for r in s["runs"]:
+        side = read_sidecar(Path(r["folder"]) / "servo_box.csv")
+        assert (side["case"]["servos"][0]["stress"], side["case"]["servos"][0]["max_velocity"]) == \
+            (r["params"]["servos.0.stress"], r["params"]["servos.0.max_velocity"])
+    table = rows(tmp_path / sweep.SUMMARY_CSV)
+    assert [(float(t["servos.0.stress"]), float(t["servos.0.max_velocity"])) for t in table] == combos
+    # the roof moves farther in 200 steps when it may move faster
+    by = {(float(t["servos.0.stress"]), float(t["servos.0.max_velocity"])): float(t["roof_z.change"])
+          for t in table}
+    assert by[(1e4, 1.0)] < by[(1e4, 0.05)] < 0
+    assert (tmp_path / "plots" / "displacement.png").is_file()
+
+
+def test_a_failing_run_is_reported_and_the_others_finish(tmp_path, capsys):
+    out = tmp_path / "dt"
+    rc = cli.main(["sweep", str(CASE), "--param", "run.dt=1e-7,1.0", "--out", str(out), "--workers", "0",
+                   "--quiet", "--no-plots", *(a for s in SHORT for a in ("--set", s))])
+    assert rc == 1
+    err = capsys.readouterr().err
+    line = next(ln for ln in err.splitlines() if "run failed" in ln)
+    assert "run_001_run.dt=1.0" in line and "(run.dt=1.0)" in line and "critical time step" in line
+    assert "Traceback" not in err
+    runs = record(out)["runs"]
+    assert [r["status"] for r in runs] == ["done", "failed"]
+    assert "exceeds the critical time step" in runs[1]["error"]
+    table = rows(out / sweep.SUMMARY_CSV)
+    assert [t["status"] for t in table] == ["done", "failed"]
+    assert table[0]["steps"] == "200" and table[1]["steps"] == "" and "critical" in table[1]["error"]
+
+
+def test_an_interrupted_run_is_resumed_not_restarted(tmp_path):
+    params = {"servos.0.stress": [1e4, 1e5]}
+    plan = sweep.plan_runs(CASE, params, SHORT)
+    cut = tmp_path / plan[1]["name"]
+    with pytest.raises(R.Interrupted):
+        C.run_case(plan[1]["case"], cut, threads=1, quiet=True, _stop_at=50)
+    assert (cut / R.CHECKPOINT).is_file()
+    assert read_sidecar(cut / "servo_box.csv")["complete"] is False
+    s = sweep.run_sweep(CASE, params, tmp_path, workers=0, quiet=True, overrides=SHORT, plots=False)
+    assert [r["action"] for r in s["runs"]] == ["fresh", "resumed"]
+    assert s["counts"] == {"done": 2, "failed": 0, "interrupted": 0, "pending": 0, "skipped": 0, "resumed": 1}
+    side = read_sidecar(cut / "servo_box.csv")
+    assert side["complete"] and side["resumed"] == 1 and side["steps"] == 200
+    assert not (cut / R.CHECKPOINT).exists()
+    # the resumed run equals one that never stopped
+    ref = tmp_path / "ref"
+    C.run_case(plan[1]["case"], ref, threads=1, quiet=True)
+    assert (ref / "servo_box.csv").read_text() == (cut / "servo_box.csv").read_text()
+
+
+def test_local_dask_cluster_runs_unpinned_worker_processes(tmp_path):
+    pytest.importorskip("distributed")
+    names = ("SEEPDEM_BIND", "SEEPDEM_NUM_THREADS", "OMP_NUM_THREADS", "OMP_PROC_BIND")
+    env_before = {k: os.environ.get(k) for k in names}
+    s = sweep.run_sweep(CASE, {"servos.0.stress": [1e4, 1e5]}, tmp_path, workers=2, quiet=True,
+                        overrides=SHORT, plots=False)
+    assert s["counts"]["done"] == 2
+    rec = record(tmp_path)
+    assert rec["mode"] == "local" and rec["workers"] == 2
+    for r in rec["runs"]:
+        w = r["worker"]
+        assert w["pid"] != os.getpid()                    # in a worker process
+        assert w["SEEPDEM_BIND"] == "0" and w["OMP_PROC_BIND"] != "true" and w["threads"] == 1
+        assert read_sidecar(Path(r["folder"]) / "servo_box.csv")["threads"] == 1
+    assert {k: os.environ.get(k) for k in names} == env_before          # this process's is restored
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--param", "servo.stress=1e6"], "--param servo.stress=1e6: servo: unknown section; did you mean 'servos'?"),
+    (["--param", "servos.0.stress=1e6,-1"], "--param servos.0.stress=-1: servos[0].stress = -1.0: must be >= 0"),
+    (["--param", "servos.2.stress=1e6"], "--param servos.2.stress=1e6: servos.2: no entry 2 (there are 1)"),
+    (["--param", "servos.0.stres=1e6"], "servos[0].stres: unknown key; did you mean 'stress'?"),
+    (["--param", "servos.0.stress"], "expected KEY=V1,V2,..."),
+    (["--param", "servos.0.stress=1,1"], "--param servos.0.stress=1: the value is repeated"),
+    (["--param", "run.steps=10", "--param", "run.time=0.1"], "sweep one of them"),
+    (["--param", "run.steps=10", "--param", "run.steps=20"], "--param run.steps: given twice"),
+    (["--param", "run.steps=10", "--scheduler", "nowhere"], "--scheduler 'nowhere': expected a Dask scheduler"),
+    (["--param", "run.steps=10", "--workers", "-1"], "--workers = -1: must be a whole number >= 0"),
+    (["--param", "run.steps=10", "--threads-per-run", "0"], "--threads-per-run = 0: must be a whole number >= 1"),
+    (["--param", "run.steps=10", "--set", "run.steps=5"], "--param run.steps: also given in --set"),
+])
+def test_bad_input_is_one_line_naming_the_key_and_value(tmp_path, capsys, argv, expected):
+    out = tmp_path / "never"
+    assert cli.main(["sweep", str(CASE), "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("seepdem: error: ") and expected in err
+    assert not out.exists()                              # refused before anything ran
+
+
+def test_param_values_split_outside_brackets_and_names_are_file_safe():
+    assert sweep.parse_param("model.gravity=[0,0,-9.81], [0, 0, 0]") == \
+        ("model.gravity", ["[0,0,-9.81]", "[0, 0, 0]"])
+    assert sweep.parse_param('case.description="a,b",c') == ("case.description", ['"a,b"', "c"])
+    plan = sweep.plan_runs(CASE, {"model.gravity": [[0, 0, -9.81], [0.0, 0.0, 0.0]]})
+    assert [r["params"]["model.gravity"] for r in plan] == [[0, 0, -9.81], [0.0, 0.0, 0.0]]
+    assert [r["case"]["model"]["gravity"] for r in plan] == [[0.0, 0.0, -9.81], [0.0, 0.0, 0.0]]
+    assert [r["name"] for r in plan] == ["run_000_model.gravity=0,0,-9.81", "run_001_model.gravity=0,0,0"]
+    long = sweep.plan_runs(CASE, {"case.description": ["x" * 300]})[0]["name"]
+    assert len(long) <= sweep.MAX_NAME + len("run_000_") and long.startswith("run_000_case.description=xxx")
