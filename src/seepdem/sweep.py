@@ -515,7 +515,7 @@ def run_sweep(case_path, params: Mapping[str, Sequence], out_dir, scheduler: str
     for e in entries:
         if e["action"] == "skipped":
             say(f"[skip] {e['name']}: complete")
-    interrupted = False
+    interrupted, shown = False, set()
     try:
         for job, rec in _run_jobs(jobs, mode, scheduler, n_workers, threads_per_run):
             e = by_name[job["name"]]
@@ -529,7 +529,9 @@ def run_sweep(case_path, params: Mapping[str, Sequence], out_dir, scheduler: str
             else:
                 say(f"[{finished}/{total}] {e['status'].upper()} {e['name']} after {wall}: {e['error']}")
             for w in e.get("warnings", []):
-                warn(f"seepdem: warning: {e['name']}: {w}")
+                if w not in shown:                  # once per sweep (it is kept in every run's record)
+                    shown.add(w)
+                    warn(f"seepdem: warning: {e['name']}: {w}")
             if e["status"] == "interrupted":
                 interrupted = True
             _write_json(sweep_path, record)

@@ -97,8 +97,14 @@ def test_rerun_skips_complete_runs_and_reruns_a_deleted_one(stress_sweep, tmp_pa
 
 def test_two_by_two_sweep_runs_every_combination(tmp_path):
     params = {"servos.0.stress": ["1e4", "1e5"], "servos.0.max_velocity": ["0.05", "1.0"]}
-    s = sweep.run_sweep(CASE, params, tmp_path, scheduler="synchronous", quiet=True, overrides=SHORT)
+    lines = []
+    s = sweep.run_sweep(CASE, params, tmp_path, scheduler="synchronous", overrides=SHORT, log=lines.append)
     assert s["counts"]["done"] == 4
+    # the progress view: a header, one line per finished run with its wall time, a count line
+    assert lines[0].startswith("seepdem sweep: 4 runs of 'servo_box' in-process")
+    assert [ln.split()[:2] for ln in lines[1:5]] == [[f"[{i}/4]", "done"] for i in range(1, 5)]
+    assert all(ln.endswith(" s") and "200 steps in" in ln for ln in lines[1:5])
+    assert lines[5].startswith("sweep: 4 done (0 skipped, 0 resumed), 0 failed, of 4 runs in ")
     combos = [(r["params"]["servos.0.stress"], r["params"]["servos.0.max_velocity"]) for r in s["runs"]]
     assert combos == [(1e4, 0.05), (1e4, 1.0), (1e5, 0.05), (1e5, 1.0)]
     assert [r["name"] for r in s["runs"]][1] == "run_001_servos.0.stress=1e4_servos.0.max_velocity=1.0"
