@@ -386,7 +386,9 @@ def _run_jobs(jobs: list[dict], mode: str, scheduler, n_workers: int, threads: i
             env = stack.enter_context(_worker_environ(threads))
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                silence_logs=logging.ERROR, env=dict(env)))
+                # no memory limit: Dask's would restart a worker whose run outgrew its share, and
+                # retry the run from scratch; a run too big for the machine fails as `seepdem run` would
+                memory_limit=0, silence_logs=logging.ERROR, env=dict(env)))
             client = stack.enter_context(distributed.Client(cluster))
         else:
             try:
@@ -461,6 +463,8 @@ def run_sweep(case_path, params: Mapping[str, Sequence], out_dir, scheduler: str
         raise SweepError(f"--workers = {workers!r}: must be a whole number >= 0 (0: in-process, one run at a "
                          f"time)")
     mode = _mode(scheduler, workers)
+    if mode != "serial":
+        _import_distributed()                   # before anything is written
     runs = plan_runs(case_path, params, overrides)
     say = (lambda s: None) if quiet else (log or (lambda s: print(s, file=sys.stderr, flush=True)))
     warn = log or (lambda s: print(s, file=sys.stderr, flush=True))

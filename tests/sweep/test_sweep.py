@@ -8,6 +8,7 @@ import csv
 import json
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -195,6 +196,15 @@ def test_bad_input_is_one_line_naming_the_key_and_value(tmp_path, capsys, argv, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("seepdem: error: ") and expected in err
     assert not out.exists()                              # refused before anything ran
+
+
+def test_without_dask_a_cluster_sweep_says_how_to_get_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)          # import distributed -> ImportError
+    out = tmp_path / "never"
+    assert cli.main(["sweep", str(CASE), "--param", "run.steps=10", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'pip install "seepdem[sweep]"' in err and "--workers 0" in err
+    assert not out.exists()
 
 
 def test_param_values_split_outside_brackets_and_names_are_file_safe():
