@@ -711,7 +711,7 @@ def plot_sweep(table: dict, out_dir, keys: Sequence[str], case: dict | None = No
     others = list(keys[1:])
     groups: dict[str, list[int]] = {}
     for i in range(len(xv)):
-        lab = ", ".join(f"{k}={table[k][i]}" for k in others)
+        lab = ", ".join(f"{k}={_compact(v) if isinstance(v, float) else v}" for k in others for v in [table[k][i]])
         groups.setdefault(lab, []).append(i)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -217,3 +217,25 @@ def test_param_values_split_outside_brackets_and_names_are_file_safe():
     assert [r["name"] for r in plan] == ["run_000_model.gravity=0,0,-9.81", "run_001_model.gravity=0,0,0"]
     long = sweep.plan_runs(CASE, {"case.description": ["x" * 300]})[0]["name"]
     assert len(long) <= sweep.MAX_NAME + len("run_000_") and long.startswith("run_000_case.description=xxx")
+
+
+def test_comparison_plots_from_a_table_with_mass_loss_fluid_and_a_failed_run(tmp_path):
+    # a summary table as write_summary returns it: 3 runs, the last one failed (no results)
+    table = {"run": [0, 1, 2], "folder": ["a", "b", "c"], "fluid.closure": ["drag", "momentum", "drag"],
+             "servos.0.stress": [1e6, 1e6, 2e6], "status": ["done", "done", "failed"],
+             "action": ["fresh"] * 3, "steps": [100, 200, None], "time": [1e-4, 2e-4, None],
+             "wall_seconds": [1.0, 2.0, 0.1], "converged": [None] * 3,
+             "mass.lost.small": [0.5, 0.25, None], "mass.lost.big": [0.125, 0.0, None],
+             "mass.remaining.small": [1.0, 1.25, None], "fluid.pressure_drop": [3.0e4, 2.0e4, None],
+             "error": [None, None, "CaseError: ..."]}
+    fams = {f: dict(qs) for f, _, _, qs in sweep._families(table, None)}
+    assert set(fams) == {"mass_loss", "fluid_pressure_drop", "steps"}           # no displacement, roof, ...
+    total = fams["mass_loss"]["total"]
+    assert total[:2].tolist() == [0.625, 0.25] and str(total[2]) == "nan"
+    drawn = sweep.plot_sweep(table, tmp_path, ["fluid.closure", "servos.0.stress"])   # a categorical x
+    assert sorted(p.name for p in drawn) == ["fluid_pressure_drop.png", "mass_loss.png", "steps.png"]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in drawn)
+    assert sweep.plot_sweep({**table, "status": ["failed"] * 3, "steps": [None] * 3,
+                             **{k: [None] * 3 for k in ("mass.lost.small", "mass.lost.big",
+                                                        "fluid.pressure_drop")}},
+                            tmp_path / "none", ["servos.0.stress"]) == []
