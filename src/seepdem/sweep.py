@@ -472,8 +472,6 @@ def run_sweep(case_path, params: Mapping[str, Sequence], out_dir, scheduler: str
     out_dir.mkdir(parents=True, exist_ok=True)
     n_workers = (workers if workers is not None else max(1, _cores() // threads_per_run)) if mode == "local" \
         else 0
-    if mode == "local":
-        n_workers = min(n_workers, len(runs))
     sweep_path = out_dir / SWEEP_JSON
     previous = {}
     if sweep_path.is_file():
@@ -504,6 +502,9 @@ def run_sweep(case_path, params: Mapping[str, Sequence], out_dir, scheduler: str
             jobs.append({"name": run["name"], "folder": str(folder), "case": run["case"], "action": action,
                          "threads": threads_per_run, "parallel": mode != "serial"})
         entries.append(e)
+    if mode == "local":
+        n_workers = min(n_workers, max(1, len(jobs)))     # no idle processes for runs already complete
+        record["workers"] = n_workers
     record["runs"] = entries
     by_name = {e["name"]: e for e in entries}
     _write_json(sweep_path, record)
