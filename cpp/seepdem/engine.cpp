@@ -782,7 +782,7 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
         {"thread_buffers", foreign + cap(wbuf_)},
         {"walls", cap(walls) + cap(table.models) + cap(table.pair) + cap(body_accel)},
         {"fluid", cap(fluid.flux) + cap(fluid.porosity) + cap(fluid.log_porosity) + cap(fluid.grad_p) +
-                      cap(fluid.vsum) + cap(fluid.vpart) + cap(fluid.ball_cell)},
+                      cap(fluid.vsum) + cap(fluid.vpart) + cap(fluid.ball_cell) + cap(fluid.cell_terms)},
     };
 }
 

@@ -512,18 +512,20 @@ def stress(model, region: _Region | None = None, group: str | None = None, volum
 
 # ---------------------------------------------------------------------------- groups
 def group_mass(model) -> dict[str, float]:
-    """Mass of the balls now in the model, per group name [kg] (every ball group listed)."""
-    g = np.asarray(model.balls.group)
-    m = np.bincount(g, weights=np.asarray(model.balls.mass), minlength=len(model.group_names))
-    return {name: float(m[k]) for k, name in enumerate(model.group_names) if k > 0}
+    """Mass of the balls now in the model, per group name [kg] (every ball group listed;
+    ``Model.mass_by_group``: exactly rounded, independent of the balls' order)."""
+    return model.mass_by_group()
 
 
 class MassTracker:
     """Mass remaining per group relative to a reference (by default: when created).
 
     ``remaining()`` [kg], ``lost()`` [kg] = initial - remaining, ``fraction_remaining()`` [-].
-    Mass leaves a model only by deletion (outlets), so remaining + lost = initial holds
-    exactly for every group at every time.
+    Mass leaves a model only by deletion (outlets), so remaining + lost = initial for every
+    group at every time: the sums are exactly rounded and do not depend on the balls' order
+    (a group that lost nothing shows 0.0, not a round-off residue), and the identity is exact
+    in floating point while a group keeps at least half its mass (the subtraction is exact,
+    Sterbenz), within one rounding otherwise.
     """
 
     def __init__(self, model):

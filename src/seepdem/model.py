@@ -6,6 +6,7 @@ Units are SI throughout.  The engine keeps PFC's cycle order and its leapfrog in
 from __future__ import annotations
 
 import math
+import math
 import os
 from collections.abc import Iterable, Mapping
 
@@ -627,15 +628,17 @@ class Model:
         return self._engine.removed()
 
     def mass_by_group(self) -> dict[str, float]:
-        """Mass of the balls in the model now, per group name [kg]."""
+        """Mass of the balls in the model now, per group name [kg].  Summed exactly rounded
+        (math.fsum), so the figure does not depend on the balls' order: without a removal it
+        stays the same number, bit for bit, through every spatial sort."""
         g = self._engine.group
         m = self._engine.mass
-        return {name: float(np.sum(m[g == idx])) for name, idx in self._groups.items() if idx > 0}
+        return {name: math.fsum(m[g == idx]) for name, idx in self._groups.items() if idx > 0}
 
     def mass_lost_by_group(self) -> dict[str, float]:
-        """Mass removed through outlets so far, per group name [kg]."""
+        """Mass removed through outlets so far, per group name [kg] (exactly rounded sums)."""
         r = self.removed()
-        return {name: float(np.sum(r["mass"][r["group"] == idx])) for name, idx in self._groups.items() if idx > 0}
+        return {name: math.fsum(r["mass"][r["group"] == idx]) for name, idx in self._groups.items() if idx > 0}
 
     def add_box_walls(self, lo, hi, prefix: str = "") -> dict[str, Wall]:
         """Six inward-facing planes on the faces of the box [lo, hi]: xmin, xmax, ymin,

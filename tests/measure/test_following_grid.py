@@ -75,3 +75,29 @@ def test_case_measurement_follows_a_wall(tmp_path):
     bad.write_text(text.replace('follow = ["zmax"]', 'follow = ["zmaks"]'))
     with pytest.raises(C.CaseError, match=r"measurements\[4\].follow: wall 'zmaks' is unknown; did you mean"):
         C.load_case(bad)
+
+
+def test_mass_tracker_is_exact_through_sorts_and_removals():
+    """No loss reads exactly 0.0 however often the balls are re-sorted; with an outlet,
+    remaining + lost = initial exactly per group (less than half lost)."""
+    rng = np.random.default_rng(5)
+    m = seepdem.Model(threads=2)
+    n = 600
+    m.add_balls(rng.uniform([0.002] * 3, [0.058, 0.058, 0.1], (n, 3)), rng.uniform(0.0008, 0.0012, n),
+                group="fine", velocity=rng.normal(0, 0.3, (n, 3)))
+    m.add_balls(rng.uniform([0.002] * 3, [0.058, 0.058, 0.03], (20, 3)), 0.002, group="coarse")
+    m.add_box_walls([0, 0, -0.01], [0.06, 0.06, 0.11])
+    m.add_outlet([0.0, 0.0, 0.09], [0.06, 0.06, 0.11])           # the top slab: balls that fly up leave
+    m.set_contact(seepdem.LinearContact(kn=1e3, friction=0.3, damping_normal=0.2))
+    m.sort_interval = 1
+    m.dt = 2e-5
+    m.allow_large_timestep = True
+    tr = measure.MassTracker(m)
+    m.cycle(400)
+    rem, lost = tr.remaining(), tr.lost()
+    assert m.stats()["builds"] > 5
+    assert len(m.removed()["id"]) > 0 and lost["fine"] > 0
+    for g in ("fine", "coarse"):
+        assert rem[g] + lost[g] == tr.initial[g]
+    assert not np.any(m.removed()["group"] == m.group_index("coarse"))   # heavy and low: none left
+    assert lost["coarse"] == 0.0                                           # exactly, through 5+ sorts
