@@ -1,6 +1,7 @@
 """[materials.<group>] in case files: per-group properties mixed into pair models."""
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from seepdem.io import case as C
@@ -76,3 +77,18 @@ def test_a_named_pair_overrides_the_mix(tmp_path):
 def test_bad_materials_give_one_line_errors(tmp_path, mats, match):
     with pytest.raises(C.CaseError, match=match):
         load(tmp_path, case_text(mats))
+
+
+def test_group_body_force_adds_to_gravity(tmp_path):
+    """groups.<name>.body_force: a free ball of that group feels m (g + b), the others m g."""
+    text = case_text(MATS).replace('[groups.small]\nradius = 0.001', '[groups.small]\nradius = 0.001\n'
+                                   'body_force = [0.0, 0.0, -9.81]')
+    m = C.build_case(load(tmp_path, text), threads=1).model
+    c = m.contacts()
+    touching = set(c["i1"].tolist()) | set(c["i2"][c["i2"] >= 0].tolist())
+    free = np.array([i not in touching for i in range(len(m.balls))])
+    small = m.balls.group == m.group_index("small")
+    fz = m.balls.force[:, 2] / (m.balls.mass * 9.81)
+    assert free[small].sum() > 10 and free[~small].sum() > 0
+    assert np.allclose(fz[free & small], -2.0, rtol=1e-12)
+    assert np.allclose(fz[free & ~small], -1.0, rtol=1e-12)

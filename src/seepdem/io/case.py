@@ -148,6 +148,8 @@ SCHEMA: dict[str, Section] = {
         "mean": _k("float", None, "mean radius (normal)", "m", lo=0.0, lo_open=True),
         "std": _k("float", None, "standard deviation of the radius (normal)", "m", lo=0.0, lo_open=True),
         "density": _k("float", 2600.0, "particle density", "kg/m^3", lo=0.0, lo_open=True),
+        "body_force": _k("vec3", None, "body force per unit mass on the group's balls, on top of gravity (the "
+                                       "inrush study's axial load by a body force)", "N/kg"),
     }, form="named", required=True),
     "contacts": Section("Contact models. `between = [\"a\", \"b\"]` names a pair of groups (`\"wall\"`: the "
                         "walls); without it the model applies to every pair not named elsewhere. Each slot is "
@@ -1031,6 +1033,9 @@ def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
     _set_contacts(m, case)
     m.gravity = mc["gravity"]
     m.local_damping = mc["local_damping"]
+    for gname, g in case["groups"].items():
+        if g["body_force"] is not None:
+            m.set_body_force(gname, g["body_force"])
     areas = _wall_names(case)
     for s in case["servos"]:
         area = s["area"] if s["area"] is not None else (areas[s["wall"]] if m.walls[s["wall"]].kind == "plane"
