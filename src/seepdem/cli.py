@@ -92,6 +92,8 @@ def _run(args) -> int:
         conv = "" if s["converged"] is None else (", equilibrium reached" if s["converged"]
                                                    else ", equilibrium NOT reached")
         print(f"done: {s['steps']} steps, {s['time']:.4g} s simulated in {s['wall_seconds']:.3g} s{conv}")
+        if s.get("table"):
+            print(s["table"])
         print(f"time series: {s['timeseries']} (+ .json sidecar)")
         if s["vtk"]:
             print(f"VTK frames for ParaView: {', '.join(s['vtk'])}")

@@ -92,3 +92,17 @@ def test_unstable_case_stops_with_message_output_and_checkpoint(tmp_path, capsys
     state = R.read_pickle(out / R.CHECKPOINT)
     m = state["built"].model
     assert R.check_divergence(m) is None and m.step < side["steps"]
+
+
+def test_summary_table_lists_every_quantity_start_and_end():
+    import numpy as np
+    cols = {"step": np.array([0.0, 100.0]), "time": np.array([0.0, 1e-4]),
+            "roof_z": np.array([0.05, 0.0407]), "porosity[0,0,0]": np.array([0.6, 0.5]),
+            "porosity[0,0,1]": np.array([0.5, 0.3]), "fluid.flow_rate": np.array([np.nan, 2.5e-4])}
+    t = R.summary_table(cols).splitlines()
+    assert t[0].split() == ["quantity", "start", "end", "end", "min", "..", "max"]
+    row = {ln.split()[0]: ln.split() for ln in t[2:-1]}
+    assert row["roof_z"][1:] == ["0.05", "0.0407"]
+    assert row["porosity"][1:] == ["(mean", "of", "2)", "0.55", "0.4", "0.3", "..", "0.5"]
+    assert row["fluid.flow_rate"][1:] == ["nan", "0.00025"]
+    assert "step 100" in t[-1]

@@ -29,7 +29,7 @@ import numpy as np
 
 from .atomic import atomic_write, read_pickle, write_pickle
 
-__all__ = ["CHECKPOINT", "Diverged", "Interrupted", "check_divergence", "resume_run", "run_case"]
+__all__ = ["CHECKPOINT", "Diverged", "Interrupted", "check_divergence", "resume_run", "run_case", "summary_table"]
 
 #: checkpoint file name inside the output folder
 CHECKPOINT = "checkpoint.pkl"
@@ -144,6 +144,43 @@ class _StopFlag:
         for s, h in self._old.items():
             signal.signal(s, h)
         return False
+
+
+def summary_table(columns: dict, first: int = 0) -> str:
+    """A plain-text table of a run's results: every recorded quantity at the start and at the
+    end (array quantities, ``name[i,j,k]``, as their mean, min and max; mappings by key).
+    ``columns``: name -> samples (``Recorder.columns``)."""
+    import re
+    groups: dict[str, list[str]] = {}
+    for name in columns:
+        if name in ("step", "time"):
+            continue
+        groups.setdefault(re.sub(r"\[[0-9,]+\]$", "", name), []).append(name)
+    if "step" not in columns or len(columns["step"]) == 0:
+        return "(no samples)"
+
+    def fmt(v):
+        return "nan" if not np.isfinite(v) else f"{v + 0.0:.5g}"
+
+    rows = [("quantity", "start", "end", "end min .. max")]
+    for base, names in groups.items():
+        a = np.array([columns[n] for n in names], float)          # (entries, samples)
+        if len(names) == 1 and names[0] == base:
+            rows.append((base, fmt(a[0, first]), fmt(a[0, -1]), ""))
+        else:
+            end = a[:, -1]
+            ok = np.isfinite(end)
+            rng = f"{fmt(end[ok].min())} .. {fmt(end[ok].max())}" if ok.any() else ""
+            start = a[:, first][np.isfinite(a[:, first])]
+            rows.append((f"{base} (mean of {len(names)})", fmt(start.mean()) if len(start) else "nan",
+                         fmt(end[ok].mean()) if ok.any() else "nan", rng))
+    w = [max(len(r[k]) for r in rows) for k in range(4)]
+    line = "  ".join
+    out = [line(r[k].ljust(w[k]) for k in range(4)).rstrip() for r in rows]
+    out.insert(1, line("-" * w[k] for k in range(4)))
+    t = columns["time"]
+    out.append(f"(samples at t = {t[first]:.4g} s and t = {t[-1]:.4g} s, step {int(columns['step'][-1])})")
+    return "\n".join(out)
 
 
 def _container_box(case):
@@ -348,7 +385,7 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
         ck_path.unlink()          # finished: nothing to resume
     summary = {"balls": len(m.balls), "steps": m.step, "time": m.time, "converged": converged,
                "wall_seconds": wall, "timeseries": str(csv_path), "version": __version__, "vtk": None,
-               "plots": []}
+               "plots": [], "table": summary_table(rec.columns)}
     if series is not None:
         summary["vtk"] = [str(series.pvd(kind)) for kind in series.frames]
     if coupling is not None:
