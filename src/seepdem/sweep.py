@@ -696,6 +696,8 @@ def plot_sweep(table: dict, out_dir, keys: Sequence[str], case: dict | None = No
     """Draw the comparison plots (module notes) into ``out_dir``; returns the PNG files drawn."""
     import numpy as np
 
+    from .io.plots import save_png
+
     if not table.get("run"):
         return []
     fams = [f for f in _families(table, case) if f[3]]
@@ -740,13 +742,5 @@ def plot_sweep(table: dict, out_dir, keys: Sequence[str], case: dict | None = No
         if not numeric:
             axes[-1].set_xticks(range(len(cats)), [json.loads(c) if isinstance(json.loads(c), str) else c
                                                    for c in cats])
-        path = out_dir / f"{fname}.png"
-        tmp = path.with_name(f".{path.name}.part")
-        try:
-            fig.savefig(tmp, format="png")
-            tmp.replace(path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
-        drawn.append(path)
+        drawn.append(save_png(fig, out_dir / f"{fname}.png"))
     return drawn

@@ -6,6 +6,7 @@ import pytest
 
 import seepdem
 from seepdem import ContactModel, Linear, LinearContact, LinearSpring, Material, mix
+from test_models import contact_time_and_restitution   # the same impact loop as the Hertz tests
 
 RHO = 2600.0
 
@@ -52,16 +53,8 @@ def test_hertz_between_two_materials_contact_duration():
     m.set_material("soft", Material(young=e2, poisson=n2, friction=0.3))
     es = 1.0 / ((1 - n1**2) / e1 + (1 - n2**2) / e2)
     t_c = 2.87 * ((mass(r) / 2) ** 2 / ((r / 2) * es**2 * 2 * v)) ** 0.2
-    m.dt = t_c / 2000
-    touched, n = False, 0
-    while True:
-        m.cycle(1)
-        if len(m.contacts()["overlap"]):
-            touched, n = True, n + 1
-        elif touched:
-            break
-        assert m.step < 10**6
-    assert n * m.dt == pytest.approx(t_c, rel=0.02)
+    duration, _ = contact_time_and_restitution(m, v, t_c / 2000)
+    assert duration == pytest.approx(t_c, rel=0.02)
     model = m.pair_model("stiff", "soft")
     assert model.normal.effective_moduli[0] == pytest.approx(es, rel=1e-12)
     assert model.tangential.friction == 0.3

@@ -113,6 +113,7 @@ def contact_time_and_restitution(m, v, dt):
             touched, n = True, n + 1
         elif touched:
             break
+        assert m.step < 10**6, "no impact"
     vel = m.balls.velocity[:, 0]
     return n * dt, (vel.max() - vel.min()) / (2 * v)
 

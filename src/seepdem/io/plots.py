@@ -112,16 +112,10 @@ def _figure(title, xlabel, ylabel, nrows=1):
     return fig, axes
 
 
-def _save(fig, path: Path) -> Path:
-    """Save as PNG through a temporary file and a rename."""
-    tmp = path.with_name(f".{path.name}.part")
-    try:
-        fig.savefig(tmp, format="png")
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+def save_png(fig, path: Path) -> Path:
+    """Save a figure as PNG through a temporary file and a rename (io.atomic)."""
+    from .atomic import atomic_write
+    return atomic_write(path, lambda fh: fig.savefig(fh, format="png"))
 
 
 def plot_results(columns: dict, out_dir, *, case: dict | None = None, layer_axis: int = 2,
@@ -149,7 +143,7 @@ def plot_results(columns: dict, out_dir, *, case: dict | None = None, layer_axis
 
     def done(name, fig):
         out_dir.mkdir(parents=True, exist_ok=True)
-        drawn[name] = _save(fig, out_dir / f"{name}.png")
+        drawn[name] = save_png(fig, out_dir / f"{name}.png")
 
     if over_time and found["displacement"]:
         fig, (ax,) = _figure("Displacement per group", "time [s]", "displacement [m]")
