@@ -102,7 +102,7 @@ void bind_engine(nb::module_& m) {
         .def("save_state", [](const Engine& e) {
             const std::string s = e.save_state();
             return nb::bytes(s.data(), s.size());
-        }, "The whole engine state as bytes (bit-identical restart; fluid fields excluded).")
+        }, "The whole engine state as bytes (bit-identical restart, fluid fields included).")
         .def("load_state", [](Engine& e, nb::bytes b) {
             return e.load_state(std::string(b.c_str(), b.size()));
         }, nb::arg("state"), "Restore a state from save_state(); returns the thread count it was saved with.")

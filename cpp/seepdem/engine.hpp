@@ -131,8 +131,8 @@ public:
     void apply_outlets();             // remove the balls inside outlets now
 
     // The whole state of the run (engine_state.cpp): restoring it and cycling gives the same
-    // numbers, bit for bit, as never having stopped (same thread count).  load_state returns
-    // the thread count the state was saved with; the fluid fields are not part of it.
+    // numbers, bit for bit, as never having stopped (same thread count), fluid fields included.
+    // load_state returns the thread count the state was saved with.
     std::string save_state() const;
     int load_state(const std::string& blob);
 

@@ -4,10 +4,10 @@
 // What is saved: the balls (every array, forces and torques included: the next cycle's law
 // of motion uses them), walls (servos included), contact table, body forces, the neighbour
 // list exactly as built (its order fixes the order of every force sum) with its contact
-// history and rebuild reference, the parallel bonds, outlets, removals and bond breaks, time
-// and counters.  What is not: the fluid fields (the coupling pushes them again when it is
-// restored) and scratch buffers.  The blob is for the same build on the same platform (raw
-// little-endian doubles); it starts with a magic word and a format version.
+// history and rebuild reference, the parallel bonds, outlets, removals and bond breaks, the
+// fluid fields of the last coupling push, time and counters.  What is not: scratch buffers.
+// The blob is for the same build on the same platform (raw little-endian doubles); it starts
+// with a magic word and a format version.
 #include <cstring>
 #include <stdexcept>
 #include <type_traits>
@@ -19,7 +19,7 @@ namespace seepdem {
 namespace {
 
 constexpr std::uint64_t kMagic = 0x5345455044454d31ULL;   // "SEEPDEM1"
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = 2;
 
 struct Writer {
     std::string out;
@@ -97,6 +97,11 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     io.pod(nl.bond_slot);
     // parallel bonds
     io.vec(bonds.b1); io.vec(bonds.b2); io.vec(bonds.state);
+    // fluid fields of the last solve (the scratch arrays are rebuilt by every force pass)
+    auto& f = e.fluid;
+    io.pod(f.enabled); io.pod(f.lo); io.pod(f.h); io.pod(f.n); io.pod(f.density); io.pod(f.viscosity);
+    io.pod(f.rho_g); io.pod(f.closure); io.pod(f.drag); io.pod(f.interstitial);
+    io.vec(f.flux); io.vec(f.porosity); io.vec(f.grad_p); io.vec(f.log_porosity); io.vec(f.cell_terms);
 }
 
 }  // namespace
@@ -144,7 +149,6 @@ int Engine::load_state(const std::string& blob) {
     fields(r, e, e.nl, e.balls, e.bonds);
     if (r.at != blob.size()) throw std::runtime_error("engine state: trailing bytes (corrupt)");
     e.nthreads = nthreads;   // the thread count stays what this engine was given
-    e.fluid = std::move(fluid);
     *this = std::move(e);
     return saved_threads;
 }

@@ -106,3 +106,18 @@ def test_summary_table_lists_every_quantity_start_and_end():
     assert row["porosity"][1:] == ["(mean", "of", "2)", "0.55", "0.4", "0.3", "..", "0.5"]
     assert row["fluid.flow_rate"][1:] == ["nan", "0.00025"]
     assert "step 100" in t[-1]
+
+
+def test_coupled_run_resumed_between_flow_solves_is_bit_identical(tmp_path):
+    """The checkpoint falls between two flow solves (step 250, solves every 100): the fluid
+    fields of the last solve travel with the engine state."""
+    over = ["run.until=", "run.steps=1200", "recorder.interval=250", "output.vtk_interval=0", "output.plots=false"]
+    case, _ = C.load_case(CASES / "goaf" / "goaf_quick.toml", overrides=over)
+    assert case["fluid"]["solve_interval"] == 100
+    C.run_case(case, tmp_path / "ref", threads=2, quiet=True)
+    with pytest.raises(R.Interrupted, match="at step 250"):
+        C.run_case(case, tmp_path / "cut", threads=2, quiet=True, _stop_at=200)
+    R.resume_run(tmp_path / "cut", quiet=True)
+    a = (tmp_path / "ref" / "goaf_quick.csv").read_text()
+    assert a == (tmp_path / "cut" / "goaf_quick.csv").read_text()
+    assert "fluid.pressure_drop" in a.splitlines()[0]
