@@ -188,3 +188,21 @@ def test_series_pvd_lists_complete_frames(tmp_path, monkeypatch):
         s.write()
     assert s.pvd("balls").read_bytes() == before                    # the old collection is intact
     assert not [f for f in (tmp_path / "vtk").iterdir() if f.name.endswith(".part")]
+
+
+def test_cylinder_wall_is_a_closed_strip_of_its_radius(tmp_path):
+    m = seepdem.Model(threads=1)
+    m.add_balls([[0.0, 0.0, 0.01]], 0.002)
+    m.add_wall("floor", [0, 0, 0], [0, 0, 1])
+    m.add_cylinder_wall("side", [0.0, 0.0, 0.0], 0.03, zmin=0.0, zmax=0.05)
+    m.add_wall("lid", [0, 0, 0.05], [0, 0, -1])
+    path = V.write_walls_vtp(tmp_path / "w.vtp", m, box=([-0.04, -0.04, 0.0], [0.04, 0.04, 0.05]))
+    data = read(path)
+    assert data.GetNumberOfPolys() == 2 and data.GetNumberOfStrips() == 1
+    cd = arrays(data.GetCellData())
+    assert cd["wall_index"].tolist() == [m.walls["floor"].index, m.walls["lid"].index, m.walls["side"].index]
+    strip = data.GetCell(2)
+    pts = np.array([strip.GetPoints().GetPoint(k) for k in range(strip.GetNumberOfPoints())])
+    assert np.allclose(np.hypot(pts[:, 0], pts[:, 1]), 0.03)
+    assert np.allclose(sorted(set(np.round(pts[:, 2], 12))), [0.0, 0.05])
+    assert np.allclose(pts[:2], pts[-2:])                      # closed around

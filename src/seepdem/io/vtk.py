@@ -7,8 +7,9 @@ Files (all XML VTK 1.0, little-endian, raw binary appended data with UInt64 bloc
   unbalanced force: contacts, gravity, body and applied forces), ``fluid_force`` [N] (when a
   coupling is given), ``displacement`` [m] since a reference (NaN for balls without one),
   ``group`` (int32 index into ``group_names``), ``id`` (int64);
-- walls ``.vtp`` (PolyData, one polygon per wall): a rectangle is its four corners, an infinite
-  plane is clipped to a box (a convex polygon of 3 to 6 corners; openings are not drawn); cell
+- walls ``.vtp`` (PolyData, one cell per wall): a rectangle is its four corners, an infinite
+  plane is clipped to a box (a convex polygon of 3 to 6 corners; openings are not drawn), a
+  cylinder is a closed triangle strip (after the polygons, as VTK orders cells); cell
   arrays ``wall_index``, ``normal``, ``velocity`` [m/s], ``force`` [N], ``normal_force`` [N]
   (compression +), ``stress`` [Pa] (NaN for a plane without an area), ``servo`` (0/1);
 - fluid grid ``.vti`` (ImageData): cell arrays of whatever the coupling holds: ``porosity``,
@@ -93,16 +94,19 @@ def _atomic_write_bytes(path: Path, data: bytes) -> Path:
 
 
 def _polydata(app: _Appended, points, point_data: dict, cell_data: dict, verts=None, polys=None,
-              field: dict | None = None) -> str:
-    """One PolyData piece; verts/polys are (connectivity, offsets)."""
+              field: dict | None = None, strips=None) -> str:
+    """One PolyData piece; verts/polys/strips are (connectivity, offsets).  VTK numbers the
+    cells verts first, then polys, then strips: cell data follows that order."""
     n_verts = 0 if verts is None else len(verts[1])
     n_polys = 0 if polys is None else len(polys[1])
+    n_strips = 0 if strips is None else len(strips[1])
     parts = [f'<PolyData>{app.field_data(field or {})}<Piece NumberOfPoints="{len(points)}" '
-             f'NumberOfVerts="{n_verts}" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="{n_polys}">']
+             f'NumberOfVerts="{n_verts}" NumberOfLines="0" NumberOfStrips="{n_strips}" '
+             f'NumberOfPolys="{n_polys}">']
     parts.append("<PointData>" + "".join(app.array(k, v) for k, v in point_data.items()) + "</PointData>")
     parts.append("<CellData>" + "".join(app.array(k, v) for k, v in cell_data.items()) + "</CellData>")
     parts.append("<Points>" + app.array(None, np.asarray(points, float).reshape(-1, 3), 3) + "</Points>")
-    for tag, cells in (("Verts", verts), ("Polys", polys)):
+    for tag, cells in (("Verts", verts), ("Polys", polys), ("Strips", strips)):
         if cells is not None:
             parts.append(f"<{tag}>" + app.array("connectivity", np.asarray(cells[0], np.int64)) +
                          app.array("offsets", np.asarray(cells[1], np.int64)) + f"</{tag}>")
@@ -230,18 +234,43 @@ def _wall_polygon(wall, lo, hi) -> np.ndarray:
     return np.array([c - h * u - h * v, c + h * u - h * v, c + h * u + h * v, c - h * u + h * v])
 
 
+def _cylinder_strip(wall, lo, hi, segments: int = 48) -> np.ndarray:
+    """Points of a triangle strip around a cylinder wall: pairs (bottom, top) at ``segments``
+    angles, closed; an open end is cut where the axis leaves the box ``lo``, ``hi``."""
+    a = np.asarray(wall.normal, float)
+    p = np.asarray(wall.position, float)
+    zmin, zmax = wall.axial_range
+    if not (np.isfinite(zmin) and np.isfinite(zmax)):
+        # the extent of the box along the axis, measured from the axis point
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        t = (corners - p) @ a
+        zmin = zmin if np.isfinite(zmin) else float(t.min())
+        zmax = zmax if np.isfinite(zmax) else float(t.max())
+    u = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(a, u)
+    out = []
+    for ang in np.linspace(0.0, 2.0 * np.pi, segments + 1):
+        rim = p + wall.radius * (np.cos(ang) * u + np.sin(ang) * v)
+        out += [rim + zmin * a, rim + zmax * a]
+    return np.array(out)
+
+
 def write_walls_vtp(path, model, *, box=None, field: dict | None = None) -> Path:
-    """Write the walls of ``model`` as ``.vtp`` polygons, one cell per wall in ``model.walls``
-    order (see the module notes); infinite planes are clipped to ``box`` = (lo, hi) [m]
-    (default: ``scene_box(model)``)."""
+    """Write the walls of ``model`` as ``.vtp`` cells, one per wall: planes and rectangles as
+    polygons (infinite planes clipped to ``box`` = (lo, hi) [m], default ``scene_box(model)``)
+    in ``model.walls`` order, then cylinders as closed triangle strips (VTK puts strips after
+    polygons); the ``wall_index`` cell array says which wall a cell is."""
     lo, hi = (np.asarray(box[0], float), np.asarray(box[1], float)) if box is not None else scene_box(model)
-    pts, conn, offs = [], [], []
-    walls = list(model.walls.values())
+    pts, conn, offs, sconn, soffs = [], [], [], [], []
+    allw = list(model.walls.values())
+    walls = [w for w in allw if w.kind != "cylinder"] + [w for w in allw if w.kind == "cylinder"]
     for w in walls:
-        poly = _wall_polygon(w, lo, hi)
-        conn.extend(range(len(pts), len(pts) + len(poly)))
+        cyl = w.kind == "cylinder"
+        poly = _cylinder_strip(w, lo, hi) if cyl else _wall_polygon(w, lo, hi)
+        (sconn if cyl else conn).extend(range(len(pts), len(pts) + len(poly)))
         pts.extend(poly)
-        offs.append(len(conn))
+        (soffs if cyl else offs).append(len(sconn if cyl else conn))
     k = len(walls)
     cd = {"wall_index": np.array([w.index for w in walls], np.int32),
           "normal": np.array([w.normal for w in walls], float).reshape(k, 3),
@@ -251,8 +280,9 @@ def write_walls_vtp(path, model, *, box=None, field: dict | None = None) -> Path
           "stress": np.array([w.stress if w.area is not None else np.nan for w in walls], float),
           "servo": np.array([w.servo_active for w in walls], np.int32)}
     app = _Appended()
-    body = _polydata(app, np.asarray(pts, float).reshape(-1, 3), {}, cd, polys=(conn, offs),
-                     field={"time": model.time, "step": model.step, **(field or {})})
+    body = _polydata(app, np.asarray(pts, float).reshape(-1, 3), {}, cd, polys=(conn, offs) if offs else None,
+                     field={"time": model.time, "step": model.step, **(field or {})},
+                     strips=(sconn, soffs) if soffs else None)
     return _atomic_write_bytes(Path(path), _document("PolyData", body, app))
 
 
