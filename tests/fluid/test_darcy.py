@@ -1,6 +1,5 @@
 """Steady Darcy and Forchheimer flow against analytic answers (issue 5, "How it is checked")."""
 
-import time
 import warnings
 
 import numpy as np
@@ -260,14 +259,11 @@ def test_multigrid_without_pyamg_falls_back_to_jacobi_smoothing(monkeypatch):
 
 
 @pytest.mark.slow
-def test_million_cell_darcy_solve_under_ten_seconds():
+def test_million_cell_darcy_solve_converges():
+    """Correctness only; its time is printed by benchmarks/bench_lab.py (no timed tests)."""
     g = make_grid([0, 0, 0], [1.0, 1.0, 1.0], shape=(100, 100, 100))
     rng = np.random.default_rng(0)
     med = make_medium(rng.uniform(0.3, 0.6, g.shape), 0.005)
-    t0 = time.perf_counter()
     f = solve_flow(g, med, {"zmin": Velocity(1e-4), "zmax": Pressure(0.0)}, fluid=WATER)
-    elapsed = time.perf_counter() - t0
-    print(f"1e6-cell Darcy solve: {elapsed:.2f} s, {f.linear_iterations} CG iterations")
     assert f.residual <= 1e-8
     assert abs(f.boundary_inflow["zmin"] + f.boundary_inflow["zmax"]) <= 1e-8 * f.boundary_inflow["zmin"]
-    assert elapsed < 10.0

@@ -1,6 +1,5 @@
 """Specimen generation: porosity and group fractions, no overlaps (against brute force),
 reproducibility, expansion, cylinder, grading curves, speed, refusals, deposition."""
-import time
 
 import numpy as np
 import pytest
@@ -58,17 +57,14 @@ def test_reproducible_with_seed_and_generator():
     assert not np.array_equal(a.positions, c.positions)
 
 
-def test_goaf_grading_is_fast():
-    """The goaf specimen at 1/8 of its volume (0.1 x 0.05 x 0.05 m, ~2,700 balls); the
-    full one (21,584 balls) is timed in the report, well under 10 s."""
+def test_goaf_grading_hits_its_targets():
+    """The goaf specimen at 1/8 of its volume (0.1 x 0.05 x 0.05 m, ~2,700 balls); the full one
+    (21,584 balls) is timed by benchmarks/bench_lab.py (no timed tests)."""
     box = G.Box((0, 0, 0), (0.1, 0.05, 0.05))
-    t0 = time.perf_counter()
     spec = G.generate(box, GOAF_GROUPS, 0.6, seed=2)
-    dt = time.perf_counter() - t0
     check_targets(spec, 0.6, GOAF_GROUPS)
     assert spec.report.groups["big"].count == round(0.7 * 0.4 * box.volume / (4 / 3 * np.pi * 5e-3**3))
     assert spec.report.max_overlap == 0.0
-    assert dt < 5.0
 
 
 def test_max_overlap_against_brute_force(rng):

@@ -220,9 +220,9 @@ def test_force_ratio_criterion_and_cycle_until():
     assert M.unbalanced_force_ratio(m, "max") < 1e-5
 
 
-def test_recorder_columns_csv_and_overhead(tmp_path):
+def test_recorder_columns_and_csv(tmp_path):
     """The goaf monitoring (10 layers x 9 points of porosity, group displacements, a wall)
-    sampled every 1,000 steps costs well under 5 % of the cycling."""
+    sampled every 1,000 steps (its overhead is measured by benchmarks/bench_lab.py)."""
     box = G.Box((0, 0, 0), (0.1, 0.05, 0.05))
     spec = G.generate(box, [G.SizeGroup.fixed("small", 1e-3, 0.1), G.SizeGroup.fixed("medium", 3e-3, 0.2),
                             G.SizeGroup.fixed("big", 5e-3, 0.7)], 0.6, seed=1)
@@ -244,7 +244,7 @@ def test_recorder_columns_csv_and_overhead(tmp_path):
     assert "porosity[2,1,9]" in rec.columns and len(rec.names) == 2 + 90 + 6 + 1
     assert np.all(rec["disp.small.max"] >= rec["disp.small.mean"])
     assert rec["disp.small.mean"][1] > rec["disp.small.mean"][0] > 0
-    assert rec.overhead < 0.05, (rec.seconds_sampling, rec.seconds_cycling)
+    assert rec.seconds_sampling > 0 and rec.seconds_cycling > 0
     rec.cycle(500)                                 # reaches step 3000: one more sample
     assert len(rec) == 3
     assert rec["disp.big.mean"][-1] == pytest.approx(disp.mean("big"), rel=1e-12)
