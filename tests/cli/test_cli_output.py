@@ -4,8 +4,11 @@ import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
+
+from seepdem.cli import main
 
 TINY = """
 [case]
@@ -163,3 +166,17 @@ def test_interrupted_run_keeps_complete_frames(tiny, tmp_path, monkeypatch):
         reader.Update()
         assert reader.GetErrorCode() == 0 and reader.GetOutput().GetNumberOfPoints() > 0
     assert not [f for f in (tmp_path / "vtk").iterdir() if f.name.endswith(".part")]
+
+
+def test_goaf_reservoir_case_runs_a_few_steps(tmp_path, capsys):
+    """The study G case: the full specimen, 10 x 9 monitoring points following the roof, the
+    coupled flow on 0.05 m cells (2 x 2 x 4), a few hundred steps."""
+    case = Path(__file__).resolve().parents[2] / "cases" / "goaf" / "goaf_reservoir.toml"
+    out = tmp_path / "gr"
+    assert main(["run", str(case), "--out", str(out), "--quiet", "--set", "run.until=", "--set", "run.steps=300",
+                 "--set", "output.plots=false", "--set", "output.vtk_interval=0"]) == 0
+    header = (out / "goaf_reservoir.csv").read_text().splitlines()[0].split(",")
+    assert sum(h.startswith('"porosity[') for h in header) == 90
+    assert "fluid.pressure_drop" in header and "disp.small.mean" in header
+    side = json.loads((out / "goaf_reservoir.json").read_text())
+    assert side["balls"] == 21584 and side["fluid"]["cells"] == [2, 2, 4] and side["steps"] == 300
