@@ -88,6 +88,11 @@ void bind_coupling(nb::module_& m) {
        nb::arg("viscosity"), nb::arg("rho_g"), nb::arg("closure"), nb::arg("interstitial"),
        nb::arg("drag") = static_cast<int>(kDragDiFelice),
        "Enable the fluid force on a grid (fields zero, porosity 1 until set_fluid_fields).")
+    .def("set_fluid_interpolation", [](Engine& e, bool on) {
+        e.fluid.interpolate = on;
+        e.fluid_changed();
+    }, nb::arg("engine"), nb::arg("on"),
+       "Drag closure: fluid velocity and pressure gradient trilinear between cell centres (on) or the cell's own.")
     .def("set_fluid_fields", [](Engine& e, Arr3 flux, Arr1 porosity, Arr3 grad_p) {
         FluidField& f = e.fluid;
         const size_t nc = static_cast<size_t>(f.cells());

@@ -414,7 +414,7 @@ void Engine::compute_forces_impl(bool advance) {
             F[3 * i + 2] += mi * (gravity.z + b[2]);
             if (applied != nullptr)
                 for (int c = 0; c < 3; ++c) F[3 * i + c] += applied[3 * i + c];
-            if (fl && fcell[i] >= 0) add3(F, i, fluid_force_in_cell(ff, fcell[i], load3(v, i), r[i]));
+            if (fl && fcell[i] >= 0) add3(F, i, fluid_force_at(ff, fcell[i], load3(x, i), load3(v, i), r[i]));
         }
     }
     for (int iw = 0; iw < nw; ++iw) {

@@ -100,7 +100,7 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     // fluid fields of the last solve (the scratch arrays are rebuilt by every force pass)
     auto& f = e.fluid;
     io.pod(f.enabled); io.pod(f.lo); io.pod(f.h); io.pod(f.n); io.pod(f.density); io.pod(f.viscosity);
-    io.pod(f.rho_g); io.pod(f.closure); io.pod(f.drag); io.pod(f.interstitial);
+    io.pod(f.rho_g); io.pod(f.closure); io.pod(f.drag); io.pod(f.interstitial); io.pod(f.interpolate);
     io.vec(f.flux); io.vec(f.porosity); io.vec(f.grad_p); io.vec(f.log_porosity); io.vec(f.cell_terms);
 }
 

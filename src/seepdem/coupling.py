@@ -118,6 +118,7 @@ class Coupling:
     gravity: object = "model"
     warn: bool = True
     porosity_source: bool = False
+    interpolate: bool = False
 
     porosity: PorosityField | None = field(default=None, init=False)
     medium: Medium | None = field(default=None, init=False)
@@ -141,6 +142,11 @@ class Coupling:
             raise TypeError(f"grid: expected a seepdem.fluid.Grid, got {type(self.grid).__name__}")
         if not isinstance(self.porosity_source, bool):
             raise ValueError(f"porosity_source = {self.porosity_source!r}: must be True or False")
+        if not isinstance(self.interpolate, bool):
+            raise ValueError(f"interpolate = {self.interpolate!r}: must be True or False")
+        if self.interpolate and self.closure != "drag":
+            raise ValueError("interpolate = True: only with closure 'drag' (the momentum closure shares each "
+                             "cell's -V grad p among its balls)")
         if self.porosity_source and "source" in self.flow_options:
             raise ValueError("porosity_source = True: cannot be combined with flow_options['source']")
         self._next_porosity = self.model.step
@@ -196,7 +202,7 @@ class Coupling:
         if self.porosity_source:
             self._previous = (self.porosity.porosity.copy(), now)
         push_fields(self.model, self.grid, flow, self.medium, velocity=self.velocity, closure=self.closure,
-                    drag=self.drag)
+                    drag=self.drag, interpolate=self.interpolate)
         self.timers["push"] += time.perf_counter() - t1
         rec = self._record(step, flow)
         if source is not None:
@@ -252,11 +258,13 @@ class Coupling:
 
 
 def push_fields(model, grid: Grid, flow: FlowField, medium: Medium, *, velocity: str, closure: str,
-                drag: str = "di_felice") -> None:
+                drag: str = "di_felice", interpolate: bool = False) -> None:
     """Put a solved flow into the engine: from now on every force evaluation adds the fluid force
     (``closure`` "drag" with the ``drag`` law, one of ``DRAGS``, on the ``velocity``
     "superficial"/"interstitial" slip, or "momentum"), with buoyancy when the flow was solved with
-    gravity."""
+    gravity.  ``interpolate`` (drag closure): the fluid velocity and the pressure gradient are
+    trilinear between the cell centres at each ball's centre (constant beyond the outermost
+    centres); the drag law's porosity is the ball's own cell's."""
     one_of("velocity", velocity, VELOCITIES)
     one_of("closure", closure, CLOSURES)
     if closure == "drag":
@@ -268,6 +276,7 @@ def push_fields(model, grid: Grid, flow: FlowField, medium: Medium, *, velocity:
                          (rho * g).tolist(), _core.CLOSURE_MOMENTUM if closure == "momentum" else _core.CLOSURE_DRAG,
                          velocity == "interstitial", _DRAG_CODES.get(drag, _core.DRAG_DI_FELICE))
     phi = np.broadcast_to(np.asarray(medium.porosity, float), grid.shape)
+    _core.set_fluid_interpolation(e, bool(interpolate) and closure == "drag")
     _core.set_fluid_fields(e, np.ascontiguousarray(flow.flux.reshape(-1, 3), dtype=float),
                            np.ascontiguousarray(phi.ravel(), dtype=float),
                            np.ascontiguousarray(flow.grad_p_dynamic.reshape(-1, 3), dtype=float))

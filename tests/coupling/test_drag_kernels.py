@@ -120,3 +120,45 @@ def test_bad_drag_code_is_refused():
     grid = make_grid([0, 0, 0], [0.1, 0.1, 0.1], shape=1)
     with pytest.raises(ValueError, match="drag = 'stokes'"):
         Coupling(m, grid, {}, drag="stokes")
+
+
+@pytest.mark.parametrize("law", ["di_felice", "beetstra"])
+def test_interpolated_fields_are_exact_for_linear_fields(law):
+    """With interpolation on, a flux and a pressure gradient that vary linearly between the cell
+    centres reach each ball as their value at its centre (trilinear is exact there), and the
+    drag law takes the porosity of the ball's own cell."""
+    n = (4, 3, 5)
+    h = np.array([0.02, 0.03, 0.025])
+    centres = np.stack(np.meshgrid(*[(np.arange(k) + 0.5) * hh for k, hh in zip(n, h)], indexing="ij"),
+                       axis=-1).reshape(-1, 3)
+    a, B = np.array([0.01, -0.02, 0.03]), np.array([[0.1, 0.2, -0.1], [0.0, 0.3, 0.1], [-0.2, 0.1, 0.4]])
+    g0, G = np.array([100.0, -50.0, 9810.0]), np.array([[1e3, 0, 2e3], [0, -1e3, 0], [5e2, 0, 1e3]])
+    q = a + centres @ B.T
+    grad = g0 + centres @ G.T
+    rng = np.random.default_rng(3)
+    phi = rng.uniform(0.35, 0.7, centres.shape[0])
+    lo_in, hi_in = 0.5 * h, (np.array(n) - 0.5) * h          # between the outermost centres
+    x = rng.uniform(lo_in, hi_in, (60, 3))
+    m = seepdem.Model(threads=2)
+    m.add_balls(x, 1e-4, 2600.0, velocity=rng.normal(0, 1e-3, (60, 3)))
+    m.set_contact(LinearContact(kn=1e5, ks=5e4, friction=0.5))
+    e = m._engine
+    _core.set_fluid_grid(e, [0.0, 0.0, 0.0], h.tolist(), list(n), RHO, MU, [0.0, 0.0, -RHO * 9.81],
+                         _core.CLOSURE_DRAG, False, CODES[law])
+    _core.set_fluid_fields(e, np.ascontiguousarray(q), phi.copy(), np.ascontiguousarray(grad))
+    plain = fluid_forces(m).copy()
+    _core.set_fluid_interpolation(e, True)
+    got = fluid_forces(m)
+    b = m.balls
+    cell = np.floor(b.position / h).astype(int)
+    c = (cell[:, 0] * n[1] + cell[:, 1]) * n[2] + cell[:, 2]
+    u = a + b.position @ B.T
+    gp = g0 + b.position @ G.T
+    ref = (DRAG_LAWS[law](b.radius, u - b.velocity, phi[c], RHO, MU) + pressure_gradient_force(b.radius, gp)
+           + buoyancy_force(b.radius, RHO, np.array([0.0, 0.0, -9.81])))
+    scale = np.abs(ref).max(axis=1, keepdims=True)
+    assert np.all(np.abs(got - ref) <= 1e-9 * scale)
+    assert np.abs(plain - ref).max() > 1e-3 * np.abs(ref).max()    # the cell values alone differ
+    with pytest.raises(ValueError, match="interpolate = True: only with closure 'drag'"):
+        Coupling(m, make_grid([0, 0, 0], [0.08, 0.09, 0.125], shape=n), {"zmin": Pressure(1.0)},
+                 closure="momentum", interpolate=True)

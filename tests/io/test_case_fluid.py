@@ -4,6 +4,7 @@ coupled run's fluid columns, VTK grid and pressure-profile plot."""
 import json
 import math
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from seepdem.coupling import Coupling
 from seepdem.fluid import FlowRate, Impermeable, Pressure, Velocity
 from seepdem.io import case as C
 from seepdem.io.plots import read_columns
+
+CASES_DIR = Path(__file__).resolve().parents[2] / "cases"
 
 pytestmark = [pytest.mark.filterwarnings("ignore::seepdem.fluid.FlowRegimeWarning"),
               pytest.mark.filterwarnings("ignore::seepdem.fluid.FluidAccuracyWarning")]
@@ -193,3 +196,13 @@ def test_coupled_run_columns_vtk_and_plot(tmp_path, capsys):
     p = vtk_to_numpy(reader.GetOutput().GetCellData().GetArray("pressure"))
     np.testing.assert_allclose(p, prof[-1], rtol=1e-12)              # one cell per layer: the layer mean
     assert "pressure_profile" in {f.rsplit("/", 1)[-1][:-4] for f in s["plots"]}
+
+
+def test_interpolate_and_source_keys():
+    case, _ = C.load_case(CASES_DIR / "goaf" / "goaf_quick.toml",
+                          overrides=["fluid.interpolate=true", "fluid.porosity_source=true"])
+    c = C.build_case(case, threads=1).coupling
+    assert c.interpolate is True and c.porosity_source is True
+    with pytest.raises(C.CaseError, match="fluid.interpolate = true: only with closure 'drag'"):
+        C.load_case(CASES_DIR / "goaf" / "goaf_quick.toml",
+                    overrides=["fluid.interpolate=true", "fluid.closure=momentum"])

@@ -32,7 +32,7 @@ Vec3 fluid_force_total(FluidField& f, std::int64_t n, const double* x, const dou
         for (std::int64_t i = i0; i < i1; ++i) {
             const std::int64_t c = fluid_cell(ff.lo, ff.h, ff.n, load3(x, i));
             if (c < 0) continue;
-            s = s + fluid_force_in_cell(ff, c, load3(v, i), r[i]);
+            s = s + fluid_force_at(ff, c, load3(x, i), load3(v, i), r[i]);
             vol += sphere_volume(r[i]);
         }
         double* p = part.data() + 4 * static_cast<std::size_t>(t);

@@ -57,6 +57,7 @@ struct FluidField {
     int closure = kClosureDrag;
     int drag = kDragDiFelice;        // drag law of the "drag" closure
     bool interstitial = false;       // drag fed with q / phi instead of q
+    bool interpolate = false;        // drag closure: u and G trilinear between cell centres
     std::vector<double> flux;        // (ncells, 3) superficial velocity q [m/s]
     std::vector<double> porosity;    // (ncells) phi [-]
     std::vector<double> grad_p;      // (ncells, 3) dynamic pressure gradient grad P [Pa/m]
@@ -262,11 +263,52 @@ SEEPDEM_INLINE Vec3 fluid_force_in_cell(const FluidField& f, std::int64_t c, Vec
     return fluid_force_drag_terms(f.drag, r, v, f.cell_terms.data() + c * kCellTerms, f.density, f.viscosity);
 }
 
+// The drag-closure velocity u and G = grad P + rho_f g at x, trilinear between the cell
+// centres (constant beyond the outermost centres, and along an axis of one cell).
+SEEPDEM_INLINE void interpolate_cell_terms(const FluidField& f, Vec3 x, Vec3& u, Vec3& g) {
+    const double xs[3] = {x.x, x.y, x.z}, los[3] = {f.lo.x, f.lo.y, f.lo.z}, hs[3] = {f.h.x, f.h.y, f.h.z};
+    int i0[3];
+    double w1[3];
+    for (int a = 0; a < 3; ++a) {
+        const double t = (xs[a] - los[a]) / hs[a] - 0.5;
+        int i = t < 0.0 ? 0 : static_cast<int>(t);
+        if (i > f.n[a] - 2) i = f.n[a] > 1 ? f.n[a] - 2 : 0;
+        double fr = f.n[a] > 1 ? t - i : 0.0;
+        fr = fr < 0.0 ? 0.0 : (fr > 1.0 ? 1.0 : fr);
+        i0[a] = i;
+        w1[a] = fr;
+    }
+    u = {0.0, 0.0, 0.0};
+    g = {0.0, 0.0, 0.0};
+    for (int c = 0; c < 8; ++c) {
+        const int di = c >> 2, dj = (c >> 1) & 1, dk = c & 1;
+        const double w = (di ? w1[0] : 1.0 - w1[0]) * (dj ? w1[1] : 1.0 - w1[1]) * (dk ? w1[2] : 1.0 - w1[2]);
+        if (w == 0.0) continue;
+        const int ii = i0[0] + di, jj = i0[1] + dj, kk = i0[2] + dk;
+        if (ii >= f.n[0] || jj >= f.n[1] || kk >= f.n[2]) continue;   // weight 0 on an axis of one cell
+        const double* t = f.cell_terms.data() + ((static_cast<std::int64_t>(ii) * f.n[1] + jj) * f.n[2] + kk) * kCellTerms;
+        u = u + w * Vec3{t[kCellU], t[kCellU + 1], t[kCellU + 2]};
+        g = g + w * Vec3{t[kCellG], t[kCellG + 1], t[kCellG + 2]};
+    }
+}
+
+// Fluid force on a ball at x in cell c (c >= 0): the cell's fields, or with f.interpolate (drag
+// closure) u and G interpolated to x and the drag law's porosity terms of the ball's own cell.
+SEEPDEM_INLINE Vec3 fluid_force_at(const FluidField& f, std::int64_t c, Vec3 x, Vec3 v, double r) {
+    if (!f.interpolate || f.closure == kClosureMomentum) return fluid_force_in_cell(f, c, v, r);
+    Vec3 u, g;
+    interpolate_cell_terms(f, x, u, g);
+    const Vec3 fd = drag_law_force(f.drag, r, u - v, f.cell_terms.data() + c * kCellTerms + kCellLaw, f.density,
+                                   f.viscosity);
+    const double k = -(4.0 / 3.0) * kPi * (r * r * r);
+    return fd + k * g;
+}
+
 // Fluid force on a ball at x (zero outside the grid).
 inline Vec3 fluid_force_on(const FluidField& f, Vec3 x, Vec3 v, double r) {
     const std::int64_t c = fluid_cell(f.lo, f.h, f.n, x);
     if (c < 0) return {0.0, 0.0, 0.0};
-    return fluid_force_in_cell(f, c, v, r);
+    return fluid_force_at(f, c, x, v, r);
 }
 
 // Sum of the fluid force over the balls inside the grid [N] and their volume [m^3]

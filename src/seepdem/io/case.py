@@ -255,6 +255,10 @@ SCHEMA: dict[str, Section] = {
         "drag": _k("str", "di_felice", "drag law (closure drag)", choices=("di_felice",)),
         "velocity": _k("str", "superficial", "fluid velocity in the drag law: q (as PFC) or q / porosity",
                        choices=("superficial", "interstitial")),
+        "interpolate": _k("bool", False, "closure drag: the fluid velocity and pressure gradient trilinear between "
+                                         "the cell centres at each ball (default: the ball's cell's values)"),
+        "porosity_source": _k("bool", False, "add the -dphi/dt mass source to the flow solve (known to be "
+                                             "unstable with the centre method)"),
         "solve_interval": _k("int", 100, "N: steps between flow solves", "steps", lo=1),
         "porosity_interval": _k("int", None, "M: steps between porosity deposits (default: solve_interval)",
                                 "steps", lo=1),
@@ -616,6 +620,11 @@ def flow_axis(case: dict) -> tuple[int, bool]:
 def _check_fluid(case: dict, warnings: list[str]) -> None:
     from ..fluid.porosity import CENTRE_MIN_RATIO as centre_min
     fl = case["fluid"]
+    if fl["interpolate"] and fl["closure"] != "drag":
+        raise CaseError(f"fluid.interpolate = true: only with closure 'drag' (got closure {fl['closure']!r})")
+    if fl["porosity_source"] and fl["porosity_method"] == "centre":
+        warnings.append("fluid.porosity_source with porosity_method 'centre': the source term is known to be "
+                        "unstable with the centre method")
     if (fl["lo"] is None) != (fl["hi"] is None):
         raise CaseError(f"fluid.{'hi' if fl['hi'] is None else 'lo'}: missing (give lo and hi together, or "
                         f"neither for the specimen's box) [m]")
@@ -1091,7 +1100,8 @@ def _coupling(m, case):
                         drag=fl["drag"], velocity=fl["velocity"], closure=fl["closure"],
                         porosity_every=fl["porosity_interval"], solve_every=fl["solve_interval"],
                         porosity_method=fl["porosity_method"], porosity_options=porosity, medium_options=medium,
-                        flow_options={"regime": fl["regime"]}, gravity="model" if fl["gravity"] else None)
+                        flow_options={"regime": fl["regime"]}, gravity="model" if fl["gravity"] else None,
+                        interpolate=fl["interpolate"], porosity_source=fl["porosity_source"])
     except (ValueError, TypeError) as exc:
         raise CaseError(f"fluid: {exc}") from None
 
