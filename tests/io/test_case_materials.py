@@ -92,3 +92,10 @@ def test_group_body_force_adds_to_gravity(tmp_path):
     assert free[small].sum() > 10 and free[~small].sum() > 0
     assert np.allclose(fz[free & small], -2.0, rtol=1e-12)
     assert np.allclose(fz[free & ~small], -1.0, rtol=1e-12)
+
+
+def test_override_of_an_absent_array_entry_names_the_count():
+    with pytest.raises(C.CaseError, match=r"--set servos.0: no entry 0 \(the case has 0 \[\[servos\]\] tables\)"):
+        C.load_case(CASES / "validation" / "settle_column.toml", overrides=["servos.0.stress=1e6"])
+    case, _ = C.load_case(CASES / "goaf" / "goaf_small.toml", overrides=["servos.0.stress=2e6"])
+    assert case["servos"][0]["stress"] == 2e6

@@ -179,7 +179,7 @@ def test_local_dask_cluster_runs_unpinned_worker_processes(tmp_path):
 @pytest.mark.parametrize("argv, expected", [
     (["--param", "servo.stress=1e6"], "--param servo.stress=1e6: servo: unknown section; did you mean 'servos'?"),
     (["--param", "servos.0.stress=1e6,-1"], "--param servos.0.stress=-1: servos[0].stress = -1.0: must be >= 0"),
-    (["--param", "servos.2.stress=1e6"], "--param servos.2.stress=1e6: servos.2: no entry 2 (there are 1)"),
+    (["--param", "servos.2.stress=1e6"], "--param servos.2.stress=1e6: servos.2: no entry 2 (the case has 1 [[servos]] table)"),
     (["--param", "servos.0.stres=1e6"], "servos[0].stres: unknown key; did you mean 'stress'?"),
     (["--param", "servos.0.stress"], "expected KEY=V1,V2,..."),
     (["--param", "servos.0.stress=1,1"], "--param servos.0.stress=1: the value is repeated"),

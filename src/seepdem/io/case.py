@@ -501,8 +501,13 @@ def apply_override(raw: dict, item: str) -> None:
     for i, p in enumerate(parts[:-1]):
         if isinstance(node, list):
             if not p.isdigit() or int(p) >= len(node):
-                raise CaseError(f"--set {'.'.join(parts[:i + 1])}: no entry {p} (there are {len(node)})")
+                raise CaseError(f"--set {'.'.join(parts[:i + 1])}: no entry {p} (the case has {len(node)} "
+                                f"[[{parts[0]}]] table{'' if len(node) == 1 else 's'})")
             node = node[int(p)]
+        elif i == 0 and SCHEMA[p].form == "array":
+            node = node.get(p, [])             # an array of tables: address its entries by index
+            if isinstance(node, dict):
+                node = [node]
         else:
             node = node.setdefault(p, {})
         if not isinstance(node, (dict, list)):
