@@ -258,7 +258,8 @@ void Engine::compute_forces_impl(bool advance) {
     const std::int32_t* bb1 = bonds.b1.data();
     const std::int32_t* bb2 = bonds.b2.data();
     double* bstate = bonds.state.data();
-    std::vector<std::uint8_t> bgone(upd && nbonds > 0 ? nbonds : 0, 0);
+    if (upd && nbonds > 0) bonds.keep.resize(static_cast<std::size_t>(nbonds));   // no allocation once sized
+    std::uint8_t* bkeep = bonds.keep.data();
     std::int64_t nbroke = 0;
 
 #pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke)
@@ -322,6 +323,7 @@ void Engine::compute_forces_impl(bool advance) {
         if (nbonds > 0) {
             const std::int64_t q0 = std::lower_bound(bb1, bb1 + nbonds, i0) - bb1;
             const std::int64_t q1 = std::lower_bound(bb1, bb1 + nbonds, i1) - bb1;
+            if (upd) std::fill(bkeep + q0, bkeep + q1, std::uint8_t{1});
             for (std::int64_t q = q0; q < q1; ++q) {
                 const std::int64_t i = bb1[q], j = bb2[q];
                 const int k = pair[grp[i] * ng + grp[j]];
@@ -332,7 +334,7 @@ void Engine::compute_forces_impl(bool advance) {
                 const ContactResult c = evaluate_parallel_bond(models[k], g, bstate + q * kPBState, h, upd);
                 if (c.broke) {
                     if (upd) {
-                        bgone[q] = 1;
+                        bkeep[q] = 0;
                         ++nbroke;
                         const Vec3 cp = load3(x, i) - g.cr1 * g.n;
                         broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
@@ -431,10 +433,7 @@ void Engine::compute_forces_impl(bool advance) {
     for (auto& f : foreign_)   // keep the records' memory in proportion to their use
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
-    if (nbroke > 0) {   // broken parallel bonds leave the list (in order: deterministic)
-        for (auto& g : bgone) g = !g;
-        bonds.compact(bgone);
-    }
+    if (nbroke > 0) bonds.compact(bkeep);   // broken parallel bonds leave the list (in order: deterministic)
     forces_valid_ = true;
     t_force += seconds_since(t0);
     if (missing_model)
@@ -614,11 +613,7 @@ ContactRecords Engine::contacts() {
     // the parallel bonds by pair, to add each to its contact (or to stand alone across a gap)
     std::vector<std::pair<std::uint64_t, std::int64_t>> bkey;
     std::vector<char> bused(static_cast<std::size_t>(bonds.size()), 0);
-    auto key = [](std::int64_t a, std::int64_t b) {
-        if (a > b) std::swap(a, b);
-        return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint64_t>(b);
-    };
-    for (std::int64_t q = 0; q < bonds.size(); ++q) bkey.push_back({key(bonds.b1[q], bonds.b2[q]), q});
+    for (std::int64_t q = 0; q < bonds.size(); ++q) bkey.push_back({pair_key(bonds.b1[q], bonds.b2[q]), q});
     std::sort(bkey.begin(), bkey.end());
     // the force and moments of bond q on ball i (one of its ends), at the current state
     auto bond_on = [&](std::int64_t q, std::int64_t i, ContactGeom& g, ContactResult& c) {
@@ -667,8 +662,8 @@ ContactRecords Engine::contacts() {
             ContactResult c = evaluate_contact(table.models[k], g, he, dt, 0);
             // a parallel bond of the same pair acts in parallel: one record with the sum
             bool pb = false;
-            auto it = std::lower_bound(bkey.begin(), bkey.end(), std::make_pair(key(i, j), std::int64_t{-1}));
-            if (it != bkey.end() && it->first == key(i, j)) {
+            auto it = std::lower_bound(bkey.begin(), bkey.end(), std::make_pair(pair_key(i, j), std::int64_t{-1}));
+            if (it != bkey.end() && it->first == pair_key(i, j)) {
                 ContactGeom gb;
                 ContactResult cb;
                 if (bond_on(it->second, i, gb, cb)) {
@@ -708,16 +703,15 @@ ContactRecords Engine::contacts() {
 }
 
 std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, double gap) {
-    ensure_forces();
+    // the mask is by the current index: bring the neighbour list up to date without the
+    // pending spatial sort (that would reorder the balls under the mask)
+    if (dirty_) rebuild(nullptr);
     const std::int64_t n = balls.size();
     if (static_cast<std::int64_t>(selected.size()) != n) throw std::invalid_argument("bond_pairs: mask length");
     // the pairs already held by a parallel bond
     std::vector<std::uint64_t> held;
     held.reserve(static_cast<std::size_t>(bonds.size()));
-    for (std::int64_t q = 0; q < bonds.size(); ++q) {
-        const std::uint64_t a = std::min(bonds.b1[q], bonds.b2[q]), b = std::max(bonds.b1[q], bonds.b2[q]);
-        held.push_back((a << 32) | b);
-    }
+    for (std::int64_t q = 0; q < bonds.size(); ++q) held.push_back(pair_key(bonds.b1[q], bonds.b2[q]));
     std::sort(held.begin(), held.end());
     std::int64_t count = 0;
     for (std::int64_t i = 0; i < n; ++i) {
@@ -736,8 +730,7 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
                     ++count;
                 }
             } else {
-                const std::uint64_t a = std::min(i, j), b = std::max(i, j);
-                if (!std::binary_search(held.begin(), held.end(), (a << 32) | b)) {
+                if (!std::binary_search(held.begin(), held.end(), pair_key(i, j))) {
                     bonds.add(i, j);
                     ++count;
                 }

@@ -106,51 +106,52 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
 
 }  // namespace
 
+// What precedes the fields: identification, the layout check and the engine's private flags.
+struct Header {
+    std::uint64_t magic;
+    std::uint32_t version, params_size, wall_size;
+    std::int32_t threads;
+    std::int64_t next_id;
+    std::uint8_t dirty, forces_valid, unsorted;
+};
+
 std::string Engine::save_state() const {
     Writer w;
-    w.pod(kMagic);
-    w.pod(kVersion);
-    w.pod(static_cast<std::uint32_t>(sizeof(ContactParams)));
-    w.pod(static_cast<std::uint32_t>(sizeof(Wall)));
-    w.pod(static_cast<std::int32_t>(nthreads));
-    w.pod(next_id_);
-    w.pod(static_cast<std::uint8_t>(dirty_));
-    w.pod(static_cast<std::uint8_t>(forces_valid_));
-    w.pod(static_cast<std::uint8_t>(unsorted_));
+    Header h{};   // value-initialised: the padding bytes are zero, so equal states give equal blobs
+    h.magic = kMagic;
+    h.version = kVersion;
+    h.params_size = static_cast<std::uint32_t>(sizeof(ContactParams));
+    h.wall_size = static_cast<std::uint32_t>(sizeof(Wall));
+    h.threads = static_cast<std::int32_t>(nthreads);
+    h.next_id = next_id_;
+    h.dirty = dirty_;
+    h.forces_valid = forces_valid_;
+    h.unsorted = unsorted_;
+    w.pod(h);
     fields(w, *this, nl, balls, bonds);
     return std::move(w.out);
 }
 
 int Engine::load_state(const std::string& blob) {
     Reader r{blob};
-    std::uint64_t magic = 0;
-    std::uint32_t version = 0, sp = 0, sw = 0;
-    r.pod(magic);
-    if (magic != kMagic) throw std::runtime_error("engine state: not a seepdem engine state");
-    r.pod(version);
-    if (version != kVersion)
-        throw std::runtime_error("engine state: format version " + std::to_string(version) + ", this build reads " +
+    Header h{};
+    r.pod(h);
+    if (h.magic != kMagic) throw std::runtime_error("engine state: not a seepdem engine state");
+    if (h.version != kVersion)
+        throw std::runtime_error("engine state: format version " + std::to_string(h.version) + ", this build reads " +
                                  std::to_string(kVersion));
-    r.pod(sp);
-    r.pod(sw);
-    if (sp != sizeof(ContactParams) || sw != sizeof(Wall))
+    if (h.params_size != sizeof(ContactParams) || h.wall_size != sizeof(Wall))
         throw std::runtime_error("engine state: written by a different seepdem build (layout differs)");
-    std::int32_t saved_threads = 0;
-    r.pod(saved_threads);
     Engine e;   // read into a fresh engine, then swap: a failed read leaves this one as it was
-    r.pod(e.next_id_);
-    std::uint8_t d = 0, f = 0, u = 0;
-    r.pod(d);
-    r.pod(f);
-    r.pod(u);
-    e.dirty_ = d != 0;
-    e.forces_valid_ = f != 0;
-    e.unsorted_ = u != 0;
+    e.next_id_ = h.next_id;
+    e.dirty_ = h.dirty != 0;
+    e.forces_valid_ = h.forces_valid != 0;
+    e.unsorted_ = h.unsorted != 0;
     fields(r, e, e.nl, e.balls, e.bonds);
     if (r.at != blob.size()) throw std::runtime_error("engine state: trailing bytes (corrupt)");
     e.nthreads = nthreads;   // the thread count stays what this engine was given
     *this = std::move(e);
-    return saved_threads;
+    return h.threads;
 }
 
 }  // namespace seepdem

@@ -683,10 +683,9 @@ class Model:
         if not isinstance(material, Material):
             raise TypeError(f"set_material: material must be a seepdem.Material, got {type(material).__name__}")
         g = self._ensure_group(group) if group != WALL_GROUP else 0
-        names = {i: n for n, i in self._groups.items()}
         for other, mo in self._materials.items():
             if other != g and (min(g, other), max(g, other)) not in self._pair_models:
-                mix(material, mo, (names[g], names[other]))   # refuse now, naming both
+                mix(material, mo, (self.group_names[g], self.group_names[other]))   # refuse now, naming both
         self._materials[g] = material
         self._sync_contacts()
 
@@ -700,8 +699,7 @@ class Model:
         if (a, b) in self._pair_models:
             return self._pair_models[(a, b)]
         if a in self._materials and b in self._materials:
-            names = {i: n for n, i in self._groups.items()}
-            return mix(self._materials[a], self._materials[b], (names[a], names[b]))
+            return mix(self._materials[a], self._materials[b], (self.group_names[a], self.group_names[b]))
         return self._default_model
 
     def _sync_contacts(self) -> None:
@@ -727,7 +725,6 @@ class Model:
         surface gap is at most ``gap`` [m] and whose contact model has a bond slot
         (ContactBond, ParallelBond).  This is how a rock block is made from a cluster of
         spheres.  Returns the number of new bonds."""
-        self._engine.ensure_forces()   # a pending spatial sort must not reorder the balls under the mask
         n = len(self.balls)
         if ids is None and group is None:
             mask = np.ones(n, dtype=np.uint8)

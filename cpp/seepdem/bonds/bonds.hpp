@@ -10,6 +10,7 @@
 #pragma once
 
 #include <algorithm>
+#include <utility>
 #include <cstdint>
 #include <numeric>
 #include <vector>
@@ -18,9 +19,16 @@
 
 namespace seepdem {
 
+// A key for an unordered pair of ball indices (the same for (i, j) and (j, i)).
+inline std::uint64_t pair_key(std::int64_t a, std::int64_t b) {
+    if (a > b) std::swap(a, b);
+    return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint64_t>(b);
+}
+
 struct BondList {
     std::vector<std::int32_t> b1, b2;   // ball indices
     std::vector<double> state;          // kPBState doubles per bond
+    std::vector<std::uint8_t> keep;     // scratch of the force pass: 0 marks a bond broken in it
 
     std::int64_t size() const { return static_cast<std::int64_t>(b1.size()); }
     bool empty() const { return b1.empty(); }
@@ -38,6 +46,9 @@ struct BondList {
 
     // Keep the bonds with keep[k] != 0, in order.
     void compact(const std::vector<std::uint8_t>& keep) {
+        compact(keep.data());
+    }
+    void compact(const std::uint8_t* keep) {
         std::size_t o = 0;
         for (std::size_t k = 0; k < b1.size(); ++k) {
             if (!keep[k]) continue;
@@ -89,7 +100,7 @@ struct BondList {
 
     std::size_t bytes() const {
         return b1.capacity() * sizeof(std::int32_t) + b2.capacity() * sizeof(std::int32_t) +
-               state.capacity() * sizeof(double);
+               state.capacity() * sizeof(double) + keep.capacity();
     }
 };
 

@@ -234,10 +234,6 @@ def _new_state(case: dict, out_dir: Path, threads, say) -> dict:
             "setup_seconds": time.perf_counter() - t0, "wall_seconds": 0.0, "resumed": 0}
 
 
-def _save(path: Path, state: dict) -> None:
-    write_pickle(path, state)
-
-
 def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = False, log=None,
              progress: bool | None = None, _stop_at: int | None = None) -> dict:
     """Build and run a resolved case; writes the time series (+ sidecar) into ``out_dir``, and,
@@ -316,14 +312,14 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
                     stop.requested = "test stop"
                 if stop.requested is not None:
                     state["wall_seconds"] += time.perf_counter() - t_run
-                    _save(ck_path, state)
+                    write_pickle(ck_path, state)
                     partial_result(s)
                     raise Interrupted(f"interrupted ({stop.requested}) at step {s}; checkpoint {ck_path}; "
                                       f"continue with: seepdem run --resume {out_dir}")
                 if ck_every and s > first and s % ck_every == 0:
                     state["wall_seconds"] += time.perf_counter() - t_run
                     t_run = time.perf_counter()
-                    _save(ck_path, state)
+                    write_pickle(ck_path, state)
                 targets = [end, (s // chunk + 1) * chunk, (s // rec.interval + 1) * rec.interval]
                 if vtk_every:
                     targets.append((s // vtk_every + 1) * vtk_every)
