@@ -1,7 +1,7 @@
 """The ``seepdem`` command line.
 
-Exit codes: 0 done; 1 a run-time error; 2 bad input (case file, arguments), with one line
-naming the key; 3 the run diverged (output so far and a checkpoint of the last sane state
+Exit codes: 0 done; 1 a run-time error, or a validation case outside its tolerance; 2 bad
+input (case file, arguments), with one line naming the key; 3 the run diverged (output so far and a checkpoint of the last sane state
 kept); 130 interrupted by Ctrl-C / SIGTERM (checkpoint written: ``seepdem run --resume DIR``).
 """
 from __future__ import annotations
@@ -88,6 +88,12 @@ def _run(args) -> int:
     except Diverged as exc:
         print(f"seepdem: error: the run diverged: {exc}", file=sys.stderr)
         return 3
+    if "validation" in s:
+        res = s["validation"]
+        print(res.line())
+        if not args.quiet:
+            print(f"results in {s['out_dir']}/: {', '.join(res.files)}")
+        return 0 if res.passed else 1
     if not args.quiet:
         conv = "" if s["converged"] is None else (", equilibrium reached" if s["converged"]
                                                    else ", equilibrium NOT reached")

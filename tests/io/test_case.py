@@ -29,7 +29,10 @@ def test_cases_are_shipped():
 def test_every_shipped_case_passes_check(path, capsys):
     assert main(["check", str(path), "--threads", "1"]) == 0
     out = capsys.readouterr().out
-    assert "valid" in out and "time step" in out and "estimated run time" in out and "memory" in out
+    if "[validation]" in path.read_text():       # a validation case: the check and its parameters
+        assert "valid" in out and "validation check" in out and "tolerance" in out
+    else:
+        assert "valid" in out and "time step" in out and "estimated run time" in out and "memory" in out
 
 
 def test_docs_generated_from_schema():

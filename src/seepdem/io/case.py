@@ -495,8 +495,8 @@ def apply_override(raw: dict, item: str) -> None:
     parts = [p for p in key.strip().split(".") if p]
     if len(parts) < 2:
         raise CaseError(f"--set {item!r}: the key needs a section, e.g. run.steps")
-    if parts[0] not in SCHEMA:
-        raise CaseError(f"--set {parts[0]}: unknown section; {_suggest(parts[0], SCHEMA)}")
+    if parts[0] not in SCHEMA and parts[0] != "validation":
+        raise CaseError(f"--set {parts[0]}: unknown section; {_suggest(parts[0], [*SCHEMA, 'validation'])}")
     node = raw
     for i, p in enumerate(parts[:-1]):
         if isinstance(node, list):
@@ -504,7 +504,7 @@ def apply_override(raw: dict, item: str) -> None:
                 raise CaseError(f"--set {'.'.join(parts[:i + 1])}: no entry {p} (the case has {len(node)} "
                                 f"[[{parts[0]}]] table{'' if len(node) == 1 else 's'})")
             node = node[int(p)]
-        elif i == 0 and SCHEMA[p].form == "array":
+        elif i == 0 and p in SCHEMA and SCHEMA[p].form == "array":
             node = node.get(p, [])             # an array of tables: address its entries by index
             if isinstance(node, dict):
                 node = [node]
@@ -527,6 +527,8 @@ def resolve(raw: dict) -> tuple[dict, list[str]]:
     """Validate a parsed case; returns (the case with every default filled in, warnings).
     Raises CaseError on the first problem."""
     warnings: list[str] = []
+    if "validation" in raw:
+        return _resolve_validation(raw), warnings
     for key in raw:
         if key in NOT_YET:
             raise CaseError(f"[{key}]: {NOT_YET[key]}")
@@ -557,6 +559,53 @@ def resolve(raw: dict) -> tuple[dict, list[str]]:
             case[name] = _check_table(name, raw_sec, sec.keys)
     _cross_check(case, warnings)
     return case, warnings
+
+
+#: the sections a validation case ([validation] check = "...") reads
+VALIDATION_SECTIONS = ("case", "validation", "output")
+
+
+def _resolve_validation(raw: dict) -> dict:
+    """A validation case: [case], [validation] (``check`` and that check's parameters), [output]."""
+    from dataclasses import asdict
+
+    from ..validation.checks import CHECKS, check_params, make_check
+    for key in raw:
+        if key not in VALIDATION_SECTIONS:
+            raise CaseError(f"[{key}]: not read by a validation case (one with [validation]); it takes only "
+                            f"{', '.join(f'[{k}]' for k in VALIDATION_SECTIONS)}")
+    if "case" not in raw:
+        raise CaseError(f"[case]: missing section (required): {SCHEMA['case'].doc.split('.')[0]}")
+    val = raw["validation"]
+    if not isinstance(val, dict):
+        raise CaseError(f"validation = {_fmt(val)}: expected a table [validation]")
+    name = val.get("check")
+    if name is None:
+        raise CaseError(f"validation.check: missing (required): one of {', '.join(map(repr, CHECKS))}")
+    if name not in CHECKS:
+        raise CaseError(f"validation.check = {_fmt(name)}: {_suggest(str(name), CHECKS)} (the checks are "
+                        f"{', '.join(map(repr, CHECKS))})")
+    params = {k: copy.deepcopy(v) for k, v in val.items() if k != "check"}
+    try:
+        chk = make_check(name, params)
+    except KeyError as exc:
+        key = exc.args[0]
+        raise CaseError(f"validation.{key}: unknown parameter of check {name!r}; "
+                        f"{_suggest(key, check_params(name))}") from None
+    except (ValueError, TypeError) as exc:
+        raise CaseError(f"validation.{exc}") from None
+    return {"case": _check_table("case", raw["case"], SCHEMA["case"].keys),
+            "validation": {"check": name, **asdict(chk)},
+            "output": _check_table("output", raw.get("output", {}), SCHEMA["output"].keys)}
+
+
+def validation_check(case: dict):
+    """The check object of a resolved validation case (None for a simulation case)."""
+    val = case.get("validation")
+    if val is None:
+        return None
+    from ..validation.checks import make_check
+    return make_check(val["check"], {k: copy.deepcopy(v) for k, v in val.items() if k != "check"})
 
 
 def _switchable(sec: Section) -> bool:
@@ -1225,6 +1274,8 @@ def check_case(case: dict, threads: int | None = None) -> dict:
     """The summary `seepdem check` prints, without generating the specimen: expected ball
     counts per group, the critical time step (probe estimate), dt, steps, run time, memory."""
     from ..model import default_threads
+    if case.get("validation") is not None:
+        return {"name": case["case"]["name"], "validation": dict(case["validation"]), "warnings": []}
     cont = _container(case)
     sp = case["specimen"]
     vs = (1.0 - sp["porosity"]) * cont.volume
@@ -1259,6 +1310,11 @@ def check_case(case: dict, threads: int | None = None) -> dict:
 
 def format_check(s: dict) -> str:
     lines = [f"case {s['name']!r}: valid"]
+    if "validation" in s:
+        v = dict(s["validation"])
+        lines.append(f"  validation check    {v.pop('check')!r}")
+        lines += [f"    {k:18s}{val!r}" for k, val in v.items()]
+        return "\n".join(lines)
     lines.append(f"  balls (expected)    {s['total_balls']}  (" +
                  ", ".join(f"{k} {v}" for k, v in s["balls"].items()) + ")")
     lines.append(f"  time step           dt = {s['dt']:.4g} s, critical {s['critical_dt']:.4g} s "
@@ -1293,6 +1349,11 @@ def _duration(sec: float) -> str:
 def run_case(case: dict, out_dir, threads: int | None = None, quiet: bool = False, log=None,
              progress: bool | None = None, _stop_at: int | None = None) -> dict:
     """Build and run a resolved case (the loop, checkpoints and faults: :mod:`seepdem.io.runner`)."""
+    chk = validation_check(case)
+    if chk is not None:
+        from ..validation.checks import run_check
+        res = run_check(chk, out_dir, threads=threads or 1, case=case)
+        return {"validation": res, "out_dir": str(out_dir)}
     from .runner import run_case as _run
     return _run(case, out_dir, threads=threads, quiet=quiet, log=log, progress=progress, _stop_at=_stop_at)
 
@@ -1332,7 +1393,7 @@ def schema_markdown() -> str:
            "the value and what is allowed (`run.stepz: unknown key; did you mean 'steps'?`), and the exit "
            "code is 2. Physically dubious but legal choices (a time step near the critical one) are printed "
            "as warnings.", "",
-           "Exit codes: 0 success, 2 invalid case or argument, 1 the run failed, 130 interrupted.", "",
+           "Exit codes: 0 success, 2 invalid case or argument, 1 the run failed (or a validation case missed its tolerance), 3 the run diverged, 130 interrupted.", "",
            "`--set section.key=value` overrides a key before validation; the value is read as TOML "
            "(`--set run.steps=2000`, `--set groups.small.fraction=0.2`, `--set walls.0.lo=[0,0,0]`); "
            "setting one of `run.steps`, `run.time`, `run.until` replaces the other two.", "",
@@ -1341,7 +1402,11 @@ def schema_markdown() -> str:
            "(`seepdem run --quiet` turns it off).", "",
            "`[fluid]` couples the DEM to a coarse-grid seepage flow; without it the run is DEM only. "
            "The estimated run time of `check` counts the DEM only.", "",
-           "Not yet in case files: checkpoints and restart.", ""]
+           "`output.checkpoint_interval` writes checkpoints of the whole run; `seepdem run --resume DIR` "
+           "continues an interrupted run.", "",
+           "A case with a `[validation]` table is a **validation case** instead: it runs one of the "
+           "analytic checks below and reads only `[case]`, `[validation]` and `[output]` (see the end "
+           "of this page and `docs/validation.md`).", ""]
     for name, sec in SCHEMA.items():
         head = {"table": f"[{name}]", "array": f"[[{name}]]", "named": f"[{name}.<name>]"}[sec.form]
         state = " (required)" if sec.required else " (optional: off without it)" if _switchable(sec) else ""
@@ -1362,6 +1427,16 @@ def schema_markdown() -> str:
                                    for p, d in submodel_params(cls).items())
                     out.append(f"| {slot} | `\"{kw}\"` ({cls.__name__}) | {ps} |")
             out.append("")
+    from ..validation.checks import CHECKS, check_params
+    out += ["## `[validation]` (validation cases)", "",
+            "`check` names the check; its parameters are the other keys (all optional, SI units). The run "
+            "writes the check's CSV and PNG and `validation.json` (simulated value, reference, error, "
+            "tolerance); `seepdem run` prints one line and exits 1 when the error exceeds the tolerance.", "",
+            "| check | what it compares | parameters (default) |", "|---|---|---|"]
+    for kw, cls in CHECKS.items():
+        ps = ", ".join(f"`{p}` ({d})" for p, d in check_params(kw).items())
+        out.append(f"| `\"{kw}\"` | {' '.join((cls.__doc__ or '').split('.')[0].split())} | {ps} |")
+    out.append("")
     out += ["## Example", "", "See `cases/validation/settle_column.toml` and `cases/goaf/goaf_small.toml`.", ""]
     return "\n".join(out)
 

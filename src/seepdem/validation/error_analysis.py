@@ -373,6 +373,48 @@ def write_markdown(rows, path) -> Path:
     return path
 
 
+def plot_errors(rows, out_dir) -> list[Path]:
+    """``error_analysis.png``: velocity (top) and drag (bottom) error in % against R, one panel
+    per method, one curve per porosity (the study's figures); ``error_vs_porosity.png``: the same
+    against porosity, one curve per R."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..io.plots import save_png
+    out_dir = Path(out_dir)
+    methods = list(dict.fromkeys(r.method for r in rows))
+    files = []
+    for name, key, other in (("error_analysis.png", "ratio", "target_porosity"),
+                             ("error_vs_porosity.png", "target_porosity", "ratio")):
+        fig = Figure(figsize=(4.0 * len(methods), 6.4), dpi=110, layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(2, len(methods), sharex=True, sharey="row", squeeze=False)
+        for j, m in enumerate(methods):
+            sel = [r for r in rows if r.method == m]
+            for v in sorted({getattr(r, other) for r in sel}):
+                line = sorted((getattr(r, key), r) for r in sel if getattr(r, other) == v)
+                x = [a for a, _ in line]
+                label = f"φ = {v:g}" if other == "target_porosity" else f"R = {v:g}"
+                axes[0, j].plot(x, [100 * r.velocity_error for _, r in line], "o-", ms=3, label=label)
+                axes[1, j].plot(x, [100 * r.drag_error for _, r in line], "o-", ms=3, label=label)
+            axes[0, j].set_title(m)
+            for i in range(2):
+                ax = axes[i, j]
+                ax.grid(True, alpha=0.3)
+                ax.axhline(0.0, color="k", lw=0.8)
+                for lim in (-5.0, 5.0):
+                    ax.axhline(lim, color="k", lw=0.6, ls=":")
+                if key == "ratio":
+                    ax.set_xscale("log")
+            axes[1, j].set_xlabel("R = cell size / particle diameter" if key == "ratio" else "porosity")
+        axes[0, 0].set_ylabel("velocity error [%]")
+        axes[1, 0].set_ylabel("drag error [%]")
+        axes[0, -1].legend(fontsize=7, loc="best")
+        fig.suptitle("Coarse-grid fluid against Darcy / Kozeny–Carman / Di Felice theory (dotted: ±5 %)")
+        files.append(save_png(fig, out_dir / name))
+    return files
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else Path(".")
