@@ -206,3 +206,23 @@ def test_interpolate_and_source_keys():
     with pytest.raises(C.CaseError, match="fluid.interpolate = true: only with closure 'drag'"):
         C.load_case(CASES_DIR / "goaf" / "goaf_quick.toml",
                     overrides=["fluid.interpolate=true", "fluid.closure=momentum"])
+
+
+def test_fluid_start_time_runs_dry_first(tmp_path):
+    """fluid.start_time: no porosity, no solve and no fluid column before it; the first solve at
+    the first step at or after it; a run until equilibrium settles only a window after it."""
+    case, _ = resolve()
+    dt = C.build_case(case, threads=1).model.dt
+    case, _ = resolve(BASE, f"fluid.start_time={101.5 * dt!r}")        # water from step 102 on
+    s = C.run_case(case, tmp_path / "a", threads=1, quiet=True)
+    assert s["fluid_solves"] == 2 and s["steps"] == 200                   # solves at steps 102 and 152
+    col = read_columns(tmp_path / "a" / "seep.csv")
+    np.testing.assert_array_equal(col["step"], [0, 50, 100, 150, 200])
+    assert np.all(np.isnan(col["fluid.flow_rate"][:3]))
+    np.testing.assert_allclose(col["fluid.flow_rate"][3:], 0.002 * 0.012 * 0.012, rtol=1e-12)
+    # until equilibrium with a criterion met at once: not before start + window
+    case, _ = resolve(BASE, f"fluid.start_time={201.5 * dt!r}", "run.until='equilibrium'",
+                      "run.criterion='displacement'", "run.group='small'", "run.tol=1.0", "run.window=50",
+                      "run.check_interval=50", "run.max_steps=1000")
+    s = C.run_case(case, tmp_path / "b", threads=1, quiet=True)
+    assert s["converged"] is True and s["steps"] == 300                   # start 202, window 50: the check at 300

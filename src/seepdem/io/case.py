@@ -259,6 +259,9 @@ SCHEMA: dict[str, Section] = {
                                          "the cell centres at each ball (default: the ball's cell's values)"),
         "porosity_source": _k("bool", False, "add the -dphi/dt mass source to the flow solve (known to be "
                                              "unstable with the centre method)"),
+        "start_time": _k("float", 0.0, "time at which the seepage starts; before it the DEM runs without water "
+                                        "(load the specimen first), and a run until equilibrium settles only a "
+                                        "criterion window after it", "s", lo=0.0),
         "solve_interval": _k("int", 100, "N: steps between flow solves", "steps", lo=1),
         "porosity_interval": _k("int", None, "M: steps between porosity deposits (default: solve_interval)",
                                 "steps", lo=1),

@@ -18,6 +18,7 @@ never stopped.
 """
 from __future__ import annotations
 
+import math
 import pickle
 import signal
 import sys
@@ -228,8 +229,11 @@ def _new_state(case: dict, out_dir: Path, threads, say) -> dict:
     if series is not None:
         series.write()
     start = m.step
+    fluid_start = None
+    if coupling is not None:      # the first step with water (fluid.start_time)
+        fluid_start = start + math.ceil(case["fluid"]["start_time"] / m.dt - 1e-9)
     return {"format": _FORMAT, "case": case, "built": built, "series": series, "crit": crit, "inner": inner,
-            "meta": meta, "exact": exact, "start": start, "end": start + steps,
+            "meta": meta, "exact": exact, "start": start, "end": start + steps, "fluid_start": fluid_start,
             "next_check": start + run["check_interval"], "converged": None if exact else False,
             "setup_seconds": time.perf_counter() - t0, "wall_seconds": 0.0, "resumed": 0}
 
@@ -294,7 +298,10 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
     box = _container_box(case)
     end = state["end"]
     chunk = _chunk_steps(len(m.balls), m.threads)
-    advance = coupling.run if coupling is not None else m.cycle
+    fluid_start = state.get("fluid_start")
+    if coupling is not None and fluid_start is None:
+        fluid_start = state["start"]
+    settle_from = None if fluid_start is None else fluid_start + (run["window"] if crit is not None else 0)
     bar = Progress(end - m.step, exact=state["exact"], interval=output["progress_interval"]) \
         if (progress if progress is not None else not quiet) else None
     first = m.step
@@ -327,9 +334,14 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
                     targets.append((s // ck_every + 1) * ck_every)
                 if crit is not None:
                     targets.append(state["next_check"])
+                if fluid_start is not None and s < fluid_start:
+                    targets.append(fluid_start)
                 k = min(targets) - s
                 tc = time.perf_counter()
-                advance(k)
+                if fluid_start is not None and s >= fluid_start:
+                    coupling.run(k)
+                else:
+                    m.cycle(k)
                 rec.seconds_cycling += time.perf_counter() - tc
                 bad = check_divergence(m, box)
                 if bad is not None:
@@ -343,7 +355,7 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
                     series.write()
                 if crit is not None and m.step >= state["next_check"]:
                     state["next_check"] += run["check_interval"]
-                    if crit(m):
+                    if crit(m) and (settle_from is None or m.step >= settle_from):
                         state["converged"] = True
                         break
                 if time.perf_counter() - t_snap > SNAPSHOT_SECONDS:
