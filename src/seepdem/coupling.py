@@ -41,7 +41,7 @@ import numpy as np
 from . import _core
 from .fluid.darcy import FlowField, porosity_rate_source, solve_flow
 from .fluid.forces import CLOSURES, VELOCITIES
-from .fluid.grid import Grid
+from .fluid.grid import Grid, make_grid
 from .fluid.permeability import Medium, make_medium
 from .fluid.porosity import PorosityField, compute_porosity
 from .fluid.properties import WATER, Fluid
@@ -95,6 +95,12 @@ class Coupling:
     """A two-way coupled run on ``model`` (see the module notes). Build with ``couple(...)`` or
     directly, then ``run(steps)`` as often as needed.
 
+    ``follow`` (a wall name, or [top] / [top, bottom]) makes the grid follow walls along
+    ``follow_axis``: at every solve the grid's upper (and lower) face moves with the named
+    wall's displacement since the coupling was made, keeping its cell counts, so a roof servo
+    that compacts the specimen drags the fluid cells with it (no empty cells above the roof);
+    the porosity is deposited again on the moved grid before the solve.
+
     Attributes:
         porosity, medium, flow: the latest porosity field, medium and flow solution.
         solves: a ``SolveRecord`` per flow solve.
@@ -119,6 +125,8 @@ class Coupling:
     warn: bool = True
     porosity_source: bool = False
     interpolate: bool = False
+    follow: object = None
+    follow_axis: int = 2
 
     porosity: PorosityField | None = field(default=None, init=False)
     medium: Medium | None = field(default=None, init=False)
@@ -149,9 +157,44 @@ class Coupling:
                              "cell's -V grad p among its balls)")
         if self.porosity_source and "source" in self.flow_options:
             raise ValueError("porosity_source = True: cannot be combined with flow_options['source']")
+        self._follow = self._follow_walls()
         self._next_porosity = self.model.step
         self._next_solve = self.model.step
         self._previous = None        # (porosity, model time) of the last solve, for porosity_source
+
+    def _follow_walls(self) -> list:
+        """[(side, wall name, its initial position along the axis)] of ``follow``."""
+        if self.follow is None:
+            return []
+        names = [self.follow] if isinstance(self.follow, str) else list(self.follow)
+        if not 1 <= len(names) <= 2 or not all(isinstance(n, str) for n in names):
+            raise ValueError(f"follow = {self.follow!r}: give a wall name, or [top] / [top, bottom] wall names")
+        if self.follow_axis not in (0, 1, 2):
+            raise ValueError(f"follow_axis = {self.follow_axis!r}: must be 0, 1 or 2")
+        out = []
+        for side, name in zip(("hi", "lo"), names):
+            if name not in self.model.walls:
+                raise ValueError(f"follow: no wall named {name!r}; walls: {', '.join(self.model.walls)}")
+            out.append((side, name, float(self.model.walls[name].position[self.follow_axis])))
+        self._grid0 = (self.grid.lo.copy(), self.grid.hi.copy())
+        return out
+
+    def move_grid(self) -> bool:
+        """Move the grid with the followed walls (see the class notes); True when it moved."""
+        if not getattr(self, "_follow", None):       # (a coupling pickled before follow existed)
+            return False
+        a = self.follow_axis
+        lo, hi = self._grid0[0].copy(), self._grid0[1].copy()
+        for side, name, x0 in self._follow:
+            shift = float(self.model.walls[name].position[a]) - x0
+            (hi if side == "hi" else lo)[a] += shift
+        if np.array_equal(lo, self.grid.lo) and np.array_equal(hi, self.grid.hi):
+            return False
+        if hi[a] <= lo[a]:
+            raise CouplingError(f"follow: the walls {', '.join(n for _, n, _ in self._follow)} crossed "
+                                f"(grid {lo[a]:.6g} .. {hi[a]:.6g} m along axis {a})", self.model.step)
+        self.grid = make_grid(lo, hi, shape=self.grid.shape)
+        return True
 
     # ------------------------------------------------------------------ parts
     @property
@@ -230,7 +273,8 @@ class Coupling:
         end = self.model.step + steps
         while self.model.step < end:
             s = self.model.step
-            if s >= self._next_porosity:
+            moved = s >= self._next_solve and self.move_grid()
+            if s >= self._next_porosity or moved:
                 self.deposit()
                 self._next_porosity = s + self.porosity_every
             if s >= self._next_solve:

@@ -198,3 +198,48 @@ def test_arguments_are_checked():
         Coupling(m, grid, {}, solve_every=0)
     with pytest.raises(ValueError, match="drag"):
         Coupling(m, grid, {}, drag="stokes")
+
+
+def test_grid_follows_a_moving_roof():
+    """Coupling(follow="zmax"): at the next solve the grid's top is the roof's new height (cell
+    counts kept), the porosity is deposited on the moved cells (exact volumes: the mean is
+    1 − V_solid / V_grid of the smaller grid), and the engine's force uses the moved grid (the
+    C++ force equals the Python closure on it); without follow the grid stays and empties."""
+    def bed():
+        m = random_bed(n=200)
+        m.add_wall("zmax", [0, 0, 0.2], [0, 0, -1])
+        for b in m.balls.position:
+            assert b[2] < 0.2
+        return m
+
+    vs = None
+    out = {}
+    for follow in ("zmax", None):
+        m = bed()
+        b = m.balls
+        top = float((b.position[:, 2] + b.radius).max())
+        vs = float(np.sum(4.0 / 3.0 * np.pi * b.radius**3))
+        grid = make_grid([0, 0, 0], [0.1, 0.1, 0.2], shape=(2, 2, 4))
+        c = Coupling(m, grid, {"zmin": Velocity(0.01), "zmax": Pressure(0.0)}, solve_every=5, follow=follow)
+        m.balls.velocity = np.zeros((len(b), 3))
+        m.dt = 1e-6
+        c.run(5)
+        roof = top + 0.25 * (0.2 - top)
+        m.walls["zmax"].position = [0, 0, roof]           # the roof drops (above every ball)
+        c.run(1)                                            # the solve at step 5 moves the grid
+        out[follow] = c
+    c = out["zmax"]
+    assert c.grid.shape == (2, 2, 4)
+    np.testing.assert_allclose(c.grid.hi, [0.1, 0.1, roof], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(c.grid.lo, 0.0, atol=0)
+    mean = 1.0 - vs / c.grid.volume
+    np.testing.assert_allclose(np.mean(c.porosity.porosity), mean, rtol=1e-12)
+    ref = particle_forces(c.grid, c.flow, c.medium, c.model.balls.position, c.model.balls.radius,
+                          c.model.balls.velocity, velocity="superficial", closure="drag")
+    scale = np.abs(ref.total).max()
+    np.testing.assert_allclose(fluid_forces(c.model), ref.total, rtol=1e-10, atol=1e-10 * scale)
+    still = out[None]
+    np.testing.assert_allclose(still.grid.hi, [0.1, 0.1, 0.2])
+    assert np.mean(still.porosity.porosity) == pytest.approx(1.0 - vs / 0.002, rel=1e-12)
+    with pytest.raises(ValueError, match="follow: no wall named 'roof'"):
+        Coupling(c.model, grid, {}, follow="roof")

@@ -226,3 +226,13 @@ def test_fluid_start_time_runs_dry_first(tmp_path):
                       "run.check_interval=50", "run.max_steps=1000")
     s = C.run_case(case, tmp_path / "b", threads=1, quiet=True)
     assert s["converged"] is True and s["steps"] == 300                   # start 202, window 50: the check at 300
+
+
+def test_follow_key_builds_a_following_grid():
+    case, _ = C.load_case(CASES_DIR / "goaf" / "goaf_quick.toml", overrides=['fluid.follow=["zmax"]'])
+    c = C.build_case(case, threads=1).coupling
+    assert c.follow == ["zmax"] and c.follow_axis == 2
+    with pytest.raises(C.CaseError, match="fluid.follow: wall 'roof' is unknown"):
+        C.load_case(CASES_DIR / "goaf" / "goaf_quick.toml", overrides=['fluid.follow=["roof"]'])
+    with pytest.raises(C.CaseError, match=r"fluid.follow = \[\]: give \[top\] or \[top, bottom\]"):
+        C.load_case(CASES_DIR / "goaf" / "goaf_quick.toml", overrides=['fluid.follow=[]'])

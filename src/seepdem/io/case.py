@@ -259,6 +259,10 @@ SCHEMA: dict[str, Section] = {
                                          "the cell centres at each ball (default: the ball's cell's values)"),
         "porosity_source": _k("bool", False, "add the -dphi/dt mass source to the flow solve (known to be "
                                              "unstable with the centre method)"),
+        "follow": _k("strs", None, "walls the fluid grid follows along `follow_axis`, as [top] or [top, bottom] "
+                                   "(e.g. [\"zmax\"]: the cells keep spanning the specimen under a roof servo "
+                                   "instead of emptying above it); the grid moves at every solve", "-"),
+        "follow_axis": _k("str", "z", "axis along which the fluid grid follows the walls", choices=("x", "y", "z")),
         "start_time": _k("float", 0.0, "time at which the seepage starts; before it the DEM runs without water "
                                         "(load the specimen first), and a run until equilibrium settles only a "
                                         "criterion window after it", "s", lo=0.0),
@@ -697,6 +701,13 @@ def _check_fluid(case: dict, warnings: list[str]) -> None:
     if fl["correction"] and fl["porosity_method"] != "centre":
         raise CaseError("fluid.correction = true: the porosity correction factor belongs to "
                         "porosity_method = 'centre'")
+    if fl["follow"] is not None:
+        if not 1 <= len(fl["follow"]) <= 2:
+            raise CaseError(f"fluid.follow = {fl['follow']!r}: give [top] or [top, bottom] wall names")
+        walls = _wall_names(case)
+        for wname in fl["follow"]:
+            if wname not in walls:
+                raise CaseError(f"fluid.follow: wall {wname!r} is unknown; {_suggest(wname, walls)}")
     bcs = _fluid_boundary(fl)
     grid = fluid_grid(case)
     if not any(kind == "pressure" for kind, _ in bcs.values()):
@@ -1158,7 +1169,8 @@ def _coupling(m, case):
                         porosity_every=fl["porosity_interval"], solve_every=fl["solve_interval"],
                         porosity_method=fl["porosity_method"], porosity_options=porosity, medium_options=medium,
                         flow_options={"regime": fl["regime"]}, gravity="model" if fl["gravity"] else None,
-                        interpolate=fl["interpolate"], porosity_source=fl["porosity_source"])
+                        interpolate=fl["interpolate"], porosity_source=fl["porosity_source"],
+                        follow=fl["follow"], follow_axis="xyz".index(fl["follow_axis"]))
     except (ValueError, TypeError) as exc:
         raise CaseError(f"fluid: {exc}") from None
 
