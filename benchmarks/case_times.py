@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""Run time and particle-steps per second of every shipped case on this machine (issue 7's
+report; printed, never asserted by tests).
+
+Each case runs through ``seepdem run`` in a subprocess with its own output folder. Cases that
+take hours (goaf_reservoir, goaf_field) run for a capped number of steps (``--cap``), which
+gives their speed but not their full run time; the table says which. For a simulation case the
+table shows the set-up time (specimen generation included), the cycling time, the steps, the
+balls and the particle-steps per second of the cycling (balls x steps / cycling time). For a
+validation case it shows the wall time only.
+
+    python benchmarks/case_times.py [--threads 2] [--cap 2000] [--only goaf_quick,inrush] [--json F]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: cases run for a capped number of steps (hours in full)
+CAPPED = ("goaf_reservoir", "goaf_field")
+
+
+def run_one(path: Path, out: Path, threads: int, cap: int) -> dict:
+    args = [sys.executable, "-m", "seepdem.cli", "run", str(path), "--out", str(out), "--threads", str(threads),
+            "--quiet"]
+    capped = path.stem in CAPPED
+    if capped:
+        args += ["--set", f"run.steps={cap}", "--set", "output.vtk_interval=0", "--set", "output.checkpoint_interval=0"]
+    t0 = time.perf_counter()
+    r = subprocess.run(args, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    row = {"case": str(path.relative_to(ROOT)), "wall_s": wall, "rc": r.returncode, "capped": capped}
+    if "[validation]" in path.read_text():
+        row["kind"] = "validation"
+        return row
+    sidecars = [p for p in out.glob("*.json") if p.name != "sweep.json"]
+    if not sidecars:
+        row["error"] = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else "no sidecar"
+        return row
+    meta = json.loads(sidecars[0].read_text())
+    cyc = meta["wall_seconds"]
+    row.update(kind="simulation", balls=meta["balls"], steps=meta["steps"], setup_s=meta["setup_seconds"],
+               cycling_s=cyc, pps=meta["balls"] * meta["steps"] / cyc if cyc > 0 else float("nan"),
+               converged=meta.get("converged"))
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--cap", type=int, default=2000, help="steps of the capped cases (default 2000)")
+    ap.add_argument("--only", default=None, help="comma-separated case names (file stems)")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    cases = sorted((ROOT / "cases").rglob("*.toml"))
+    if a.only:
+        want = set(a.only.split(","))
+        cases = [p for p in cases if p.stem in want]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for p in cases:
+            row = run_one(p, Path(tmp) / p.stem, a.threads, a.cap)
+            rows.append(row)
+            if row.get("kind") == "simulation":
+                print(f"{row['case']:45s} rc {row['rc']}  wall {row['wall_s']:8.1f} s  setup {row['setup_s']:7.1f} s  "
+                      f"{row['balls']:7d} balls x {row['steps']:7d} steps{' (capped)' if row['capped'] else ''}  "
+                      f"{row['pps']:.3e} particle-steps/s", flush=True)
+            else:
+                print(f"{row['case']:45s} rc {row['rc']}  wall {row['wall_s']:8.1f} s  {row.get('kind', '')} "
+                      f"{row.get('error', '')}", flush=True)
+    if a.json:
+        Path(a.json).write_text(json.dumps({"threads": a.threads, "cap": a.cap, "rows": rows}, indent=2))
+    return 0 if all(r["rc"] == 0 for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
