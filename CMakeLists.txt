@@ -19,7 +19,8 @@ add_library(seepdem_core STATIC
   cpp/seepdem/engine_state.cpp
   cpp/seepdem/neighbor/neighbor.cpp
   cpp/seepdem/coupling/porosity.cpp
-  cpp/seepdem/coupling/fluid_balance.cpp)
+  cpp/seepdem/coupling/fluid_balance.cpp
+  cpp/seepdem/coupling/fluid_kernel.cpp)
 set_target_properties(seepdem_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(seepdem_core PUBLIC cpp)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
@@ -28,6 +29,11 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   if(SEEPDEM_NATIVE)
     target_compile_options(seepdem_core PRIVATE -march=native)
   endif()
+  # The fluid force pass (fluid_kernel.hpp): no errno from sqrt and no FP traps, so that its
+  # branch-free Di Felice loop vectorises; no FMA contraction, so that the vector and scalar
+  # paths do the same IEEE operations (bit-identical results). None of the three changes a value.
+  set_source_files_properties(cpp/seepdem/coupling/fluid_kernel.cpp PROPERTIES
+    COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")
 endif()
 if(SEEPDEM_OPENMP)
   find_package(OpenMP)

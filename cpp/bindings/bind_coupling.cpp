@@ -1,6 +1,7 @@
 // Bindings of the fluid coupling (cpp/seepdem/coupling/fluid_force.hpp): push the per-cell
 // fields of a flow solve into an engine, switch the fluid force off, and evaluate it; and the
 // porosity deposition (cpp/seepdem/coupling/porosity.hpp) behind fluid/porosity.py.
+#include "../seepdem/coupling/fluid_kernel.hpp"
 #include "../seepdem/coupling/porosity.hpp"
 #include "../seepdem/engine.hpp"
 #include "common.hpp"
@@ -55,6 +56,10 @@ void bind_coupling(nb::module_& m) {
     m.attr("DRAG_GIDASPOW") = static_cast<int>(kDragGidaspow);
     m.attr("DRAG_KOCH_HILL") = static_cast<int>(kDragKochHill);
     m.attr("DRAG_BEETSTRA") = static_cast<int>(kDragBeetstra);
+    m.attr("FLUID_PATH_AUTO") = static_cast<int>(kFluidPathAuto);
+    m.attr("FLUID_PATH_SCALAR") = static_cast<int>(kFluidPathScalar);
+    m.attr("FLUID_PATH_BATCH") = static_cast<int>(kFluidPathBatch);
+    m.attr("FLUID_PATH_BATCH_AVX2") = static_cast<int>(kFluidPathBatchAvx2);
     m.def("set_fluid_grid", [](Engine& e, std::array<double, 3> lo, std::array<double, 3> h, std::array<int, 3> n,
                                double density, double viscosity, std::array<double, 3> rho_g, int closure,
                                bool interstitial, int drag) {
@@ -126,6 +131,26 @@ void bind_coupling(nb::module_& m) {
         const size_t n = static_cast<size_t>(e.balls.size());
         return owned_array(std::move(f), {n, 3});
     }, nb::arg("engine"), "Fluid force on every ball at the current state [N], (N, 3); no side effects.")
+    // the engine's per-step fluid force pass (coupling/fluid_kernel.hpp) by a chosen path, for the tests
+    .def("_fluid_forces_path", [](Engine& e, int path) {
+        if (path < kFluidPathAuto || path > kFluidPathBatchAvx2)
+            throw std::invalid_argument("_fluid_forces_path: unknown path " + std::to_string(path));
+        const std::int64_t n = e.balls.size();
+        std::vector<double> f(3 * static_cast<size_t>(n), 0.0);
+        FluidField& ff = e.fluid;
+        if (ff.enabled) {
+            if (ff.closure == kClosureMomentum) fluid_cell_volumes(ff, n, e.balls.pos.data(), e.balls.radius.data());
+            std::vector<std::int32_t> cell(static_cast<size_t>(n));
+            for (std::int64_t i = 0; i < n; ++i)
+                cell[i] = static_cast<std::int32_t>(fluid_cell(ff.lo, ff.h, ff.n, load3(e.balls.pos.data(), i)));
+            add_fluid_forces(ff, 0, n, cell.data(), e.balls.pos.data(), e.balls.vel.data(), e.balls.radius.data(),
+                             f.data(), path);
+        }
+        return owned_array(std::move(f), {static_cast<size_t>(n), 3});
+    }, nb::arg("engine"), nb::arg("path"),
+       "Fluid force on every ball by the engine's force pass on one path (FLUID_PATH_*) [N], (N, 3).")
+    .def("_fluid_path_available", [](int path) { return fluid_kernel_path_available(path); }, nb::arg("path"))
+    .def("_fluid_batch_applies", [](const Engine& e) { return fluid_batch_applies(e.fluid); }, nb::arg("engine"))
     .def("fluid_force_sum", [](Engine& e) {
         double vol = 0.0;
         const Vec3 s = fluid_force_total(e.fluid, e.balls.size(), e.balls.pos.data(), e.balls.vel.data(),

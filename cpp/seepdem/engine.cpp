@@ -5,6 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "coupling/fluid_kernel.hpp"
 #include "integrate/leapfrog.hpp"
 
 #ifdef _OPENMP
@@ -416,8 +417,10 @@ void Engine::compute_forces_impl(bool advance) {
             F[3 * i + 2] += mi * (gravity.z + b[2]);
             if (applied != nullptr)
                 for (int c = 0; c < 3; ++c) F[3 * i + c] += applied[3 * i + c];
-            if (fl && fcell[i] >= 0) add3(F, i, fluid_force_at(ff, fcell[i], load3(x, i), load3(v, i), r[i]));
         }
+        // the fluid force last, in its own pass (coupling/fluid_kernel.hpp: batched and vectorised
+        // for Di Felice): per ball the same sum, in the same order, as when added in the loop above
+        if (fl) add_fluid_forces(ff, i0, i1, fcell, x, v, r, F);
     }
     for (int iw = 0; iw < nw; ++iw) {
         Wall& wl = walls[iw];

@@ -1,0 +1,195 @@
+// The engine's per-step fluid force pass (fluid_kernel.hpp): a scalar path for every case and a
+// batched, vectorised one for the common case (drag closure, Di Felice, no interpolation).
+//
+// Compiled with -fno-math-errno (sqrt vectorises; errno is never read, values unchanged) and
+// -ffp-contract=off (no FMA contraction in any build: the batch and scalar paths do the same
+// IEEE operations and give the same bits). CMakeLists.txt sets both for this file.
+#include "fluid_kernel.hpp"
+
+#include <cstring>
+
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__)) && !defined(SEEPDEM_NO_AVX2_PATH)
+#define SEEPDEM_AVX2_PATH 1
+#else
+#define SEEPDEM_AVX2_PATH 0
+#endif
+
+namespace seepdem {
+
+namespace {
+
+constexpr int kBatch = 64;    // balls per batch (local arrays: ~6 kB on the stack)
+constexpr int kPad = 8;       // the vector loop runs over a multiple of this (padding lanes benign)
+
+// fast_exp's fast path without the range check (x in (-708, 709), else the result is garbage and
+// the caller redoes the lane): the same operations, with 2^k built from the bits of the shifted
+// sum (its low 12 bits are k mod 4096, k in [-1021, 1023]) instead of an int64 conversion, which
+// SSE2 / AVX2 do not vectorise. Same value bit for bit.
+SEEPDEM_INLINE double exp_lane(double x) {
+    const double shifter = 6755399441055744.0;   // 1.5 * 2^52
+    const double ks = x * 1.4426950408889634074 + shifter;
+    const double k = ks - shifter;
+    const double hi = x - k * kLn2Hi;
+    const double lo = k * kLn2Lo;
+    const double r = hi - lo;
+    const double t = r * r;
+    const double c = r - t * (1.66666666666666019037e-01 +
+                              t * (-2.77777777770155933842e-03 +
+                                   t * (6.61375632143793436117e-05 +
+                                        t * (-1.65339022054652515390e-06 + t * 4.13813679705723846039e-08))));
+    const double y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi);
+    return y * bits_to_double((double_to_bits(ks) + 1023) << 52);
+}
+
+// fast_log's fast path without the range check (x positive, normal and finite): the exponent
+// converted to double through the 2^52 bit trick (exact for these small integers) instead of an
+// int64 conversion, the m > sqrt 2 branch as selects. Same value bit for bit.
+SEEPDEM_INLINE double log_lane(double x) {
+    const std::uint64_t u = double_to_bits(x);
+    const double eb = bits_to_double(0x4330000000000000ull | (u >> 52)) - 4503599627370496.0;   // biased exponent
+    const double m1 = bits_to_double((u & 0x000FFFFFFFFFFFFFull) | 0x3FF0000000000000ull);     // [1, 2)
+    const bool big = m1 > 1.4142135623730950488;
+    const double m = big ? m1 * 0.5 : m1;
+    const double dk = (eb - 1023.0) + (big ? 1.0 : 0.0);
+    const double f = m - 1.0;
+    const double s = f / (2.0 + f);
+    const double z = s * s, w = z * z;
+    const double t1 = w * (3.999999999940941908e-01 + w * (2.222219843214978396e-01 + w * 1.531383769920937332e-01));
+    const double t2 = z * (6.666666666666735130e-01 +
+                           w * (2.857142874366239149e-01 + w * (1.818357216161805012e-01 + w * 1.479819860511658591e-01)));
+    const double hfsq = 0.5 * f * f;
+    return dk * kLn2Hi - ((hfsq - (s * (hfsq + (t2 + t1)) + dk * kLn2Lo)) - f);
+}
+
+void add_scalar(const FluidField& f, std::int64_t i0, std::int64_t i1, const std::int32_t* cell, const double* x,
+                const double* v, const double* r, double* F) {
+    for (std::int64_t i = i0; i < i1; ++i)
+        if (cell[i] >= 0) add3(F, i, fluid_force_at(f, cell[i], load3(x, i), load3(v, i), r[i]));
+}
+
+// Di Felice on the balls of [i0, i1) in the grid, kBatch at a time: gather, one branch-free loop
+// over the lanes (di_felice_drag and fluid_force_drag_terms written out, the same operations in
+// the same order), scatter. Lanes outside the fast range of exp / log get the scalar formula.
+SEEPDEM_INLINE void di_felice_batches(const FluidField& f, std::int64_t i0, std::int64_t i1, const std::int32_t* cell,
+                                      const double* v, const double* r, double* F) {
+    alignas(64) double wx[kBatch], wy[kBatch], wz[kBatch], rr[kBatch], lp[kBatch], gx[kBatch], gy[kBatch],
+        gz[kBatch], fx[kBatch], fy[kBatch], fz[kBatch], bad[kBatch];
+    std::int64_t idx[kBatch];
+    const double* terms = f.cell_terms.data();
+    const double rho = f.density, mu = f.viscosity;
+    std::int64_t i = i0;
+    while (i < i1) {
+        int nb = 0;
+        for (; i < i1 && nb < kBatch; ++i) {
+            const std::int32_t c = cell[i];
+            if (c < 0) continue;
+            const double* t = terms + static_cast<std::int64_t>(c) * kCellTerms;
+            wx[nb] = t[kCellU] - v[3 * i];
+            wy[nb] = t[kCellU + 1] - v[3 * i + 1];
+            wz[nb] = t[kCellU + 2] - v[3 * i + 2];
+            rr[nb] = r[i];
+            lp[nb] = t[kCellLaw];
+            gx[nb] = t[kCellG];
+            gy[nb] = t[kCellG + 1];
+            gz[nb] = t[kCellG + 2];
+            idx[nb] = i;
+            ++nb;
+        }
+        if (nb == 0) break;
+        const int np = (nb + kPad - 1) / kPad * kPad;
+        for (int k = nb; k < np; ++k) {   // zero slip, unit radius: finite, never used
+            wx[k] = wy[k] = wz[k] = lp[k] = gx[k] = gy[k] = gz[k] = 0.0;
+            rr[k] = 1.0;
+        }
+        for (int k = 0; k < np; ++k) {
+            const double wxk = wx[k], wyk = wy[k], wzk = wz[k], rk = rr[k];
+            const double wmag = std::sqrt(wxk * wxk + wyk * wyk + wzk * wzk);
+            const double m = mu / (2.0 * rho * rk);
+            const double re = wmag / m;   // 2 rho r |w| / mu
+            const bool pos = re > 0.0;
+            const bool log_ok = (re >= 2.2250738585072014e-308) & (re <= 1.7976931348623157e308);
+            const double a = 1.5 - log_lane(re) * (1.0 / kLn10);
+            const double e1 = -0.5 * a * a;
+            const bool e1_ok = (e1 > -708.0) & (e1 < 709.0);
+            const double chi_re = 3.7 - 0.65 * exp_lane(e1);
+            const double chi = pos ? chi_re : 3.7;
+            const double cdw = 0.3969 * wmag + 6.048 * std::sqrt(wmag * m) + 23.04 * m;
+            const double e2 = -chi * lp[k];
+            const bool e2_ok = (e2 > -708.0) & (e2 < 709.0);
+            const double coef = 0.5 * cdw * rho * kPi * rk * rk * exp_lane(e2);
+            const double cv = -(4.0 / 3.0) * kPi * (rk * rk * rk);
+            fx[k] = coef * wxk + cv * gx[k];
+            fy[k] = coef * wyk + cv * gy[k];
+            fz[k] = coef * wzk + cv * gz[k];
+            bad[k] = ((pos & !(log_ok & e1_ok)) | !e2_ok) ? 1.0 : 0.0;
+        }
+        for (int k = 0; k < nb; ++k) {
+            const std::int64_t b = idx[k];
+            if (bad[k] != 0.0) {
+                add3(F, b, fluid_force_drag_terms(kDragDiFelice, r[b], load3(v, b),
+                                                  terms + static_cast<std::int64_t>(cell[b]) * kCellTerms, rho, mu));
+            } else {
+                F[3 * b] += fx[k];
+                F[3 * b + 1] += fy[k];
+                F[3 * b + 2] += fz[k];
+            }
+        }
+    }
+}
+
+void add_batch(const FluidField& f, std::int64_t i0, std::int64_t i1, const std::int32_t* cell, const double* v,
+               const double* r, double* F) {
+    di_felice_batches(f, i0, i1, cell, v, r, F);
+}
+
+#if SEEPDEM_AVX2_PATH
+__attribute__((target("avx2"))) void add_batch_avx2(const FluidField& f, std::int64_t i0, std::int64_t i1,
+                                                    const std::int32_t* cell, const double* v, const double* r,
+                                                    double* F) {
+    di_felice_batches(f, i0, i1, cell, v, r, F);
+}
+
+bool cpu_has_avx2() {
+    static const bool has = [] {
+        __builtin_cpu_init();
+        return __builtin_cpu_supports("avx2") != 0;
+    }();
+    return has;
+}
+#endif
+
+}  // namespace
+
+bool fluid_kernel_path_available(int path) {
+    switch (path) {
+        case kFluidPathAuto:
+        case kFluidPathScalar:
+        case kFluidPathBatch: return true;
+#if SEEPDEM_AVX2_PATH
+        case kFluidPathBatchAvx2: return cpu_has_avx2();
+#endif
+        default: return false;
+    }
+}
+
+bool fluid_batch_applies(const FluidField& f) {
+    return f.closure == kClosureDrag && f.drag == kDragDiFelice && !f.interpolate;
+}
+
+void add_fluid_forces(const FluidField& f, std::int64_t i0, std::int64_t i1, const std::int32_t* cell,
+                      const double* x, const double* v, const double* r, double* F, int path) {
+    if (!f.enabled || i1 <= i0) return;
+    if (path == kFluidPathScalar || !fluid_batch_applies(f)) {
+        add_scalar(f, i0, i1, cell, x, v, r, F);
+        return;
+    }
+#if SEEPDEM_AVX2_PATH
+    if ((path == kFluidPathAuto || path == kFluidPathBatchAvx2) && cpu_has_avx2()) {
+        add_batch_avx2(f, i0, i1, cell, v, r, F);
+        return;
+    }
+#endif
+    add_batch(f, i0, i1, cell, v, r, F);
+}
+
+}  // namespace seepdem
