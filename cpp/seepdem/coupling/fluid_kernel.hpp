@@ -4,13 +4,13 @@
 //
 // Paths (all give the same numbers, bit for bit; tests/coupling/test_fluid_kernel.py):
 //   scalar       fluid_force_at per ball: every closure, law and option;
-//   batch        the common case, drag closure with Di Felice and no interpolation: the balls
-//                of the block in the grid gathered into batches of local arrays (slip, radius,
-//                ln phi and G of their cells), the Reynolds number, the two exps and the log
-//                branch-free in one loop the compiler vectorises (portable build: SSE2), the
-//                lanes outside the fast range of exp / log (Re = 0 excepted) redone by the
-//                scalar formula; the same IEEE operations in the same order as the scalar
-//                path, no FMA (the file is compiled with -ffp-contract=off);
+//   batch        the drag closure without interpolation, every law: the balls of the block in
+//                the grid gathered into batches of local arrays (slip, radius, G and the law
+//                terms of their cells), the law (Reynolds number, exp / log) branch-free in one
+//                loop the compiler vectorises (portable build: SSE2), the lanes outside the
+//                fast range of exp / log redone by the scalar formula; the same IEEE operations
+//                in the same order as the scalar path, no FMA (the file is compiled with
+//                -ffp-contract=off);
 //   batch_avx2   the same loop compiled for AVX2 (x86-64 with GCC / Clang only), chosen at run
 //                time when the CPU has it.
 // kFluidPathAuto picks batch_avx2, batch or scalar, in that order, as the case and CPU allow.
@@ -32,7 +32,7 @@ enum FluidKernelPath : int {
 // Whether a path can run on this build and CPU (auto and scalar always can).
 bool fluid_kernel_path_available(int path);
 
-// Whether the batch paths apply to these fields (drag closure, Di Felice, no interpolation).
+// Whether the batch paths apply to these fields (drag closure, no interpolation).
 bool fluid_batch_applies(const FluidField& f);
 
 // F[i] += fluid force of ball i, for i in [i0, i1) with cell[i] >= 0 (cell = fluid_cell of the
