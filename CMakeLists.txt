@@ -30,7 +30,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(seepdem_core PRIVATE -march=native)
   endif()
   # The fluid force pass (fluid_kernel.hpp): no errno from sqrt and no FP traps, so that its
-  # branch-free Di Felice loop vectorises; no FMA contraction, so that the vector and scalar
+  # branch-free drag-law loop vectorises; no FMA contraction, so that the vector and scalar
   # paths do the same IEEE operations (bit-identical results). None of the three changes a value.
   set_source_files_properties(cpp/seepdem/coupling/fluid_kernel.cpp PROPERTIES
     COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")

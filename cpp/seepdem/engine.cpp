@@ -419,7 +419,7 @@ void Engine::compute_forces_impl(bool advance) {
                 for (int c = 0; c < 3; ++c) F[3 * i + c] += applied[3 * i + c];
         }
         // the fluid force last, in its own pass (coupling/fluid_kernel.hpp: batched and vectorised
-        // for Di Felice): per ball the same sum, in the same order, as when added in the loop above
+        // for the drag laws): per ball the same sum, in the same order, as when added in the loop above
         if (fl) add_fluid_forces(ff, i0, i1, fcell, x, v, r, F);
     }
     for (int iw = 0; iw < nw; ++iw) {

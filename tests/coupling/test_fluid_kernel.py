@@ -68,6 +68,14 @@ def reference(m, q, grad, rho_g, porosities, interstitial=False, law="di_felice"
     return ref, inside
 
 
+def assert_is_fluid_forces(f, e):
+    """f equals Engine::fluid_forces (the inline kernel compiled in engine.cpp): bit for bit in the
+    portable build; to round-off where that file may contract to FMA (SEEPDEM_NATIVE)."""
+    ref = _core.fluid_forces(e)
+    np.testing.assert_allclose(f, ref, rtol=1e-12, atol=1e-12 * max(np.abs(ref[np.isfinite(ref)]).max(initial=0.0),
+                                                                 1e-300))
+
+
 def paths(e):
     return {p: _core._fluid_forces_path(e, p) for p in [_core.FLUID_PATH_SCALAR] + BATCH_PATHS
             if _core._fluid_path_available(p)}
@@ -84,8 +92,8 @@ def test_batch_paths_agree_with_scalar_and_drag_py(law, n, n_out):
     scalar = got[_core.FLUID_PATH_SCALAR]
     for p, f in got.items():
         assert np.array_equal(f, scalar), f"path {p} differs from the scalar path"
-    # the scalar path is the inline kernel of Engine::fluid_forces, bit for bit
-    assert np.array_equal(scalar, _core.fluid_forces(e))
+    # the scalar path is the inline kernel of Engine::fluid_forces
+    assert_is_fluid_forces(scalar, e)
     ref, inside = reference(m, q, grad, rho_g, por, law=law)
     assert inside.sum() == n
     scale = np.abs(ref).max(axis=1, keepdims=True)
@@ -148,14 +156,18 @@ def test_interpolation_and_momentum_take_the_scalar_path(law):
     assert _core._fluid_batch_applies(e)
     _core.set_fluid_interpolation(e, True)
     assert not _core._fluid_batch_applies(e)
-    for f in paths(e).values():
-        assert np.array_equal(f, _core.fluid_forces(e))
+    got = paths(e)
+    for f in got.values():
+        assert np.array_equal(f, got[_core.FLUID_PATH_SCALAR])
+    assert_is_fluid_forces(got[_core.FLUID_PATH_SCALAR], e)
     _core.set_fluid_grid(e, [0.0, 0.0, 0.0], [H, H, H], [por.size, 1, 1], RHO, MU, rho_g.tolist(),
                          _core.CLOSURE_MOMENTUM, False, LAWS[law])
     _core.set_fluid_fields(e, np.ascontiguousarray(q), por.copy(), np.ascontiguousarray(grad))
     assert not _core._fluid_batch_applies(e)
-    for f in paths(e).values():
-        assert np.array_equal(f, _core.fluid_forces(e))
+    got = paths(e)
+    for f in got.values():
+        assert np.array_equal(f, got[_core.FLUID_PATH_SCALAR])
+    assert_is_fluid_forces(got[_core.FLUID_PATH_SCALAR], e)
 
 
 @pytest.mark.parametrize("law", list(LAWS))
@@ -180,4 +192,4 @@ def test_engine_force_pass_is_the_kernel(law):
         m.invalidate()
         f = m.balls.force.copy()
         assert np.array_equal(f, _core._fluid_forces_path(m._engine, _core.FLUID_PATH_SCALAR))
-        assert np.array_equal(f, _core.fluid_forces(m._engine))
+        assert_is_fluid_forces(f, m._engine)

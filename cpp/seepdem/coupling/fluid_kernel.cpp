@@ -179,6 +179,7 @@ SEEPDEM_INLINE void drag_batches(const FluidField& f, std::int64_t i0, std::int6
             rr[k] = 1.0;
             for (int q = 0; q < NT; ++q) lt[q][k] = lt[q][nb - 1];
         }
+        std::int64_t any_bad = 0;
         for (int k = 0; k < np; ++k) {
             const double wxk = wx[k], wyk = wy[k], wzk = wz[k], rk = rr[k];
             const double wmag = std::sqrt(wxk * wxk + wyk * wyk + wzk * wzk);
@@ -191,6 +192,16 @@ SEEPDEM_INLINE void drag_batches(const FluidField& f, std::int64_t i0, std::int6
             fy[k] = coef * wyk + cv * gy[k];
             fz[k] = coef * wzk + cv * gz[k];
             bad[k] = b ? 1.0 : 0.0;
+            any_bad |= static_cast<std::int64_t>(b);
+        }
+        if (any_bad == 0) {   // the common case: every lane on the fast path
+            for (int k = 0; k < nb; ++k) {
+                const std::int64_t b = idx[k];
+                F[3 * b] += fx[k];
+                F[3 * b + 1] += fy[k];
+                F[3 * b + 2] += fz[k];
+            }
+            continue;
         }
         for (int k = 0; k < nb; ++k) {
             const std::int64_t b = idx[k];
