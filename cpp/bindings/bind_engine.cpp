@@ -54,7 +54,12 @@ void bind_engine(nb::module_& m) {
             return view(e.balls.radius, {static_cast<size_t>(e.balls.size())}, h); })
         .def_prop_ro("mass", [](nb::handle_t<Engine> h) {
             Engine& e = nb::cast<Engine&>(h);
-            return view(e.balls.mass, {static_cast<size_t>(e.balls.size())}, h); })
+            // a copy: the masses are stored only when a group holds two densities
+            const size_t n = static_cast<size_t>(e.balls.size());
+            std::vector<double> m(n);
+            const auto mv = e.balls.masses();
+            for (size_t i = 0; i < n; ++i) m[i] = mv(static_cast<std::int64_t>(i));
+            return owned_array(std::move(m), {n}); })
         .def_prop_ro("id", [](nb::handle_t<Engine> h) {
             Engine& e = nb::cast<Engine&>(h);
             return view(e.balls.id, {static_cast<size_t>(e.balls.size())}, h); })
@@ -153,12 +158,12 @@ void bind_engine(nb::module_& m) {
             if (g < 0 || g >= e.table.ngroups) throw nb::index_error("group index out of range");
             for (int c = 0; c < 3; ++c) e.body_accel[3 * g + c] = a[c];
             e.invalidate(); }, nb::arg("group"), nb::arg("accel"))
-        .def("add_balls", [](Engine& e, Arr3 pos, Arr1 radius, Arr1 mass, ArrI group) {
+        .def("add_balls", [](Engine& e, Arr3 pos, Arr1 radius, Arr1 density, ArrI group) {
             const size_t n = pos.shape(0);
-            if (radius.shape(0) != n || mass.shape(0) != n || group.shape(0) != n)
+            if (radius.shape(0) != n || density.shape(0) != n || group.shape(0) != n)
                 throw std::invalid_argument("add_balls: arrays of different lengths");
-            return e.add_balls(static_cast<std::int64_t>(n), pos.data(), radius.data(), mass.data(), group.data());
-        }, nb::arg("pos"), nb::arg("radius"), nb::arg("mass"), nb::arg("group"))
+            return e.add_balls(static_cast<std::int64_t>(n), pos.data(), radius.data(), density.data(), group.data());
+        }, nb::arg("pos"), nb::arg("radius"), nb::arg("density"), nb::arg("group"))
         .def("remove_indices", [](Engine& e, ArrL idx) {
             std::vector<std::int64_t> v(idx.data(), idx.data() + idx.shape(0));
             e.remove_indices(v);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "integrate/leapfrog.hpp"
@@ -26,6 +27,12 @@ int thread_id() {
 #else
     return 0;
 #endif
+}
+
+inline bool any_set(const double* he, int n) {
+    for (int s = 0; s < n; ++s)
+        if (he[s] != 0.0) return true;
+    return false;
 }
 
 // Zero a separated pair's history (writing only when something is set, to spare the cache).
@@ -98,11 +105,32 @@ void Engine::set_skin(double skin) {
     invalidate();
 }
 
-std::int64_t Engine::add_balls(std::int64_t n, const double* pos, const double* radius, const double* mass,
+std::int64_t Engine::add_balls(std::int64_t n, const double* pos, const double* radius, const double* density,
                                const std::int32_t* group) {
     const std::int64_t first = next_id_;
+    for (std::int64_t k = 0; k < n; ++k)
+        if (group[k] < 0 || group[k] >= table.ngroups) throw std::out_of_range("add_balls: group index");
+    // one density per group: the masses follow from it; a second density in a group: store them
+    std::vector<double> coef = balls.mass_coef;
+    coef.resize(static_cast<std::size_t>(table.ngroups), std::numeric_limits<double>::quiet_NaN());
+    bool derived = !balls.masses_stored;
+    for (std::int64_t k = 0; k < n && derived; ++k) {
+        const double c = Particles::coef_of_density(density[k]);
+        double& cg = coef[group[k]];
+        if (std::isnan(cg)) cg = c;
+        else if (cg != c) derived = false;
+    }
+    if (derived) {
+        balls.mass_coef.swap(coef);
+    } else {
+        balls.store_masses();
+        balls.mass_coef.resize(static_cast<std::size_t>(table.ngroups), std::numeric_limits<double>::quiet_NaN());
+    }
     balls.reserve(balls.size() + n);
-    for (std::int64_t k = 0; k < n; ++k) balls.push_back(pos + 3 * k, radius[k], mass[k], next_id_++, group[k]);
+    for (std::int64_t k = 0; k < n; ++k) {
+        const double rk = radius[k];
+        balls.push_back(pos + 3 * k, rk, Particles::coef_of_density(density[k]) * (rk * rk * rk), next_id_++, group[k]);
+    }
     // existing history keeps its indices; the new balls have none
     rebuild(nullptr);
     unsorted_ = true;
@@ -176,7 +204,7 @@ void Engine::apply_outlets() {
             const Outlet& o = outlets[k];
             if (x.x >= o.lo.x && x.x <= o.hi.x && x.y >= o.lo.y && x.y <= o.hi.y && x.z >= o.lo.z && x.z <= o.hi.z) {
                 gone.push_back(i);
-                removed.push_back({time, balls.id[i], balls.group[i], balls.mass[i], static_cast<int>(k)});
+                removed.push_back({time, balls.id[i], balls.group[i], balls.mass_of(i), static_cast<int>(k)});
                 break;
             }
         }
@@ -218,12 +246,13 @@ void Engine::compute_forces_impl(bool advance) {
     const double* v = balls.vel.data();
     const double* w = balls.omega.data();
     const double* r = balls.radius.data();
-    const double* m = balls.mass.data();
+    const Particles::Masses m = balls.masses();
     const std::int64_t* ids = balls.id.data();
     const double* applied = balls.applied_force.empty() ? nullptr : balls.applied_force.data();
     const std::int32_t* grp = balls.group.data();
-    const std::int64_t* rs = nl.row_start.data();
+    const std::int32_t* rs = nl.row_start.data();
     const std::int32_t* nb = nl.nbr.data();
+    const std::int32_t* slot = nl.slot.data();
     const std::int32_t* wcb = nl.wc_ball.data();
     double* hist = nl.hist.data();
     const int H = nl.stride;
@@ -251,6 +280,8 @@ void Engine::compute_forces_impl(bool advance) {
 
     foreign_.resize(nt);
     tbreaks_.resize(nt);
+    fresh_entry_.resize(nt);
+    fresh_hist_.resize(nt);
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
@@ -268,8 +299,12 @@ void Engine::compute_forces_impl(bool advance) {
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         auto& owed = foreign_[t];
         auto& broke = tbreaks_[t];
+        auto& fresh_e = fresh_entry_[t];
+        auto& fresh_h = fresh_hist_[t];
         owed.clear();
         broke.clear();
+        fresh_e.clear();
+        fresh_h.clear();
         std::fill(F + 3 * i0, F + 3 * i1, 0.0);
         std::fill(T + 3 * i0, T + 3 * i1, 0.0);
         if (fl) {
@@ -282,7 +317,7 @@ void Engine::compute_forces_impl(bool advance) {
         }
         for (std::int64_t i = i0; i < i1; ++i) {
             const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
-            const double ri = r[i], mi = m[i];
+            const double ri = r[i], mi = m(i);
             const int gi = grp[i];
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
             for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
@@ -290,9 +325,10 @@ void Engine::compute_forces_impl(bool advance) {
                 const Vec3 d = xi - load3(x, j);
                 const double rsum = ri + r[j];
                 const double d2 = norm2(d);
-                double* he = hist + e * (Hc ? Hc : H);
-                if (d2 >= rsum * rsum && !(cbonds && he[kHistBond] == 1.0)) {
-                    if (upd) clear_history(he, Hc ? Hc : H);
+                const std::int32_t se = slot[e];
+                double* he = se >= 0 ? hist + static_cast<std::size_t>(se) * (Hc ? Hc : H) : nullptr;
+                if (d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0)) {
+                    if (upd && he != nullptr) clear_history(he, Hc ? Hc : H);
                     continue;
                 }
                 const int k = pair[gi * ng + grp[j]];
@@ -301,8 +337,18 @@ void Engine::compute_forces_impl(bool advance) {
                     continue;
                 }
                 const ContactGeom g =
-                    ball_pair_geom(d, std::sqrt(d2), ri, r[j], mi, m[j], vi, load3(v, j), wi, load3(w, j));
+                    ball_pair_geom(d, std::sqrt(d2), ri, r[j], mi, m(j), vi, load3(v, j), wi, load3(w, j));
+                // a first touch runs on zeros; what it leaves becomes a record after the pass
+                double fresh[kHistMax];
+                if (he == nullptr) {
+                    for (int q = 0; q < (Hc ? Hc : H); ++q) fresh[q] = 0.0;
+                    he = fresh;
+                }
                 const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
+                if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) {
+                    fresh_e.push_back(e);
+                    fresh_h.insert(fresh_h.end(), fresh, fresh + (Hc ? Hc : H));
+                }
                 fi = fi + c.f;
                 ti = ti + c.t1;
                 if (j >= i0 && j < i1) {
@@ -329,7 +375,7 @@ void Engine::compute_forces_impl(bool advance) {
                 const int k = pair[grp[i] * ng + grp[j]];
                 if (k < 0 || models[k].bond != kBondParallel) continue;   // inert under this table
                 const Vec3 d = load3(x, i) - load3(x, j);
-                const ContactGeom g = ball_pair_geom(d, std::sqrt(norm2(d)), r[i], r[j], m[i], m[j], load3(v, i),
+                const ContactGeom g = ball_pair_geom(d, std::sqrt(norm2(d)), r[i], r[j], m(i), m(j), load3(v, i),
                                                      load3(v, j), load3(w, i), load3(w, j));
                 const ContactResult c = evaluate_parallel_bond(models[k], g, bstate + q * kPBState, h, upd);
                 if (c.broke) {
@@ -372,7 +418,7 @@ void Engine::compute_forces_impl(bool advance) {
                 missing_model = true;
                 continue;
             }
-            const ContactGeom g = ball_wall_geom(nrm, ov, ri, m[i], load3(v, i), load3(w, i), wl.vel);
+            const ContactGeom g = ball_wall_geom(nrm, ov, ri, m(i), load3(v, i), load3(w, i), wl.vel);
             const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
             add3(F, i, c.f);
             add3(T, i, c.t1);
@@ -410,7 +456,7 @@ void Engine::compute_forces_impl(bool advance) {
                 }
         for (std::int64_t i = i0; i < i1; ++i) {
             const double* b = &body_accel[3 * grp[i]];
-            const double mi = m[i];
+            const double mi = m(i);
             F[3 * i] += mi * (gravity.x + b[0]);
             F[3 * i + 1] += mi * (gravity.y + b[1]);
             F[3 * i + 2] += mi * (gravity.z + b[2]);
@@ -430,8 +476,16 @@ void Engine::compute_forces_impl(bool advance) {
         wl.contacts = static_cast<int>(a[7]);
         wl.fn_elastic = a[8];
     }
-    for (auto& f : foreign_)   // keep the records' memory in proportion to their use
+    // the first touches of this step get their history records, in thread order
+    if (upd)
+        for (int t = 0; t < nt; ++t) nl.append_records(fresh_entry_[t].data(), fresh_hist_[t].data(), fresh_entry_[t].size());
+    // keep the per-thread buffers' memory in proportion to their use
+    for (auto& f : foreign_)
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
+    for (auto& f : fresh_entry_)
+        if (f.capacity() > 4 * f.size() + 1024) std::vector<std::int64_t>(f).swap(f);
+    for (auto& f : fresh_hist_)
+        if (f.capacity() > 4 * f.size() + 4096) std::vector<double>(f).swap(f);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
     if (nbroke > 0) bonds.compact(bkeep);   // broken parallel bonds leave the list (in order: deterministic)
     forces_valid_ = true;
@@ -467,13 +521,13 @@ void Engine::cycle(std::int64_t nsteps) {
         const double* F = balls.force.data();
         const double* T = balls.torque.data();
         const double* r = balls.radius.data();
-        const double* m = balls.mass.data();
+        const Particles::Masses m = balls.masses();
         const std::uint8_t* fx = balls.fixed.data();
         const float* ref = nl.pos_at_build.data();
         const double alpha = local_damping;
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
         for (std::int64_t i = 0; i < n; ++i) {
-            const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m, fx, ref, alpha, h);
+            const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m(i), fx, ref, alpha, h);
             maxd2 = d2 > maxd2 ? d2 : maxd2;
         }
         double maxw = 0.0;
@@ -540,8 +594,9 @@ double Engine::critical_timestep() {
             const double dist = std::sqrt(norm2(load3(x, i) - load3(x, j)));
             const double ov = balls.radius[i] + balls.radius[j] - dist;
             const int k = table.index(balls.group[i], balls.group[j]);
+            const double* he = nl.history(e);
             const bool bonded = table.models.size() && k >= 0 && table.models[k].bond == kBondContact &&
-                                nl.hist[e * nl.stride + kHistBond] == 1.0;
+                                he != nullptr && he[kHistBond] == 1.0;
             if ((ov <= 0.0 && !bonded) || k < 0) continue;
             const ContactParams& p = table.models[k];
             double kn, ks;
@@ -579,7 +634,7 @@ double Engine::critical_timestep() {
     }
     double best = std::numeric_limits<double>::infinity();
     for (std::int64_t i = 0; i < n; ++i) {
-        const double ri = balls.radius[i], mi = balls.mass[i];
+        const double ri = balls.radius[i], mi = balls.mass_of(i);
         if (kt[i] == 0.0) {
             // no contact now: one contact with a ball of its own kind (or a wall); a Hertz
             // contact is rated at an overlap of 1 % of the radius
@@ -621,7 +676,7 @@ ContactRecords Engine::contacts() {
         const int k = table.index(balls.group[a], balls.group[b]);
         if (k < 0 || table.models[k].bond != kBondParallel) return false;
         const Vec3 d = load3(x, a) - load3(x, b);
-        g = ball_pair_geom(d, std::sqrt(norm2(d)), balls.radius[a], balls.radius[b], balls.mass[a], balls.mass[b],
+        g = ball_pair_geom(d, std::sqrt(norm2(d)), balls.radius[a], balls.radius[b], balls.mass_of(a), balls.mass_of(b),
                            load3(v, a), load3(v, b), load3(w, a), load3(w, b));
         c = evaluate_parallel_bond(table.models[k], g, &bonds.state[q * kPBState], dt, 0);
         if (i != a) {   // seen from ball b
@@ -654,10 +709,13 @@ ContactRecords Engine::contacts() {
             const double rsum = ri + balls.radius[j];
             const double d2 = norm2(d);
             const int k = table.index(balls.group[i], balls.group[j]);
-            double* he = &nl.hist[e * nl.stride];
+            if (k < 0) continue;
+            double zeros[kHistMax] = {};
+            double* he = nl.history(e);
+            if (he == nullptr) he = zeros;   // read only (update 0)
             const bool bonded = cbonds && table.models[k].bond == kBondContact && he[kHistBond] == 1.0;
-            if ((d2 >= rsum * rsum && !bonded) || k < 0) continue;
-            const ContactGeom g = ball_pair_geom(d, std::sqrt(d2), ri, balls.radius[j], balls.mass[i], balls.mass[j],
+            if (d2 >= rsum * rsum && !bonded) continue;
+            const ContactGeom g = ball_pair_geom(d, std::sqrt(d2), ri, balls.radius[j], balls.mass_of(i), balls.mass_of(j),
                                                  load3(v, i), load3(v, j), load3(w, i), load3(w, j));
             ContactResult c = evaluate_contact(table.models[k], g, he, dt, 0);
             // a parallel bond of the same pair acts in parallel: one record with the sum
@@ -694,7 +752,7 @@ ContactRecords Engine::contacts() {
         double ov;
         const int k = table.index(balls.group[i], 0);
         if (k < 0 || !wall_contact(walls[iw], load3(x, i), balls.radius[i], 0.0, nrm, ov)) continue;
-        const ContactGeom g = ball_wall_geom(nrm, ov, balls.radius[i], balls.mass[i], load3(v, i), load3(w, i),
+        const ContactGeom g = ball_wall_geom(nrm, ov, balls.radius[i], balls.mass_of(i), load3(v, i), load3(w, i),
                                              walls[iw].vel);
         const ContactResult c = evaluate_contact(table.models[k], g, &nl.wc_hist[e * nl.stride], dt, 0);
         record(i, -1 - iw, -1 - iw, c, g, false);
@@ -724,7 +782,7 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
             const double dist = std::sqrt(norm2(load3(balls.pos.data(), i) - load3(balls.pos.data(), j)));
             if (dist - balls.radius[i] - balls.radius[j] > gap) continue;
             if (table.models[k].bond == kBondContact) {
-                double* he = &nl.hist[e * nl.stride];
+                double* he = nl.ensure_history(e);
                 if (he[kHistBond] != 1.0) {
                     he[kHistBond] = 1.0;
                     ++count;
@@ -745,8 +803,10 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
 std::int64_t Engine::bonds_intact() const {
     std::int64_t c = bonds.size();
     if (nl.stride > kHistBond)
-        for (std::size_t e = 0; e < nl.nbr.size(); ++e)
-            if (nl.hist[e * nl.stride + kHistBond] == 1.0) ++c;
+        for (std::size_t e = 0; e < nl.nbr.size(); ++e) {
+            const double* he = nl.history(static_cast<std::int64_t>(e));
+            if (he != nullptr && he[kHistBond] == 1.0) ++c;
+        }
     return c;
 }
 
@@ -765,11 +825,14 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     auto cap = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
     std::size_t foreign = 0;
     for (const auto& f : foreign_) foreign += cap(f);
+    for (const auto& f : fresh_entry_) foreign += cap(f);
+    for (const auto& f : fresh_hist_) foreign += cap(f);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
-                      cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.id) +
+                      cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.mass_coef) + cap(balls.id) +
                       cap(balls.group) + cap(balls.fixed)},
-        {"neighbor_list", cap(nl.row_start) + cap(nl.nbr) + cap(nl.wc_ball) + cap(nl.wc_wall) + cap(nl.pos_at_build)},
+        {"neighbor_list", cap(nl.row_start) + cap(nl.nbr) + cap(nl.slot) + cap(nl.wc_ball) + cap(nl.wc_wall) +
+                              cap(nl.pos_at_build)},
         {"contact_history", cap(nl.hist) + cap(nl.wc_hist)},
         {"bonds", bonds.bytes()},
         {"thread_buffers", foreign + cap(wbuf_)},

@@ -96,8 +96,9 @@ public:
     void set_skin(double skin);
     double skin() const { return nl.skin; }
 
-    // Append balls; returns the first new id (ids are consecutive).
-    std::int64_t add_balls(std::int64_t n, const double* pos, const double* radius, const double* mass,
+    // Append balls (density [kg/m^3] per ball: the mass is 4/3 pi density r^3); returns the
+    // first new id (ids are consecutive).
+    std::int64_t add_balls(std::int64_t n, const double* pos, const double* radius, const double* density,
                            const std::int32_t* group);
     // Delete the balls at the given indices (any order, duplicates allowed).
     void remove_indices(const std::vector<std::int64_t>& idx);
@@ -167,6 +168,10 @@ private:
     };
     std::vector<std::vector<Foreign>> foreign_;
     std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
+    // first touches of the pass, per thread: entry and the history it left (stride doubles),
+    // given records after the pass in thread order
+    std::vector<std::vector<std::int64_t>> fresh_entry_;
+    std::vector<std::vector<double>> fresh_hist_;
     void sync_history_layout();
     std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
 };

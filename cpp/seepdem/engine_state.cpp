@@ -19,7 +19,9 @@ namespace seepdem {
 namespace {
 
 constexpr std::uint64_t kMagic = 0x5345455044454d31ULL;   // "SEEPDEM1"
-constexpr std::uint32_t kVersion = 2;
+// 3: history records only for entries that touched (slot per entry), 32-bit row offsets,
+//    masses from a density per group
+constexpr std::uint32_t kVersion = 3;
 
 struct Writer {
     std::string out;
@@ -75,7 +77,8 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     io.pod(e.t_integrate);
     // balls
     io.vec(p.pos); io.vec(p.vel); io.vec(p.omega); io.vec(p.force); io.vec(p.torque);
-    io.vec(p.applied_force); io.vec(p.radius); io.vec(p.mass); io.vec(p.id); io.vec(p.group);
+    io.vec(p.applied_force); io.vec(p.radius); io.vec(p.mass); io.vec(p.mass_coef); io.pod(p.masses_stored);
+    io.vec(p.id); io.vec(p.group);
     io.vec(p.fixed);
     // walls, contact table, outlets and records
     io.vec(e.walls);
@@ -86,7 +89,7 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     io.vec(e.removed);
     io.vec(e.breaks);
     // neighbour list as built
-    io.vec(nl.row_start); io.vec(nl.nbr); io.vec(nl.hist);
+    io.vec(nl.row_start); io.vec(nl.nbr); io.vec(nl.slot); io.vec(nl.hist);
     io.vec(nl.wc_ball); io.vec(nl.wc_wall); io.vec(nl.wc_hist);
     io.vec(nl.pos_at_build);
     io.pod(nl.ref_error);

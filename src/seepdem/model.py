@@ -438,9 +438,10 @@ class Model:
         if not self._skin_set and n:
             self._engine.skin = 0.5 * float(r.min())
             self._skin_set = True
-        mass = rho * (4.0 / 3.0) * np.pi * r**3
+        # the engine takes the mass as 4/3 pi rho r^3 (stored per ball only when a group holds
+        # more than one density)
         first = self._engine.add_balls(np.ascontiguousarray(pos), np.ascontiguousarray(r),
-                                       np.ascontiguousarray(mass), np.full(n, g, dtype=np.int32))
+                                       np.ascontiguousarray(rho), np.full(n, g, dtype=np.int32))
         ids = np.arange(first, first + n, dtype=np.int64)
         if velocity is not None:
             vel = finite_array("velocity", velocity)

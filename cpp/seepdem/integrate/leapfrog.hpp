@@ -18,12 +18,12 @@ SEEPDEM_HD double damped(double f, double v, double alpha) {
     return v > 0.0 ? f - alpha * af : (v < 0.0 ? f + alpha * af : f);
 }
 
-// Advance ball i; returns its squared displacement since `ref` (the last neighbour build).
+// Advance ball i (mass m); returns its squared displacement since `ref` (the last neighbour build).
 SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w, const double* f,
-                                const double* t, const double* r, const double* m,
+                                const double* t, const double* r, double m,
                                 const std::uint8_t* fixed, const float* ref, double alpha, double dt) {
-    const double inv_m = 1.0 / m[i];
-    const double inv_i = 1.0 / (0.4 * m[i] * r[i] * r[i]);
+    const double inv_m = 1.0 / m;
+    const double inv_i = 1.0 / (0.4 * m * r[i] * r[i]);
     const std::uint8_t fx = fixed[i];
     double d2 = 0.0;
     for (int c = 0; c < 3; ++c) {

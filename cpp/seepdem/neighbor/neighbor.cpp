@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -34,22 +36,44 @@ bool any_nonzero(const double* h, int n) {
 }  // namespace
 
 void NeighborList::set_history_layout(int nslots, const std::vector<double>& sign) {
-    auto remap = [&](std::vector<double>& h, std::size_t entries) {
-        std::vector<double> out(entries * nslots, 0.0);
+    auto remap = [&](std::vector<double>& h) {
+        const std::size_t records = h.size() / static_cast<std::size_t>(stride);
+        std::vector<double> out(records * nslots, 0.0);
         const int keep = std::min(stride, nslots);
-        for (std::size_t e = 0; e < entries; ++e)
+        for (std::size_t e = 0; e < records; ++e)
             for (int s = 0; s < keep; ++s) out[e * nslots + s] = h[e * stride + s];
         h.swap(out);
     };
-    remap(hist, nbr.size());
-    remap(wc_hist, wc_ball.size());
+    remap(hist);
+    remap(wc_hist);
     stride = nslots;
     hist_sign = sign;
 }
 
+double* NeighborList::ensure_history(std::int64_t e) {
+    if (slot[e] < 0) {
+        const std::vector<double> zero(static_cast<std::size_t>(stride), 0.0);
+        append_records(&e, zero.data(), 1);
+    }
+    return history(e);
+}
+
+void NeighborList::append_records(const std::int64_t* entries, const double* values, std::size_t count) {
+    if (count == 0) return;
+    const std::size_t have = hist.size() / static_cast<std::size_t>(stride);
+    if (have + count > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
+        throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
+    const std::size_t need = (have + count) * stride;
+    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 16 + 64 * stride));
+    for (std::size_t q = 0; q < count; ++q) {
+        slot[entries[q]] = static_cast<std::int32_t>(have + q);
+        hist.insert(hist.end(), values + q * stride, values + (q + 1) * stride);
+    }
+}
+
 std::size_t NeighborList::bytes() const {
-    return row_start.capacity() * sizeof(std::int64_t) + nbr.capacity() * sizeof(std::int32_t) +
-           hist.capacity() * sizeof(double) +
+    return row_start.capacity() * sizeof(std::int32_t) + nbr.capacity() * sizeof(std::int32_t) +
+           slot.capacity() * sizeof(std::int32_t) + hist.capacity() * sizeof(double) +
            (wc_ball.capacity() + wc_wall.capacity()) * sizeof(std::int32_t) +
            wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(float);
 }
@@ -61,16 +85,17 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     const double* r = p.radius.data();
     ++builds;
 
-    std::vector<std::int64_t> old_start;
-    std::vector<std::int32_t> old_nbr, old_wc_ball, old_wc_wall;
+    std::vector<std::int32_t> old_start, old_nbr, old_slot, old_wc_ball, old_wc_wall;
     std::vector<double> old_hist, old_wc_hist;
     old_start.swap(row_start);
     old_nbr.swap(nbr);
+    old_slot.swap(slot);
     old_hist.swap(hist);
     old_wc_ball.swap(wc_ball);
     old_wc_wall.swap(wc_wall);
     old_wc_hist.swap(wc_hist);
 
+    if (n >= std::numeric_limits<std::int32_t>::max()) throw std::length_error("neighbour list: 2^31 or more balls");
     row_start.assign(n + 1, 0);
     pos_at_build.resize(p.pos.size());
     double xmax = 0.0;
@@ -183,7 +208,8 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
                         }
                     }
             }
-            row_start[i + 1] = static_cast<std::int64_t>(my.size());   // local count, fixed below
+            // local count, made global below (a block of 2^31 entries fails the check there)
+            row_start[i + 1] = static_cast<std::int32_t>(std::min<std::size_t>(my.size(), std::numeric_limits<std::int32_t>::max()));
             Vec3 xv{xi, yi, zi}, nn;
             double ov;
             for (int w = 0; w < nwall; ++w) {
@@ -196,47 +222,80 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     }
     // local row ends -> global CSR offsets
     std::int64_t base = 0;
+    for (int t = 0; t < nt; ++t) base += static_cast<std::int64_t>(loc_nbr[t].size());
+    if (base > std::numeric_limits<std::int32_t>::max())
+        throw std::length_error("neighbour list: " + std::to_string(base) +
+                                " pairs, more than the 2^31 - 1 that 32-bit row offsets hold (use a smaller skin)");
+    base = 0;
     for (int t = 0; t < nt; ++t) {
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
-        for (std::int64_t i = i0; i < i1; ++i) row_start[i + 1] += base;
+        for (std::int64_t i = i0; i < i1; ++i) row_start[i + 1] += static_cast<std::int32_t>(base);
         base += static_cast<std::int64_t>(loc_nbr[t].size());
     }
     nbr.resize(base);
     for (int t = 0; t < nt; ++t) {
         const std::int64_t i0 = n * t / nt;
         std::copy(loc_nbr[t].begin(), loc_nbr[t].end(), nbr.begin() + row_start[i0]);
+        std::vector<std::int32_t>().swap(loc_nbr[t]);
         wc_ball.insert(wc_ball.end(), loc_wcb[t].begin(), loc_wcb[t].end());
         wc_wall.insert(wc_wall.end(), loc_wcw[t].begin(), loc_wcw[t].end());
     }
-    hist.assign(nbr.size() * stride, 0.0);
+    slot.assign(nbr.size(), -1);
     wc_hist.assign(wc_ball.size() * stride, 0.0);
 
     // --- carry the history over ------------------------------------------------------------
+    // First mark each new entry with the old record it inherits (2 * record + 1 if its ends
+    // are swapped), then lay the records out in the new entry order.
     lost_bonds.clear();
     const std::int64_t nold = static_cast<std::int64_t>(old_start.size()) - 1;
+    const std::int64_t old_records = static_cast<std::int64_t>(old_hist.size()) / stride;
+    if (old_records >= (std::int64_t{1} << 30))
+        throw std::length_error("neighbour list: 2^30 or more contact history records");
     auto map = [&](std::int64_t i) -> std::int64_t {
         if (old_to_new == nullptr) return i < n ? i : -1;
         return (*old_to_new)[i];
     };
+    std::int64_t carried = 0;
     for (std::int64_t oi = 0; oi < nold; ++oi) {
         for (std::int64_t e = old_start[oi]; e < old_start[oi + 1]; ++e) {
-            const double* h = &old_hist[e * stride];
+            const std::int32_t os = old_slot[e];
+            if (os < 0) continue;
+            const double* h = &old_hist[static_cast<std::size_t>(os) * stride];
             if (!any_nonzero(h, stride)) continue;
             const std::int64_t a = map(oi), b = map(old_nbr[e]);
             if (a < 0 || b < 0) continue;
             bool done = false;
             for (std::int64_t f = row_start[a]; f < row_start[a + 1] && !done; ++f)
                 if (nbr[f] == b) {
-                    std::copy(h, h + stride, &hist[f * stride]);
+                    slot[f] = 2 * os;
                     done = true;
                 }
             for (std::int64_t f = row_start[b]; f < row_start[b + 1] && !done; ++f)
                 if (nbr[f] == a) {
-                    for (int s = 0; s < stride; ++s) hist[f * stride + s] = hist_sign[s] * h[s];
+                    slot[f] = 2 * os + 1;
                     done = true;
                 }
+            if (done) ++carried;
             if (!done && stride > bond_slot && h[bond_slot] == 1.0) lost_bonds.push_back({a, b});
         }
+    }
+    std::vector<std::int32_t>().swap(old_slot);
+    std::vector<std::int32_t>().swap(old_nbr);
+    // room for the contacts that start before the next build, without doubling
+    hist.reserve(static_cast<std::size_t>(carried + carried / 16 + 64) * stride);
+    hist.resize(static_cast<std::size_t>(carried) * stride);
+    std::int32_t next = 0;
+    for (std::size_t f = 0; f < slot.size(); ++f) {
+        const std::int32_t m = slot[f];
+        if (m < 0) continue;
+        const double* h = &old_hist[static_cast<std::size_t>(m >> 1) * stride];
+        double* out = &hist[static_cast<std::size_t>(next) * stride];
+        if (m & 1) {
+            for (int s = 0; s < stride; ++s) out[s] = hist_sign[s] * h[s];
+        } else {
+            std::copy(h, h + stride, out);
+        }
+        slot[f] = next++;
     }
     for (std::size_t e = 0; e < old_wc_ball.size(); ++e) {
         const double* h = &old_wc_hist[e * stride];

@@ -23,12 +23,41 @@ struct Particles {
     std::vector<double> force, torque;        // unbalanced force [N] / moment [N m] (N, 3)
     std::vector<double> applied_force;        // user/fluid force added every step [N] (N, 3);
                                               // empty until enabled (saves 24 bytes a ball)
-    std::vector<double> radius, mass;         // [m], [kg]                   (N)
+    std::vector<double> radius;               // [m]                         (N)
+    // Masses: a ball's mass is mass_coef[group] r^3 (mass_coef = 4/3 pi density) while every
+    // ball of a group has one density, and `mass` is empty (8 bytes a ball saved); once two
+    // densities meet in a group, `mass` holds every ball's mass [kg] (N).  Read them through
+    // masses() / mass_of(): the same formula either way, so switching changes nothing.
+    std::vector<double> mass;
+    std::vector<double> mass_coef;            // per group [kg/m^3]; NaN: no density yet
+    bool masses_stored = false;
     std::vector<std::int64_t> id;             // stable identity             (N)
     std::vector<std::int32_t> group;          // material/statistics group   (N)
     std::vector<std::uint8_t> fixed;          // FixBits                     (N)
 
     std::int64_t size() const { return static_cast<std::int64_t>(radius.size()); }
+    static double coef_of_density(double rho) { return rho * (4.0 / 3.0) * kPi; }
+    struct Masses {   // plain view for the kernels: no hidden state
+        const double* m;      // per-ball masses, or nullptr
+        const double* coef;   // per group
+        const std::int32_t* grp;
+        const double* r;
+        SEEPDEM_HD double operator()(std::int64_t i) const {
+            return m != nullptr ? m[i] : coef[grp[i]] * (r[i] * r[i] * r[i]);
+        }
+    };
+    Masses masses() const {
+        return {masses_stored ? mass.data() : nullptr, mass_coef.data(), group.data(), radius.data()};
+    }
+    double mass_of(std::int64_t i) const { return masses()(i); }
+    // Store every ball's mass from now on (a group gets a second density).
+    void store_masses() {
+        if (masses_stored) return;
+        const Masses mv = masses();
+        mass.resize(radius.size());
+        for (std::size_t i = 0; i < radius.size(); ++i) mass[i] = mv(static_cast<std::int64_t>(i));
+        masses_stored = true;
+    }
     bool has_applied() const { return !applied_force.empty() || applied_enabled; }
     void enable_applied() {
         applied_enabled = true;
@@ -42,9 +71,11 @@ struct Particles {
     void reserve(std::int64_t n) {
         for (auto* v : {&pos, &vel, &omega, &force, &torque}) v->reserve(3 * n);
         if (has_applied()) applied_force.reserve(3 * n);
-        radius.reserve(n); mass.reserve(n); id.reserve(n); group.reserve(n); fixed.reserve(n);
+        radius.reserve(n); id.reserve(n); group.reserve(n); fixed.reserve(n);
+        if (masses_stored) mass.reserve(n);
     }
 
+    // m: the ball's mass, stored only when masses are stored (see `mass`)
     void push_back(const double* x, double r, double m, std::int64_t pid, std::int32_t g) {
         for (int k = 0; k < 3; ++k) {
             pos.push_back(x[k]);
@@ -52,7 +83,8 @@ struct Particles {
             torque.push_back(0.0);
         }
         if (has_applied()) applied_force.insert(applied_force.end(), 3, 0.0);
-        radius.push_back(r); mass.push_back(m); id.push_back(pid); group.push_back(g);
+        if (masses_stored) mass.push_back(m);
+        radius.push_back(r); id.push_back(pid); group.push_back(g);
         fixed.push_back(0);
     }
 
@@ -62,7 +94,8 @@ struct Particles {
         permute3(pos, order); permute3(vel, order); permute3(omega, order);
         permute3(force, order); permute3(torque, order);
         if (has_applied()) permute3(applied_force, order);
-        permute1(radius, order); permute1(mass, order); permute1(id, order);
+        permute1(radius, order); permute1(id, order);
+        if (masses_stored) permute1(mass, order);
         permute1(group, order); permute1(fixed, order);
     }
 
