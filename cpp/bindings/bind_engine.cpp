@@ -82,6 +82,7 @@ void bind_engine(nb::module_& m) {
                      [](Engine& e, std::array<double, 3> g) { e.gravity = vec(g); })
         .def_prop_ro("next_id", &Engine::next_id)
         .def_prop_ro("num_pairs", [](const Engine& e) { return e.nl.num_pairs(); })
+        .def_prop_ro("num_history_records", [](const Engine& e) { return e.nl.num_records(); })
         .def_prop_ro("num_wall_candidates", [](const Engine& e) { return static_cast<std::int64_t>(e.nl.wc_ball.size()); })
         .def_prop_ro("builds", [](const Engine& e) { return e.nl.builds; })
         .def_prop_ro("bytes", &Engine::bytes)
@@ -240,7 +241,7 @@ void bind_engine(nb::module_& m) {
             for (std::int64_t i = 0; i < e.balls.size(); ++i)
                 for (std::int64_t q = e.nl.row_start[i]; q < e.nl.row_start[i + 1]; ++q) {
                     a[q] = i;
-                    b[q] = e.nl.nbr[q];
+                    b[q] = NeighborList::other(e.nl.nbr[q]);
                 }
             return nb::make_tuple(owned_array(std::move(a), {k}), owned_array(std::move(b), {k}));
         }, "Index pairs (i, j) of the neighbour list (each pair once).");

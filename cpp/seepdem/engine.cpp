@@ -251,8 +251,7 @@ void Engine::compute_forces_impl(bool advance) {
     const double* applied = balls.applied_force.empty() ? nullptr : balls.applied_force.data();
     const std::int32_t* grp = balls.group.data();
     const std::int32_t* rs = nl.row_start.data();
-    const std::int32_t* nb = nl.nbr.data();
-    const std::int32_t* slot = nl.slot.data();
+    std::int32_t* nb = nl.nbr.data();   // the force pass marks and unmarks its own entries
     const std::int32_t* wcb = nl.wc_ball.data();
     double* hist = nl.hist.data();
     const int H = nl.stride;
@@ -280,8 +279,10 @@ void Engine::compute_forces_impl(bool advance) {
 
     foreign_.resize(nt);
     tbreaks_.resize(nt);
-    fresh_entry_.resize(nt);
+    gone_.resize(nt);
+    fresh_at_.resize(nt);
     fresh_hist_.resize(nt);
+    rec_count_.assign(static_cast<std::size_t>(nt), 0);
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
@@ -299,12 +300,23 @@ void Engine::compute_forces_impl(bool advance) {
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         auto& owed = foreign_[t];
         auto& broke = tbreaks_[t];
-        auto& fresh_e = fresh_entry_[t];
+        auto& gone = gone_[t];
+        auto& fresh_at = fresh_at_[t];
         auto& fresh_h = fresh_hist_[t];
         owed.clear();
         broke.clear();
-        fresh_e.clear();
+        gone.clear();
+        fresh_at.clear();
         fresh_h.clear();
+        // this block's first record: the marked entries of the blocks before it
+        {
+            std::int64_t c = 0;
+            for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+            rec_count_[t] = c;
+        }
+#pragma omp barrier
+        std::int64_t rec = 0;
+        for (int q = 0; q < t; ++q) rec += rec_count_[q];
         std::fill(F + 3 * i0, F + 3 * i1, 0.0);
         std::fill(T + 3 * i0, T + 3 * i1, 0.0);
         if (fl) {
@@ -321,14 +333,19 @@ void Engine::compute_forces_impl(bool advance) {
             const int gi = grp[i];
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
             for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
-                const std::int32_t j = nb[e];
+                const std::int32_t raw = nb[e];
+                const std::int32_t j = NeighborList::other(raw);
                 const Vec3 d = xi - load3(x, j);
                 const double rsum = ri + r[j];
                 const double d2 = norm2(d);
-                const std::int32_t se = slot[e];
-                double* he = se >= 0 ? hist + static_cast<std::size_t>(se) * (Hc ? Hc : H) : nullptr;
+                const std::int64_t here = rec;   // records before this entry
+                double* he = nullptr;
+                if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H);
                 if (d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0)) {
-                    if (upd && he != nullptr) clear_history(he, Hc ? Hc : H);
+                    if (upd && he != nullptr) {   // separated: the record goes after the pass
+                        nb[e] = j;
+                        gone.push_back(here);
+                    }
                     continue;
                 }
                 const int k = pair[gi * ng + grp[j]];
@@ -346,7 +363,8 @@ void Engine::compute_forces_impl(bool advance) {
                 }
                 const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
                 if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) {
-                    fresh_e.push_back(e);
+                    nb[e] = j | NeighborList::kRecord;
+                    fresh_at.push_back(here);
                     fresh_h.insert(fresh_h.end(), fresh, fresh + (Hc ? Hc : H));
                 }
                 fi = fi + c.f;
@@ -476,14 +494,29 @@ void Engine::compute_forces_impl(bool advance) {
         wl.contacts = static_cast<int>(a[7]);
         wl.fn_elastic = a[8];
     }
-    // the first touches of this step get their history records, in thread order
-    if (upd)
-        for (int t = 0; t < nt; ++t) nl.append_records(fresh_entry_[t].data(), fresh_hist_[t].data(), fresh_entry_[t].size());
+    // the records of this step's separations go, its first touches get theirs (in entry order)
+    if (upd) {
+        if (nt == 1) {
+            nl.merge_records(gone_[0], fresh_at_[0], fresh_hist_[0]);
+        } else {
+            auto cat = [nt](auto& lists, auto& into) {
+                into.clear();
+                for (int t = 0; t < nt; ++t) into.insert(into.end(), lists[t].begin(), lists[t].end());
+            };
+            std::vector<std::int64_t> gone, at;
+            std::vector<double> vals;
+            cat(gone_, gone);
+            cat(fresh_at_, at);
+            cat(fresh_hist_, vals);
+            nl.merge_records(gone, at, vals);
+        }
+    }
     // keep the per-thread buffers' memory in proportion to their use
     for (auto& f : foreign_)
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
-    for (auto& f : fresh_entry_)
-        if (f.capacity() > 4 * f.size() + 1024) std::vector<std::int64_t>(f).swap(f);
+    for (auto* lists : {&gone_, &fresh_at_})
+        for (auto& f : *lists)
+            if (f.capacity() > 4 * f.size() + 1024) std::vector<std::int64_t>(f).swap(f);
     for (auto& f : fresh_hist_)
         if (f.capacity() > 4 * f.size() + 4096) std::vector<double>(f).swap(f);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
@@ -588,13 +621,14 @@ double Engine::critical_timestep() {
         kr[i] += damped_stiffness(krot, bs);
     };
     const double* x = balls.pos.data();
+    std::int64_t rec = 0;   // records before entry e
     for (std::int64_t i = 0; i < n; ++i)
         for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e) {
-            const std::int64_t j = nl.nbr[e];
+            const std::int64_t j = NeighborList::other(nl.nbr[e]);
+            const double* he = NeighborList::owns_record(nl.nbr[e]) ? &nl.hist[(rec++) * nl.stride] : nullptr;
             const double dist = std::sqrt(norm2(load3(x, i) - load3(x, j)));
             const double ov = balls.radius[i] + balls.radius[j] - dist;
             const int k = table.index(balls.group[i], balls.group[j]);
-            const double* he = nl.history(e);
             const bool bonded = table.models.size() && k >= 0 && table.models[k].bond == kBondContact &&
                                 he != nullptr && he[kHistBond] == 1.0;
             if ((ov <= 0.0 && !bonded) || k < 0) continue;
@@ -701,18 +735,19 @@ ContactRecords Engine::contacts() {
         out.bonded.push_back(bonded ? 1 : 0);
         push3(out.torque1, c.t1);
     };
+    std::int64_t rec = 0;   // records before entry e
     for (std::int64_t i = 0; i < n; ++i) {
         const double ri = balls.radius[i];
         for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e) {
-            const std::int64_t j = nl.nbr[e];
+            const std::int64_t j = NeighborList::other(nl.nbr[e]);
+            double* hr = NeighborList::owns_record(nl.nbr[e]) ? &nl.hist[(rec++) * nl.stride] : nullptr;
             const Vec3 d = load3(x, i) - load3(x, j);
             const double rsum = ri + balls.radius[j];
             const double d2 = norm2(d);
             const int k = table.index(balls.group[i], balls.group[j]);
             if (k < 0) continue;
             double zeros[kHistMax] = {};
-            double* he = nl.history(e);
-            if (he == nullptr) he = zeros;   // read only (update 0)
+            double* he = hr != nullptr ? hr : zeros;   // read only (update 0)
             const bool bonded = cbonds && table.models[k].bond == kBondContact && he[kHistBond] == 1.0;
             if (d2 >= rsum * rsum && !bonded) continue;
             const ContactGeom g = ball_pair_geom(d, std::sqrt(d2), ri, balls.radius[j], balls.mass_of(i), balls.mass_of(j),
@@ -772,18 +807,27 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
     for (std::int64_t q = 0; q < bonds.size(); ++q) held.push_back(pair_key(bonds.b1[q], bonds.b2[q]));
     std::sort(held.begin(), held.end());
     std::int64_t count = 0;
+    std::int64_t rec = 0;   // records before entry e
+    std::vector<std::int64_t> fresh_at;   // contact bonds of entries without a record
+    std::vector<double> fresh;
     for (std::int64_t i = 0; i < n; ++i) {
-        if (!selected[i]) continue;
         for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e) {
-            const std::int64_t j = nl.nbr[e];
-            if (!selected[j]) continue;
+            const std::int64_t here = rec;
+            double* he = NeighborList::owns_record(nl.nbr[e]) ? &nl.hist[(rec++) * nl.stride] : nullptr;
+            const std::int64_t j = NeighborList::other(nl.nbr[e]);
+            if (!selected[i] || !selected[j]) continue;
             const int k = table.index(balls.group[i], balls.group[j]);
             if (k < 0 || table.models[k].bond == kBondNone) continue;
             const double dist = std::sqrt(norm2(load3(balls.pos.data(), i) - load3(balls.pos.data(), j)));
             if (dist - balls.radius[i] - balls.radius[j] > gap) continue;
             if (table.models[k].bond == kBondContact) {
-                double* he = nl.ensure_history(e);
-                if (he[kHistBond] != 1.0) {
+                if (he == nullptr) {
+                    nl.nbr[e] |= NeighborList::kRecord;
+                    fresh_at.push_back(here);
+                    fresh.resize(fresh.size() + nl.stride, 0.0);
+                    fresh[fresh.size() - nl.stride + kHistBond] = 1.0;
+                    ++count;
+                } else if (he[kHistBond] != 1.0) {
                     he[kHistBond] = 1.0;
                     ++count;
                 }
@@ -795,6 +839,7 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
             }
         }
     }
+    nl.merge_records({}, fresh_at, fresh);
     bonds.sort();
     forces_valid_ = false;
     return count;
@@ -803,10 +848,8 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
 std::int64_t Engine::bonds_intact() const {
     std::int64_t c = bonds.size();
     if (nl.stride > kHistBond)
-        for (std::size_t e = 0; e < nl.nbr.size(); ++e) {
-            const double* he = nl.history(static_cast<std::int64_t>(e));
-            if (he != nullptr && he[kHistBond] == 1.0) ++c;
-        }
+        for (std::int64_t q = 0; q < nl.num_records(); ++q)
+            if (nl.hist[q * nl.stride + kHistBond] == 1.0) ++c;
     return c;
 }
 
@@ -825,13 +868,15 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     auto cap = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
     std::size_t foreign = 0;
     for (const auto& f : foreign_) foreign += cap(f);
-    for (const auto& f : fresh_entry_) foreign += cap(f);
+    for (const auto& f : gone_) foreign += cap(f);
+    for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);
+    foreign += cap(rec_count_);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
                       cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.mass_coef) + cap(balls.id) +
                       cap(balls.group) + cap(balls.fixed)},
-        {"neighbor_list", cap(nl.row_start) + cap(nl.nbr) + cap(nl.slot) + cap(nl.wc_ball) + cap(nl.wc_wall) +
+        {"neighbor_list", cap(nl.row_start) + cap(nl.nbr) + cap(nl.wc_ball) + cap(nl.wc_wall) +
                               cap(nl.pos_at_build)},
         {"contact_history", cap(nl.hist) + cap(nl.wc_hist)},
         {"bonds", bonds.bytes()},

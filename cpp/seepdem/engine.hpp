@@ -168,10 +168,12 @@ private:
     };
     std::vector<std::vector<Foreign>> foreign_;
     std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
-    // first touches of the pass, per thread: entry and the history it left (stride doubles),
-    // given records after the pass in thread order
-    std::vector<std::vector<std::int64_t>> fresh_entry_;
+    // per thread, in entry order: the records of pairs that separated in the pass, and the
+    // first touches (their place among the records, and the history they left); merged into
+    // the list after the pass (NeighborList::merge_records)
+    std::vector<std::vector<std::int64_t>> gone_, fresh_at_;
     std::vector<std::vector<double>> fresh_hist_;
+    std::vector<std::int64_t> rec_count_;   // records per thread block
     void sync_history_layout();
     std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
 };

@@ -19,8 +19,8 @@ namespace seepdem {
 namespace {
 
 constexpr std::uint64_t kMagic = 0x5345455044454d31ULL;   // "SEEPDEM1"
-// 3: history records only for entries that touched (slot per entry), 32-bit row offsets,
-//    masses from a density per group
+// 3: history records only for the entries that touch (marked by the sign bit of nbr, in
+//    entry order), 32-bit row offsets, masses from a density per group
 constexpr std::uint32_t kVersion = 3;
 
 struct Writer {
@@ -89,7 +89,7 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     io.vec(e.removed);
     io.vec(e.breaks);
     // neighbour list as built
-    io.vec(nl.row_start); io.vec(nl.nbr); io.vec(nl.slot); io.vec(nl.hist);
+    io.vec(nl.row_start); io.vec(nl.nbr); io.vec(nl.hist);
     io.vec(nl.wc_ball); io.vec(nl.wc_wall); io.vec(nl.wc_hist);
     io.vec(nl.pos_at_build);
     io.pod(nl.ref_error);

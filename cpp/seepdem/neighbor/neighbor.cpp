@@ -50,30 +50,50 @@ void NeighborList::set_history_layout(int nslots, const std::vector<double>& sig
     hist_sign = sign;
 }
 
-double* NeighborList::ensure_history(std::int64_t e) {
-    if (slot[e] < 0) {
-        const std::vector<double> zero(static_cast<std::size_t>(stride), 0.0);
-        append_records(&e, zero.data(), 1);
+void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
+                                 const std::vector<double>& fresh_values) {
+    const std::size_t S = static_cast<std::size_t>(stride);
+    const std::size_t ng = gone.size(), nf = fresh_at.size();
+    if (ng == 0 && nf == 0) return;
+    double* h = hist.data();
+    const std::size_t nold = hist.size() / S;
+    // 1. drop the records that are gone (forward, in place)
+    if (ng > 0) {
+        std::size_t w = static_cast<std::size_t>(gone[0]), g = 0;
+        for (std::size_t r = w; r < nold; ++r) {
+            if (g < ng && static_cast<std::size_t>(gone[g]) == r) {
+                ++g;
+                continue;
+            }
+            std::copy(h + r * S, h + (r + 1) * S, h + w * S);
+            ++w;
+        }
+        hist.resize(w * S);
     }
-    return history(e);
-}
-
-void NeighborList::append_records(const std::int64_t* entries, const double* values, std::size_t count) {
-    if (count == 0) return;
-    const std::size_t have = hist.size() / static_cast<std::size_t>(stride);
-    if (have + count > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
+    if (nf == 0) return;
+    // 2. insert the fresh records (backward, in place); a fresh record's place counts the
+    //    old records before it, less those just dropped
+    const std::size_t n1 = hist.size() / S;
+    if (n1 + nf > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
         throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
-    const std::size_t need = (have + count) * stride;
-    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 16 + 64 * stride));
-    for (std::size_t q = 0; q < count; ++q) {
-        slot[entries[q]] = static_cast<std::int32_t>(have + q);
-        hist.insert(hist.end(), values + q * stride, values + (q + 1) * stride);
+    const std::size_t need = (n1 + nf) * S;
+    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 16 + 64 * S));
+    hist.resize(need);
+    h = hist.data();
+    std::size_t g = ng;   // gone[0 .. g) lie before the current fresh record's place
+    std::int64_t r = static_cast<std::int64_t>(n1) - 1, w = static_cast<std::int64_t>(n1 + nf) - 1;
+    for (std::int64_t k = static_cast<std::int64_t>(nf) - 1; k >= 0; --k) {
+        while (g > 0 && gone[g - 1] >= fresh_at[k]) --g;
+        const std::int64_t at = fresh_at[k] - static_cast<std::int64_t>(g);
+        for (; r >= at; --r, --w) std::copy(h + r * S, h + (r + 1) * S, h + w * S);
+        std::copy(fresh_values.data() + k * S, fresh_values.data() + (k + 1) * S, h + w * S);
+        --w;
     }
 }
 
 std::size_t NeighborList::bytes() const {
     return row_start.capacity() * sizeof(std::int32_t) + nbr.capacity() * sizeof(std::int32_t) +
-           slot.capacity() * sizeof(std::int32_t) + hist.capacity() * sizeof(double) +
+           hist.capacity() * sizeof(double) +
            (wc_ball.capacity() + wc_wall.capacity()) * sizeof(std::int32_t) +
            wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(float);
 }
@@ -85,11 +105,10 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     const double* r = p.radius.data();
     ++builds;
 
-    std::vector<std::int32_t> old_start, old_nbr, old_slot, old_wc_ball, old_wc_wall;
+    std::vector<std::int32_t> old_start, old_nbr, old_wc_ball, old_wc_wall;
     std::vector<double> old_hist, old_wc_hist;
     old_start.swap(row_start);
     old_nbr.swap(nbr);
-    old_slot.swap(slot);
     old_hist.swap(hist);
     old_wc_ball.swap(wc_ball);
     old_wc_wall.swap(wc_wall);
@@ -240,11 +259,10 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         wc_ball.insert(wc_ball.end(), loc_wcb[t].begin(), loc_wcb[t].end());
         wc_wall.insert(wc_wall.end(), loc_wcw[t].begin(), loc_wcw[t].end());
     }
-    slot.assign(nbr.size(), -1);
     wc_hist.assign(wc_ball.size() * stride, 0.0);
 
     // --- carry the history over ------------------------------------------------------------
-    // First mark each new entry with the old record it inherits (2 * record + 1 if its ends
+    // First note for each new entry the old record it inherits (2 * record + 1 if its ends
     // are swapped), then lay the records out in the new entry order.
     lost_bonds.clear();
     const std::int64_t nold = static_cast<std::int64_t>(old_start.size()) - 1;
@@ -255,47 +273,49 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         if (old_to_new == nullptr) return i < n ? i : -1;
         return (*old_to_new)[i];
     };
-    std::int64_t carried = 0;
+    std::vector<std::int32_t> inherit;   // per new entry, -1: nothing to inherit
+    std::int64_t carried = 0, rec = 0;
     for (std::int64_t oi = 0; oi < nold; ++oi) {
         for (std::int64_t e = old_start[oi]; e < old_start[oi + 1]; ++e) {
-            const std::int32_t os = old_slot[e];
-            if (os < 0) continue;
+            if (!owns_record(old_nbr[e])) continue;
+            const std::int64_t os = rec++;
             const double* h = &old_hist[static_cast<std::size_t>(os) * stride];
             if (!any_nonzero(h, stride)) continue;
-            const std::int64_t a = map(oi), b = map(old_nbr[e]);
+            const std::int64_t a = map(oi), b = map(other(old_nbr[e]));
             if (a < 0 || b < 0) continue;
+            if (inherit.empty()) inherit.assign(nbr.size(), -1);
             bool done = false;
             for (std::int64_t f = row_start[a]; f < row_start[a + 1] && !done; ++f)
                 if (nbr[f] == b) {
-                    slot[f] = 2 * os;
+                    inherit[f] = static_cast<std::int32_t>(2 * os);
                     done = true;
                 }
             for (std::int64_t f = row_start[b]; f < row_start[b + 1] && !done; ++f)
                 if (nbr[f] == a) {
-                    slot[f] = 2 * os + 1;
+                    inherit[f] = static_cast<std::int32_t>(2 * os + 1);
                     done = true;
                 }
             if (done) ++carried;
             if (!done && stride > bond_slot && h[bond_slot] == 1.0) lost_bonds.push_back({a, b});
         }
     }
-    std::vector<std::int32_t>().swap(old_slot);
     std::vector<std::int32_t>().swap(old_nbr);
     // room for the contacts that start before the next build, without doubling
     hist.reserve(static_cast<std::size_t>(carried + carried / 16 + 64) * stride);
     hist.resize(static_cast<std::size_t>(carried) * stride);
-    std::int32_t next = 0;
-    for (std::size_t f = 0; f < slot.size(); ++f) {
-        const std::int32_t m = slot[f];
+    std::size_t next = 0;
+    for (std::size_t f = 0; f < inherit.size(); ++f) {
+        const std::int32_t m = inherit[f];
         if (m < 0) continue;
         const double* h = &old_hist[static_cast<std::size_t>(m >> 1) * stride];
-        double* out = &hist[static_cast<std::size_t>(next) * stride];
+        double* out = &hist[next * stride];
         if (m & 1) {
             for (int s = 0; s < stride; ++s) out[s] = hist_sign[s] * h[s];
         } else {
             std::copy(h, h + stride, out);
         }
-        slot[f] = next++;
+        nbr[f] |= kRecord;
+        ++next;
     }
     for (std::size_t e = 0; e < old_wc_ball.size(); ++e) {
         const double* h = &old_wc_hist[e * stride];

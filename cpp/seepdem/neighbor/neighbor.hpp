@@ -8,17 +8,18 @@
 //
 // The list is a half list in CSR form: row i holds the j with |xi - xj| < ri + rj + skin.
 // Contact history (`stride` doubles: the shear spring, ...) oriented as "on the row
-// particle" is held only by entries that have touched: `slot[e]` is the entry's record in
-// the compact array `hist`, or -1.  A record is given on first touch (Engine's force pass
-// evaluates a new contact on zeros and, if anything is left in them, appends a record after
-// the pass, in thread order: deterministic), zeroed when the pair separates and dropped at
-// the next build.  At most one record per entry between builds, so `hist` never outgrows
-// the dense layout of one record per entry, and in a settled bed it is close to the number
-// of contacts.  Ball-wall candidates (ball within skin of a wall) form a second, flat list
-// with one record per candidate (few).  When the list is rebuilt — after motion, a spatial
-// sort or deletions — the history of every entry that is still a pair is carried over
-// exactly, through the old -> new index map, and laid out in the new entry order; an entry
-// found with its two ends swapped has its vector history negated (hist_sign).
+// particle" is held only by the entries that touch (or hold a contact bond): the sign bit of
+// `nbr[e]` marks an entry that owns a record, and the records lie in `hist` in entry order,
+// so a loop over the entries finds each record with a running count (no index per entry;
+// the records of a block of rows start at the count of marked entries before it).  The
+// engine's force pass evaluates a first touch on zeros and drops the record of a pair that
+// separates; merge_records() then moves the records once, after the pass, in entry order
+// (deterministic, and `hist` holds just the contacts).  Ball-wall candidates (ball within
+// skin of a wall) form a second, flat list with one record per candidate (few).  When the
+// list is rebuilt — after motion, a spatial sort or deletions — the history of every entry
+// that is still a pair is carried over exactly, through the old -> new index map, and laid
+// out in the new entry order; an entry found with its two ends swapped has its vector
+// history negated (hist_sign).
 #pragma once
 
 #include <cstdint>
@@ -33,9 +34,11 @@ class NeighborList {
 public:
     // ball-ball half list (CSR) and its history
     std::vector<std::int32_t> row_start;   // N + 1 (at most 2^31 - 1 entries: build() checks)
-    std::vector<std::int32_t> nbr;         // j per entry
-    std::vector<std::int32_t> slot;        // per entry: its history record, -1 none
-    std::vector<double> hist;              // stride doubles per record
+    std::vector<std::int32_t> nbr;         // j per entry, sign bit set: the entry owns a record
+    std::vector<double> hist;              // stride doubles per record, in entry order
+    static constexpr std::int32_t kRecord = std::int32_t(-2147483647 - 1);   // the sign bit
+    static std::int32_t other(std::int32_t v) { return v & 0x7fffffff; }    // j of an entry
+    static bool owns_record(std::int32_t v) { return v < 0; }
     // ball-wall candidates and their history (sorted by ball, then wall)
     std::vector<std::int32_t> wc_ball, wc_wall;
     std::vector<double> wc_hist;
@@ -63,16 +66,13 @@ public:
 
     std::int64_t num_pairs() const { return static_cast<std::int64_t>(nbr.size()); }
     std::int64_t num_records() const { return static_cast<std::int64_t>(hist.size()) / stride; }
-    // History of entry e, nullptr when it has no record.
-    double* history(std::int64_t e) { return slot[e] < 0 ? nullptr : hist.data() + static_cast<std::size_t>(slot[e]) * stride; }
-    const double* history(std::int64_t e) const {
-        return slot[e] < 0 ? nullptr : hist.data() + static_cast<std::size_t>(slot[e]) * stride;
-    }
-    // Give entry e a record (zeros) if it has none; returns its history.
-    double* ensure_history(std::int64_t e);
-    // Append `count` records for the entries `entries`, with values `values` (stride doubles
-    // each), growing `hist` by at least a sixteenth when it must grow (not doubling it).
-    void append_records(const std::int64_t* entries, const double* values, std::size_t count);
+    // Change the records after a pass over the entries (both lists in increasing order):
+    // remove the records `gone` (record indices; their entries' marks already cleared) and
+    // insert, for each fresh entry, its record `fresh_values` (stride doubles) in front of
+    // old record `fresh_at` (the number of marked entries before it; its mark already set).
+    // O(records), in place; `hist` grows by at least a sixteenth when it must (no doubling).
+    void merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
+                       const std::vector<double>& fresh_values);
     std::size_t bytes() const;
 
     // Spatial order for cache locality: particles sorted by the Morton code of their cell in

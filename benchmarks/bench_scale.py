@@ -1,0 +1,231 @@
+#!/usr/bin/env python3
+"""Memory and cost per particle-step of a dense, gob-graded bed at two sizes (20k and 2M).
+
+The bed: radii 1 .. 10 mm (ratio 10) from a gob-like grading curve (diameters 2, 3, 5, 8, 12,
+20 mm passing 0, 10, 25, 45, 65, 100 % by mass; uniform by number inside every sieve
+interval), porosity 0.40, density 2600 kg/m^3.
+
+How it is built (quickly, without settling hours under gravity):
+
+1. one tile of about 20,000 balls is generated once by ``seepdem.generate`` (PFC radius
+   expansion in a 0.124 m cube, relaxed with frictionless springs until the largest overlap
+   is below 2 % of a radius: about 20 s; that leaves the balls just apart), then settled in
+   its box with the run's contact model at dt = 2e-6 s under 50 g: 8000 steps with local
+   damping 0.3, 3000 with 0.7 (about a minute); cached in ``--cache`` (npz).  The runs keep
+   the 50 g: the stress of a bed about 6 m deep.  (Under 1 g the linear springs of the
+   benchmark, kn = 1e6 N/m, carry the weight of a 1 mm ball at an overlap of 1e-10 m, and
+   a settled bed keeps only about 0.2 contacts per ball: not representative of a dense bed.)
+2. a bed of N balls is t = round(N / tile) copies of the tile side by side in one layer of
+   nx x ny tiles (nx ny = t, as square as t allows; each copy mirrored at random along x and
+   y so that the copies do not repeat), with six box walls around it.  Copies meet only
+   where the tile had its walls, so no two overlap, and every column of the bed carries the
+   same load as the tile.  The 20k bed is one tile:
+   both beds have the same grading, porosity and local structure, and the ratio of their
+   costs shows what the size alone does (memory traffic, caches, sorting).
+
+The run is the benchmark contact of bench_core.py (linear spring kn = 1e6, ks = 0.5e6 N/m,
+friction 0.5, normal damping ratio 0.2155), gravity, dt = 1e-6 s, the Model's default skin
+(half the smallest radius), ``--nwarm`` untimed steps (the first neighbour build, the first
+spatial sort and the first touches), then ``--nsteps`` timed steps.
+
+Every bed runs in a subprocess of its own, so that the peak resident set size (VmHWM from
+/proc/self/status) belongs to that bed alone; beds of several sizes are run interleaved
+(``--repeat`` rounds of all sizes), so that a loaded machine slows them alike.  Printed per
+run: particle-steps per second, ball-ball contacts and neighbour pairs per particle, engine
+bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
+and the cost ratio (time per particle-step) of the largest bed to the smallest.
+
+    python benchmarks/bench_scale.py                        # 20k and 2M, 2 rounds
+    python benchmarks/bench_scale.py --n 20000 --repeat 1 --json out.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import seepdem
+
+SIZES = [2e-3, 3e-3, 5e-3, 8e-3, 12e-3, 20e-3]      # sieve apertures = diameters [m]
+PASSING = [0, 10, 25, 45, 65, 100]                  # percent passing by mass
+POROSITY = 0.40
+TILE_SIDE = 0.124                                   # [m]: about 20,400 balls per tile
+DENSITY = 2600.0
+GRAVITY = 50 * 9.81                                 # [m/s^2]
+
+
+def make_tile(cache: Path, threads: int) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The generated tile (positions, radii, facts), from the cache if it is there."""
+    if cache.exists():
+        d = np.load(cache)
+        return d["pos"], d["r"], json.loads(str(d["info"]))
+    from seepdem import generate as G
+    groups = G.grading_curve(SIZES, PASSING)
+    t0 = time.perf_counter()
+    sp = G.generate(G.Box((0.0, 0.0, 0.0), (TILE_SIDE,) * 3), groups, POROSITY, seed=1, method="expansion",
+                    relax_steps=4000, max_overlap=0.02, threads=threads)
+    gen_s = time.perf_counter() - t0
+    m = seepdem.Model(threads=threads)
+    m.add_balls(sp.positions, sp.radii, density=DENSITY)
+    m.add_box_walls((0.0, 0.0, 0.0), (TILE_SIDE,) * 3)
+    m.set_contact(contact_model())
+    m.dt = 2e-6
+    m.allow_large_timestep = True   # within the critical time step of the 1 mm balls (3.3e-6 s)
+    m.local_damping = 0.3
+    m.gravity = (0.0, 0.0, -GRAVITY)
+    m.cycle(8000)
+    m.local_damping = 0.7
+    m.cycle(3000)
+    order = m.index_of(np.arange(len(sp)))
+    pos = np.array(m.balls.position[order])
+    rad = np.array(m.balls.radius[order])
+    top = float(np.max(pos[:, 2] + rad))
+    info = {"generate_s": gen_s, "compact_s": time.perf_counter() - t0 - gen_s, "balls": len(sp),
+            "generated_porosity": sp.report.porosity, "relax_steps": sp.report.relax_steps,
+            "max_overlap_ratio": sp.report.max_overlap_ratio, "side": TILE_SIDE, "height": top,
+            "porosity_below_top": 1.0 - float(np.sum(4 / 3 * np.pi * rad**3)) / (TILE_SIDE**2 * top)}
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(cache, pos=pos, r=rad, info=json.dumps(info))
+    return pos, rad, info
+
+
+def contact_model() -> seepdem.ContactModel:
+    """bench_core.py's linear model."""
+    return seepdem.ContactModel(normal=seepdem.Linear(kn=1e6, ks=0.5e6), damping=seepdem.Viscous(0.2155, 0.0),
+                                tangential=seepdem.LinearSpring(0.5))
+
+
+def tiling(t: int) -> tuple[int, int, int]:
+    """t = nx * ny (one layer), nx >= ny as close as possible."""
+    ny = max(d for d in range(1, int(np.sqrt(t)) + 1) if t % d == 0)
+    return t // ny, ny, 1
+
+
+def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray, height: float, seed: int = 2):
+    """Positions and radii of round(n_target / tile) mirrored copies of the tile."""
+    t = max(1, round(n_target / len(tile_r)))
+    nx, ny, nz = tiling(t)
+    rng = np.random.default_rng(seed)
+    m = len(tile_r)
+    pos = np.empty((t * m, 3))
+    rad = np.empty(t * m)
+    k = 0
+    for ix in range(nx):
+        for iy in range(ny):
+            for iz in range(nz):
+                p = pos[k * m:(k + 1) * m]
+                p[:] = tile_pos
+                flip = rng.integers(0, 2, 2) if t > 1 else np.zeros(2, int)
+                for a in range(2):
+                    if flip[a]:
+                        p[:, a] = TILE_SIDE - p[:, a]
+                p += np.array([TILE_SIDE * ix, TILE_SIDE * iy, height * iz])
+                rad[k * m:(k + 1) * m] = tile_r
+                k += 1
+    return pos, rad, (nx, ny, nz)
+
+
+def vm_status() -> dict:
+    out = {}
+    for line in Path("/proc/self/status").read_text().splitlines():
+        key, _, val = line.partition(":")
+        if key in ("VmHWM", "VmRSS"):
+            out[key] = int(val.split()[0]) * 1024
+    return out
+
+
+def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -> dict:
+    tile_pos, tile_r, info = make_tile(cache, threads)
+    pos, rad, tiles = bed(n_target, tile_pos, tile_r, info["height"])
+    n = len(rad)
+    lo = np.zeros(3)
+    hi = np.array([TILE_SIDE * tiles[0], TILE_SIDE * tiles[1], max(TILE_SIDE, info["height"]) * tiles[2]])
+    t0 = time.perf_counter()
+    m = seepdem.Model(threads=threads)
+    m.add_balls(pos, rad, density=DENSITY)
+    del pos, rad
+    m.add_box_walls(lo, hi)
+    m.set_contact(contact_model())
+    m.gravity = (0.0, 0.0, -GRAVITY)
+    m.dt = 1e-6
+    m.cycle(nwarm)
+    setup = time.perf_counter() - t0
+    s0 = m.stats()
+    t1 = time.perf_counter()
+    m.cycle(nsteps)
+    wall = time.perf_counter() - t1
+    s1 = m.stats()
+    e = m._engine
+    mem = {k: v / n for k, v in e.memory.items()}
+    c = m.contacts()
+    bb = int(np.sum(c["i2"] >= 0))
+    bw = int(np.sum(c["i2"] < 0))
+    vm = vm_status()
+    return {"n": n, "tiles": tiles, "threads": threads, "nwarm": nwarm, "nsteps": nsteps, "seconds": wall,
+            "setup_s": setup, "particle_steps_per_s": n * nsteps / wall,
+            "contacts_per_particle": 2.0 * bb / n, "wall_contacts_per_particle": bw / n,
+            "pairs_per_particle": s1["pairs"] / n, "history_records_per_particle": e.num_history_records / n,
+            "builds": s1["builds"] - s0["builds"], "build_s": s1["build"] - s0["build"],
+            "force_s": s1["force"] - s0["force"], "integrate_s": s1["integrate"] - s0["integrate"],
+            "bytes_per_particle": m.memory_bytes() / n, "memory_per_particle": mem,
+            "vm_hwm_per_particle": vm.get("VmHWM", 0) / n, "vm_rss_per_particle": vm.get("VmRSS", 0) / n,
+            "vm_hwm_bytes": vm.get("VmHWM", 0), "tile": info}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, nargs="+", default=[20_000, 2_000_000], help="bed sizes (balls)")
+    ap.add_argument("--threads", type=int, default=seepdem.default_threads())
+    ap.add_argument("--nwarm", type=int, default=50)
+    ap.add_argument("--nsteps", type=int, default=300)
+    ap.add_argument("--repeat", type=int, default=2, help="rounds over all sizes, interleaved")
+    ap.add_argument("--cache", type=Path, default=Path("/tmp/seepdem_bench_scale_tile.npz"))
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--single", action="store_true", help=argparse.SUPPRESS)   # one bed, JSON on stdout
+    a = ap.parse_args(argv)
+    if a.single:
+        print(json.dumps(run_one(a.n[0], a.threads, a.nwarm, a.nsteps, a.cache)))
+        return 0
+    make_tile(a.cache, a.threads)   # once, before any timing
+    print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, "
+          f"grading {SIZES[0] * 500:g}..{SIZES[-1] * 500:g} mm radii, porosity {POROSITY}, gravity {GRAVITY:g} m/s^2")
+    print(f"{'N':>9s} {'tiles':>8s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} {'builds':>6s} "
+          f"{'bytes/p':>8s} {'HWM/p':>7s}  by part (bytes/p)")
+    runs = []
+    for _ in range(a.repeat):
+        for n in a.n:
+            cmd = [sys.executable, __file__, "--single", "--n", str(n), "--threads", str(a.threads),
+                   "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--cache", str(a.cache)]
+            r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+            runs.append(r)
+            parts = " ".join(f"{k} {v:.1f}" for k, v in r["memory_per_particle"].items() if v > 0.05)
+            print(f"{r['n']:9d} {'x'.join(map(str, r['tiles'])):>8s} {r['particle_steps_per_s']:10.3e} "
+                  f"{r['contacts_per_particle']:10.2f} {r['pairs_per_particle']:8.2f} {r['builds']:6d} "
+                  f"{r['bytes_per_particle']:8.1f} {r['vm_hwm_per_particle']:7.1f}  {parts}", flush=True)
+    by_n = {}
+    for r in runs:
+        by_n.setdefault(r["n"], []).append(r)
+    summary = {n: {"particle_steps_per_s": statistics.median(x["particle_steps_per_s"] for x in rs),
+                   "bytes_per_particle": max(x["bytes_per_particle"] for x in rs),
+                   "vm_hwm_per_particle": max(x["vm_hwm_per_particle"] for x in rs)} for n, rs in by_n.items()}
+    small, large = min(summary), max(summary)
+    ratio = summary[small]["particle_steps_per_s"] / summary[large]["particle_steps_per_s"]
+    for n, s in summary.items():
+        print(f"{n:9d} median {s['particle_steps_per_s']:10.3e} p-steps/s, {s['bytes_per_particle']:.1f} engine "
+              f"bytes/p, peak RSS {s['vm_hwm_per_particle']:.1f} bytes/p")
+    if large != small:
+        print(f"cost per particle-step, N = {large} vs N = {small}: {ratio:.2f} x")
+    if a.json:
+        a.json.write_text(json.dumps({"runs": runs, "summary": {str(k): v for k, v in summary.items()},
+                                      "cost_ratio": ratio if large != small else None}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
