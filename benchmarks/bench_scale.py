@@ -18,8 +18,9 @@ How it is built (quickly, without settling hours under gravity):
 2. a bed of N balls is t = round(N / tile) copies of the tile side by side in one layer of
    nx x ny tiles (nx ny = t, as square as t allows; each copy mirrored at random along x and
    y so that the copies do not repeat), with six box walls around it.  Copies meet only
-   where the tile had its walls, so no two overlap, and every column of the bed carries the
-   same load as the tile.  The 20k bed is one tile:
+   where the tile had its walls, and they are set apart by twice the deepest penetration of
+   a ball into those walls (a few micrometres), so no two overlap; every column of the bed
+   carries the same load as the tile.  The 20k bed is one tile:
    both beds have the same grading, porosity and local structure, and the ratio of their
    costs shows what the size alone does (memory traffic, caches, sorting).
 
@@ -29,7 +30,9 @@ friction 0.5, normal damping ratio 0.2155), gravity, dt = 1e-6 s, the Model's de
 spatial sort and the first touches), then ``--nsteps`` timed steps.
 
 Every bed runs in a subprocess of its own, so that the peak resident set size (VmHWM from
-/proc/self/status) belongs to that bed alone; beds of several sizes are run interleaved
+/proc/self/status, read after the timed steps and before the contact list is made for the
+contact count) belongs to that bed alone: it includes the interpreter (about 45 MB with numpy
+and seepdem), the input arrays and the transients of the neighbour builds; beds of several sizes are run interleaved
 (``--repeat`` rounds of all sizes), so that a loaded machine slows them alike.  Printed per
 run: particle-steps per second, ball-ball contacts and neighbour pairs per particle, engine
 bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
@@ -86,9 +89,13 @@ def make_tile(cache: Path, threads: int) -> tuple[np.ndarray, np.ndarray, dict]:
     pos = np.array(m.balls.position[order])
     rad = np.array(m.balls.radius[order])
     top = float(np.max(pos[:, 2] + rad))
+    # how far the balls press into the side walls: the copies are set this much further apart
+    pen = max(float(np.max(rad - pos[:, a])) for a in (0, 1))
+    pen = max(pen, max(float(np.max(pos[:, a] + rad - TILE_SIDE)) for a in (0, 1)), 0.0)
     info = {"generate_s": gen_s, "compact_s": time.perf_counter() - t0 - gen_s, "balls": len(sp),
             "generated_porosity": sp.report.porosity, "relax_steps": sp.report.relax_steps,
             "max_overlap_ratio": sp.report.max_overlap_ratio, "side": TILE_SIDE, "height": top,
+            "pitch": TILE_SIDE + 2.0 * pen + 1e-9,
             "porosity_below_top": 1.0 - float(np.sum(4 / 3 * np.pi * rad**3)) / (TILE_SIDE**2 * top)}
     cache.parent.mkdir(parents=True, exist_ok=True)
     np.savez(cache, pos=pos, r=rad, info=json.dumps(info))
@@ -107,8 +114,9 @@ def tiling(t: int) -> tuple[int, int, int]:
     return t // ny, ny, 1
 
 
-def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray, height: float, seed: int = 2):
-    """Positions and radii of round(n_target / tile) mirrored copies of the tile."""
+def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray, pitch: float, seed: int = 2):
+    """Positions and radii of round(n_target / tile) mirrored copies of the tile, `pitch`
+    apart (the tile side plus twice the deepest wall penetration: copies never overlap)."""
     t = max(1, round(n_target / len(tile_r)))
     nx, ny, nz = tiling(t)
     rng = np.random.default_rng(seed)
@@ -125,7 +133,7 @@ def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray, height: float, 
                 for a in range(2):
                     if flip[a]:
                         p[:, a] = TILE_SIDE - p[:, a]
-                p += np.array([TILE_SIDE * ix, TILE_SIDE * iy, height * iz])
+                p += np.array([pitch * ix, pitch * iy, 0.0])
                 rad[k * m:(k + 1) * m] = tile_r
                 k += 1
     return pos, rad, (nx, ny, nz)
@@ -142,10 +150,11 @@ def vm_status() -> dict:
 
 def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -> dict:
     tile_pos, tile_r, info = make_tile(cache, threads)
-    pos, rad, tiles = bed(n_target, tile_pos, tile_r, info["height"])
+    pitch = info["pitch"]
+    pos, rad, tiles = bed(n_target, tile_pos, tile_r, pitch)
     n = len(rad)
     lo = np.zeros(3)
-    hi = np.array([TILE_SIDE * tiles[0], TILE_SIDE * tiles[1], max(TILE_SIDE, info["height"]) * tiles[2]])
+    hi = np.array([TILE_SIDE + pitch * (tiles[0] - 1), TILE_SIDE + pitch * (tiles[1] - 1), TILE_SIDE])
     t0 = time.perf_counter()
     m = seepdem.Model(threads=threads)
     m.add_balls(pos, rad, density=DENSITY)
@@ -163,14 +172,16 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
     s1 = m.stats()
     e = m._engine
     mem = {k: v / n for k, v in e.memory.items()}
+    vm = vm_status()   # before contacts(): its records (about 180 bytes a contact) are output, not the run
+    records = e.num_history_records
     c = m.contacts()
     bb = int(np.sum(c["i2"] >= 0))
     bw = int(np.sum(c["i2"] < 0))
-    vm = vm_status()
+    del c
     return {"n": n, "tiles": tiles, "threads": threads, "nwarm": nwarm, "nsteps": nsteps, "seconds": wall,
             "setup_s": setup, "particle_steps_per_s": n * nsteps / wall,
             "contacts_per_particle": 2.0 * bb / n, "wall_contacts_per_particle": bw / n,
-            "pairs_per_particle": s1["pairs"] / n, "history_records_per_particle": e.num_history_records / n,
+            "pairs_per_particle": s1["pairs"] / n, "history_records_per_particle": records / n,
             "builds": s1["builds"] - s0["builds"], "build_s": s1["build"] - s0["build"],
             "force_s": s1["force"] - s0["force"], "integrate_s": s1["integrate"] - s0["integrate"],
             "bytes_per_particle": m.memory_bytes() / n, "memory_per_particle": mem,
@@ -180,7 +191,8 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--n", type=int, nargs="+", default=[20_000, 2_000_000], help="bed sizes (balls)")
+    ap.add_argument("--n", type=int, nargs="+", default=[20_000, 2_000_000],
+                    help="bed sizes (balls), e.g. --n 20000 200000 2000000")
     ap.add_argument("--threads", type=int, default=seepdem.default_threads())
     ap.add_argument("--nwarm", type=int, default=50)
     ap.add_argument("--nsteps", type=int, default=300)

@@ -18,7 +18,7 @@ struct Grid {
     double lo[3];
     double h;
     std::int64_t n[3];
-    std::vector<std::int64_t> cell_start;   // ncell + 1
+    std::vector<std::int32_t> cell_start;   // ncell + 1 (at most 8 cells a ball: 32-bit)
     std::vector<std::int32_t> items;        // particle indices, by cell
 
     std::int64_t coord(double x, int a) const {
@@ -172,24 +172,29 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             g.n[a] = static_cast<std::int64_t>(std::floor((hi[a] - lo[a]) / g.h)) + 1;
         }
         const std::int64_t ncell = g.n[0] * g.n[1] * g.n[2];
+        if (ncell >= std::numeric_limits<std::int32_t>::max())
+            throw std::length_error("neighbour list: a cell grid of 2^31 or more cells");
         g.cell_start.assign(ncell + 1, 0);
-        std::vector<std::int64_t> cell_of;
+        std::vector<std::int32_t> cell_of;
         cell_of.reserve(lev_count[l]);
         for (std::int64_t i = 0; i < n; ++i) {
             if (level[i] != l) continue;
             std::int64_t c = (g.coord(x[3 * i + 2], 2) * g.n[1] + g.coord(x[3 * i + 1], 1)) * g.n[0] +
                              g.coord(x[3 * i], 0);
-            cell_of.push_back(c);
+            cell_of.push_back(static_cast<std::int32_t>(c));
             ++g.cell_start[c + 1];
         }
         for (std::int64_t c = 0; c < ncell; ++c) g.cell_start[c + 1] += g.cell_start[c];
+        // counting sort, stable in particle index: cell_start[c] runs to the end of cell c,
+        // then moves back one cell
         g.items.resize(lev_count[l]);
-        std::vector<std::int64_t> fill(g.cell_start.begin(), g.cell_start.end() - 1);
         std::int64_t k = 0;
         for (std::int64_t i = 0; i < n; ++i) {
             if (level[i] != l) continue;
-            g.items[fill[cell_of[k++]]++] = static_cast<std::int32_t>(i);
+            g.items[g.cell_start[cell_of[k++]]++] = static_cast<std::int32_t>(i);
         }
+        for (std::int64_t c = ncell; c > 0; --c) g.cell_start[c] = g.cell_start[c - 1];
+        g.cell_start[0] = 0;
     }
 
     // --- search: each thread builds the rows of one contiguous block of particles ---------
