@@ -11,16 +11,20 @@ How it is built (quickly, without settling hours under gravity):
    expansion in a 0.124 m cube, relaxed with frictionless springs until the largest overlap
    is below 2 % of a radius: about 20 s; that leaves the balls just apart), then settled in
    its box with the run's contact model at dt = 2e-6 s under 50 g: 8000 steps with local
-   damping 0.3, 3000 with 0.7 (about a minute); cached in ``--cache`` (npz).  The runs keep
+   damping 0.3, then 3000 with 0.7 (about a minute); cached in ``--cache`` (npz).  The
+   cache keeps positions, not shear springs: a run starts without them, and in its first
+   hundred steps the bed gives a little (3.6 contacts a ball at the start, 2.2 after 100
+   steps, in the tile and in the tiled beds alike), which the ``--nwarm`` steps absorb.  The runs keep
    the 50 g: the stress of a bed about 6 m deep.  (Under 1 g the linear springs of the
    benchmark, kn = 1e6 N/m, carry the weight of a 1 mm ball at an overlap of 1e-10 m, and
    a settled bed keeps only about 0.2 contacts per ball: not representative of a dense bed.)
 2. a bed of N balls is t = round(N / tile) copies of the tile side by side in one layer of
-   nx x ny tiles (nx ny = t, as square as t allows; each copy mirrored at random along x and
-   y so that the copies do not repeat), with six box walls around it.  Copies meet only
-   where the tile had its walls, and they are set apart by twice the deepest penetration of
-   a ball into those walls (a few micrometres), so no two overlap; every column of the bed
-   carries the same load as the tile.  The 20k bed is one tile:
+   nx x ny tiles (nx ny = t, as square as t allows), with six box walls around it.  Every
+   other column of copies is mirrored in x and every other row in y, so that two copies that
+   meet are mirror images across their common face: a ball that pressed into the tile's
+   wall there by delta now overlaps its own image by 2 delta, and the walls are twice as
+   stiff as the ball-ball springs (``set_contacts``), so the normal forces across the faces
+   start as the walls held them, and every column of the bed carries the load of the tile.  The 20k bed is one tile:
    both beds have the same grading, porosity and local structure, and the ratio of their
    costs shows what the size alone does (memory traffic, caches, sorting).
 
@@ -75,9 +79,9 @@ def make_tile(cache: Path, threads: int) -> tuple[np.ndarray, np.ndarray, dict]:
                     relax_steps=4000, max_overlap=0.02, threads=threads)
     gen_s = time.perf_counter() - t0
     m = seepdem.Model(threads=threads)
-    m.add_balls(sp.positions, sp.radii, density=DENSITY)
+    m.add_balls(sp.positions, sp.radii, density=DENSITY, group="bed")
     m.add_box_walls((0.0, 0.0, 0.0), (TILE_SIDE,) * 3)
-    m.set_contact(contact_model())
+    set_contacts(m)
     m.dt = 2e-6
     m.allow_large_timestep = True   # within the critical time step of the 1 mm balls (3.3e-6 s)
     m.local_damping = 0.3
@@ -89,23 +93,28 @@ def make_tile(cache: Path, threads: int) -> tuple[np.ndarray, np.ndarray, dict]:
     pos = np.array(m.balls.position[order])
     rad = np.array(m.balls.radius[order])
     top = float(np.max(pos[:, 2] + rad))
-    # how far the balls press into the side walls: the copies are set this much further apart
-    pen = max(float(np.max(rad - pos[:, a])) for a in (0, 1))
-    pen = max(pen, max(float(np.max(pos[:, a] + rad - TILE_SIDE)) for a in (0, 1)), 0.0)
     info = {"generate_s": gen_s, "compact_s": time.perf_counter() - t0 - gen_s, "balls": len(sp),
             "generated_porosity": sp.report.porosity, "relax_steps": sp.report.relax_steps,
             "max_overlap_ratio": sp.report.max_overlap_ratio, "side": TILE_SIDE, "height": top,
-            "pitch": TILE_SIDE + 2.0 * pen + 1e-9,
             "porosity_below_top": 1.0 - float(np.sum(4 / 3 * np.pi * rad**3)) / (TILE_SIDE**2 * top)}
     cache.parent.mkdir(parents=True, exist_ok=True)
     np.savez(cache, pos=pos, r=rad, info=json.dumps(info))
     return pos, rad, info
 
 
-def contact_model() -> seepdem.ContactModel:
-    """bench_core.py's linear model."""
-    return seepdem.ContactModel(normal=seepdem.Linear(kn=1e6, ks=0.5e6), damping=seepdem.Viscous(0.2155, 0.0),
-                                tangential=seepdem.LinearSpring(0.5))
+def contact_model(kn: float = 1e6, friction: float = 0.5) -> seepdem.ContactModel:
+    """bench_core.py's linear model (kn = 1e6 N/m, ks = kn / 2, friction 0.5)."""
+    return seepdem.ContactModel(normal=seepdem.Linear(kn=kn, ks=0.5 * kn), damping=seepdem.Viscous(0.2155, 0.0),
+                                tangential=seepdem.LinearSpring(friction))
+
+
+def set_contacts(m, friction: float = 0.5) -> None:
+    """bench_core.py's model between balls; twice as stiff against the walls, so that a ball
+    pressed into a tile's side wall by delta pushes with the force that a ball and its mirror
+    image, overlapping by 2 delta, push each other with in the tiled bed: the faces where
+    copies meet start in the balance the walls held."""
+    m.set_contact(contact_model(friction=friction))
+    m.set_contact(contact_model(2e6, friction), between=("bed", "wall"))
 
 
 def tiling(t: int) -> tuple[int, int, int]:
@@ -114,12 +123,12 @@ def tiling(t: int) -> tuple[int, int, int]:
     return t // ny, ny, 1
 
 
-def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray, pitch: float, seed: int = 2):
-    """Positions and radii of round(n_target / tile) mirrored copies of the tile, `pitch`
-    apart (the tile side plus twice the deepest wall penetration: copies never overlap)."""
+def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray):
+    """Positions and radii of round(n_target / tile) copies of the tile, mirrored in x in
+    every other column and in y in every other row: each copy is the mirror image of its
+    neighbour across the face they share."""
     t = max(1, round(n_target / len(tile_r)))
     nx, ny, nz = tiling(t)
-    rng = np.random.default_rng(seed)
     m = len(tile_r)
     pos = np.empty((t * m, 3))
     rad = np.empty(t * m)
@@ -129,11 +138,10 @@ def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray, pitch: float, s
             for iz in range(nz):
                 p = pos[k * m:(k + 1) * m]
                 p[:] = tile_pos
-                flip = rng.integers(0, 2, 2) if t > 1 else np.zeros(2, int)
-                for a in range(2):
-                    if flip[a]:
+                for a, flip in ((0, ix % 2), (1, iy % 2)):
+                    if flip:
                         p[:, a] = TILE_SIDE - p[:, a]
-                p += np.array([pitch * ix, pitch * iy, 0.0])
+                p += np.array([TILE_SIDE * ix, TILE_SIDE * iy, 0.0])
                 rad[k * m:(k + 1) * m] = tile_r
                 k += 1
     return pos, rad, (nx, ny, nz)
@@ -150,17 +158,16 @@ def vm_status() -> dict:
 
 def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -> dict:
     tile_pos, tile_r, info = make_tile(cache, threads)
-    pitch = info["pitch"]
-    pos, rad, tiles = bed(n_target, tile_pos, tile_r, pitch)
+    pos, rad, tiles = bed(n_target, tile_pos, tile_r)
     n = len(rad)
     lo = np.zeros(3)
-    hi = np.array([TILE_SIDE + pitch * (tiles[0] - 1), TILE_SIDE + pitch * (tiles[1] - 1), TILE_SIDE])
+    hi = TILE_SIDE * np.array([tiles[0], tiles[1], 1.0])
     t0 = time.perf_counter()
     m = seepdem.Model(threads=threads)
-    m.add_balls(pos, rad, density=DENSITY)
+    m.add_balls(pos, rad, density=DENSITY, group="bed")
     del pos, rad
     m.add_box_walls(lo, hi)
-    m.set_contact(contact_model())
+    set_contacts(m)
     m.gravity = (0.0, 0.0, -GRAVITY)
     m.dt = 1e-6
     m.cycle(nwarm)
@@ -194,7 +201,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, nargs="+", default=[20_000, 2_000_000],
                     help="bed sizes (balls), e.g. --n 20000 200000 2000000")
     ap.add_argument("--threads", type=int, default=seepdem.default_threads())
-    ap.add_argument("--nwarm", type=int, default=50)
+    ap.add_argument("--nwarm", type=int, default=100)
     ap.add_argument("--nsteps", type=int, default=300)
     ap.add_argument("--repeat", type=int, default=2, help="rounds over all sizes, interleaved")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/seepdem_bench_scale_tile.npz"))

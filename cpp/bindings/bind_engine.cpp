@@ -68,6 +68,7 @@ void bind_engine(nb::module_& m) {
             return view(e.balls.group, {static_cast<size_t>(e.balls.size())}, h); })
         .def_prop_ro("fixed", [](nb::handle_t<Engine> h) {
             Engine& e = nb::cast<Engine&>(h);
+            e.balls.enable_fixed();   // allocated on first use (one byte a ball)
             return view(e.balls.fixed, {static_cast<size_t>(e.balls.size())}, h); })
         .def_prop_ro("size", [](const Engine& e) { return e.balls.size(); })
         // --- scalars ---

@@ -503,12 +503,10 @@ void Engine::compute_forces_impl(bool advance) {
                 into.clear();
                 for (int t = 0; t < nt; ++t) into.insert(into.end(), lists[t].begin(), lists[t].end());
             };
-            std::vector<std::int64_t> gone, at;
-            std::vector<double> vals;
-            cat(gone_, gone);
-            cat(fresh_at_, at);
-            cat(fresh_hist_, vals);
-            nl.merge_records(gone, at, vals);
+            cat(gone_, gone_all_);
+            cat(fresh_at_, fresh_at_all_);
+            cat(fresh_hist_, fresh_hist_all_);
+            nl.merge_records(gone_all_, fresh_at_all_, fresh_hist_all_);
         }
     }
     // keep the per-thread buffers' memory in proportion to their use
@@ -519,6 +517,10 @@ void Engine::compute_forces_impl(bool advance) {
             if (f.capacity() > 4 * f.size() + 1024) std::vector<std::int64_t>(f).swap(f);
     for (auto& f : fresh_hist_)
         if (f.capacity() > 4 * f.size() + 4096) std::vector<double>(f).swap(f);
+    for (auto* f : {&gone_all_, &fresh_at_all_})
+        if (f->capacity() > 4 * f->size() + 1024) std::vector<std::int64_t>(*f).swap(*f);
+    if (fresh_hist_all_.capacity() > 4 * fresh_hist_all_.size() + 4096)
+        std::vector<double>(fresh_hist_all_).swap(fresh_hist_all_);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
     if (nbroke > 0) bonds.compact(bkeep);   // broken parallel bonds leave the list (in order: deterministic)
     forces_valid_ = true;
@@ -555,7 +557,7 @@ void Engine::cycle(std::int64_t nsteps) {
         const double* T = balls.torque.data();
         const double* r = balls.radius.data();
         const Particles::Masses m = balls.masses();
-        const std::uint8_t* fx = balls.fixed.data();
+        const std::uint8_t* fx = balls.fixed.empty() ? nullptr : balls.fixed.data();
         const float* ref = nl.pos_at_build.data();
         const double alpha = local_damping;
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
@@ -871,7 +873,7 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto& f : gone_) foreign += cap(f);
     for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);
-    foreign += cap(rec_count_);
+    foreign += cap(rec_count_) + cap(gone_all_) + cap(fresh_at_all_) + cap(fresh_hist_all_);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
                       cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.mass_coef) + cap(balls.id) +

@@ -79,7 +79,7 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     io.vec(p.pos); io.vec(p.vel); io.vec(p.omega); io.vec(p.force); io.vec(p.torque);
     io.vec(p.applied_force); io.vec(p.radius); io.vec(p.mass); io.vec(p.mass_coef); io.pod(p.masses_stored);
     io.vec(p.id); io.vec(p.group);
-    io.vec(p.fixed);
+    io.vec(p.fixed); io.pod(p.fixed_enabled); io.pod(p.applied_enabled);
     // walls, contact table, outlets and records
     io.vec(e.walls);
     io.pod(e.table.ngroups);
@@ -152,6 +152,16 @@ int Engine::load_state(const std::string& blob) {
     e.unsorted_ = h.unsorted != 0;
     fields(r, e, e.nl, e.balls, e.bonds);
     if (r.at != blob.size()) throw std::runtime_error("engine state: trailing bytes (corrupt)");
+    {   // one record per marked neighbour entry, in bounds everywhere
+        std::int64_t marked = 0;
+        for (const std::int32_t v : e.nl.nbr) marked += NeighborList::owns_record(v) ? 1 : 0;
+        const bool rows_ok = e.nl.row_start.empty()
+                                 ? e.nl.nbr.empty()
+                                 : e.nl.row_start.back() == static_cast<std::int64_t>(e.nl.nbr.size());
+        if (e.nl.stride <= 0 || !rows_ok || marked * e.nl.stride != static_cast<std::int64_t>(e.nl.hist.size()) ||
+            e.nl.wc_hist.size() != e.nl.wc_ball.size() * static_cast<std::size_t>(e.nl.stride))
+            throw std::runtime_error("engine state: neighbour list and contact history disagree (corrupt)");
+    }
     e.nthreads = nthreads;   // the thread count stays what this engine was given
     *this = std::move(e);
     return h.threads;

@@ -18,13 +18,13 @@ SEEPDEM_HD double damped(double f, double v, double alpha) {
     return v > 0.0 ? f - alpha * af : (v < 0.0 ? f + alpha * af : f);
 }
 
-// Advance ball i (mass m); returns its squared displacement since `ref` (the last neighbour build).
+// Advance ball i (mass m; fixed: FixBits per ball, or nullptr when none is fixed); returns its squared displacement since `ref` (the last neighbour build).
 SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w, const double* f,
                                 const double* t, const double* r, double m,
                                 const std::uint8_t* fixed, const float* ref, double alpha, double dt) {
     const double inv_m = 1.0 / m;
     const double inv_i = 1.0 / (0.4 * m * r[i] * r[i]);
-    const std::uint8_t fx = fixed[i];
+    const std::uint8_t fx = fixed != nullptr ? fixed[i] : 0;
     double d2 = 0.0;
     for (int c = 0; c < 3; ++c) {
         const std::int64_t k = 3 * i + c;

@@ -77,7 +77,7 @@ void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const st
     if (n1 + nf > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
         throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
     const std::size_t need = (n1 + nf) * S;
-    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 16 + 64 * S));
+    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
     hist.resize(need);
     h = hist.data();
     std::size_t g = ng;   // gone[0 .. g) lie before the current fresh record's place
@@ -306,7 +306,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     }
     std::vector<std::int32_t>().swap(old_nbr);
     // room for the contacts that start before the next build, without doubling
-    hist.reserve(static_cast<std::size_t>(carried + carried / 16 + 64) * stride);
+    hist.reserve(static_cast<std::size_t>(carried + carried / 32 + 64) * stride);
     hist.resize(static_cast<std::size_t>(carried) * stride);
     std::size_t next = 0;
     for (std::size_t f = 0; f < inherit.size(); ++f) {

@@ -70,7 +70,7 @@ public:
     // remove the records `gone` (record indices; their entries' marks already cleared) and
     // insert, for each fresh entry, its record `fresh_values` (stride doubles) in front of
     // old record `fresh_at` (the number of marked entries before it; its mark already set).
-    // O(records), in place; `hist` grows by at least a sixteenth when it must (no doubling).
+    // O(records), in place; `hist` grows by at least a 32nd when it must (no doubling).
     void merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
                        const std::vector<double>& fresh_values);
     std::size_t bytes() const;

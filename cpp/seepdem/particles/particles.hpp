@@ -33,7 +33,8 @@ struct Particles {
     bool masses_stored = false;
     std::vector<std::int64_t> id;             // stable identity             (N)
     std::vector<std::int32_t> group;          // material/statistics group   (N)
-    std::vector<std::uint8_t> fixed;          // FixBits                     (N)
+    std::vector<std::uint8_t> fixed;          // FixBits (N); empty until a ball is fixed
+    bool fixed_enabled = false;
 
     std::int64_t size() const { return static_cast<std::int64_t>(radius.size()); }
     static double coef_of_density(double rho) { return rho * (4.0 / 3.0) * kPi; }
@@ -64,6 +65,11 @@ struct Particles {
         applied_force.resize(3 * radius.size(), 0.0);
     }
     bool applied_enabled = false;
+    bool has_fixed() const { return !fixed.empty() || fixed_enabled; }
+    void enable_fixed() {
+        fixed_enabled = true;
+        fixed.resize(radius.size(), 0);
+    }
 
     // Moment of inertia of a solid sphere.
     static double inertia(double m, double r) { return 0.4 * m * r * r; }
@@ -71,7 +77,8 @@ struct Particles {
     void reserve(std::int64_t n) {
         for (auto* v : {&pos, &vel, &omega, &force, &torque}) v->reserve(3 * n);
         if (has_applied()) applied_force.reserve(3 * n);
-        radius.reserve(n); id.reserve(n); group.reserve(n); fixed.reserve(n);
+        radius.reserve(n); id.reserve(n); group.reserve(n);
+        if (has_fixed()) fixed.reserve(n);
         if (masses_stored) mass.reserve(n);
     }
 
@@ -85,7 +92,7 @@ struct Particles {
         if (has_applied()) applied_force.insert(applied_force.end(), 3, 0.0);
         if (masses_stored) mass.push_back(m);
         radius.push_back(r); id.push_back(pid); group.push_back(g);
-        fixed.push_back(0);
+        if (has_fixed()) fixed.push_back(0);
     }
 
     // Reorder so that new index k holds old particle order[k] (order may be shorter:
@@ -96,7 +103,8 @@ struct Particles {
         if (has_applied()) permute3(applied_force, order);
         permute1(radius, order); permute1(id, order);
         if (masses_stored) permute1(mass, order);
-        permute1(group, order); permute1(fixed, order);
+        permute1(group, order);
+        if (has_fixed()) permute1(fixed, order);
     }
 
 private:
