@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -57,22 +58,21 @@ void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const st
     if (ng == 0 && nf == 0) return;
     double* h = hist.data();
     const std::size_t nold = hist.size() / S;
-    // 1. drop the records that are gone (forward, in place)
+    // 1. drop the records that are gone (forward, in place, one block move per run of kept
+    //    records)
     if (ng > 0) {
-        std::size_t w = static_cast<std::size_t>(gone[0]), g = 0;
-        for (std::size_t r = w; r < nold; ++r) {
-            if (g < ng && static_cast<std::size_t>(gone[g]) == r) {
-                ++g;
-                continue;
-            }
-            std::copy(h + r * S, h + (r + 1) * S, h + w * S);
-            ++w;
+        std::size_t w = static_cast<std::size_t>(gone[0]);
+        for (std::size_t g = 0; g < ng; ++g) {
+            const std::size_t from = static_cast<std::size_t>(gone[g]) + 1;
+            const std::size_t to = g + 1 < ng ? static_cast<std::size_t>(gone[g + 1]) : nold;
+            if (to > from) std::memmove(h + w * S, h + from * S, (to - from) * S * sizeof(double));
+            w += to - from;
         }
         hist.resize(w * S);
     }
     if (nf == 0) return;
-    // 2. insert the fresh records (backward, in place); a fresh record's place counts the
-    //    old records before it, less those just dropped
+    // 2. insert the fresh records (backward, in place, one block move per run); a fresh
+    //    record's place counts the old records before it, less those just dropped
     const std::size_t n1 = hist.size() / S;
     if (n1 + nf > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
         throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
@@ -80,14 +80,14 @@ void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const st
     if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
     hist.resize(need);
     h = hist.data();
-    std::size_t g = ng;   // gone[0 .. g) lie before the current fresh record's place
-    std::int64_t r = static_cast<std::int64_t>(n1) - 1, w = static_cast<std::int64_t>(n1 + nf) - 1;
-    for (std::int64_t k = static_cast<std::int64_t>(nf) - 1; k >= 0; --k) {
+    std::size_t g = ng;        // gone[0 .. g) lie before the current fresh record's place
+    std::size_t end = n1;      // records [at, end) move up by k + 1
+    for (std::size_t k = nf; k-- > 0;) {
         while (g > 0 && gone[g - 1] >= fresh_at[k]) --g;
-        const std::int64_t at = fresh_at[k] - static_cast<std::int64_t>(g);
-        for (; r >= at; --r, --w) std::copy(h + r * S, h + (r + 1) * S, h + w * S);
-        std::copy(fresh_values.data() + k * S, fresh_values.data() + (k + 1) * S, h + w * S);
-        --w;
+        const std::size_t at = static_cast<std::size_t>(fresh_at[k]) - g;
+        if (end > at) std::memmove(h + (at + k + 1) * S, h + at * S, (end - at) * S * sizeof(double));
+        std::copy(fresh_values.data() + k * S, fresh_values.data() + (k + 1) * S, h + (at + k) * S);
+        end = at;
     }
 }
 
