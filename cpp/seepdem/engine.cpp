@@ -560,10 +560,21 @@ void Engine::cycle(std::int64_t nsteps) {
         const std::uint8_t* fx = balls.fixed.empty() ? nullptr : balls.fixed.data();
         const float* ref = nl.pos_at_build.data();
         const double alpha = local_damping;
+        if (m.m == nullptr && fx == nullptr) {   // the common case, without the per-ball branches
+            const double* coef = m.coef;
+            const std::int32_t* g = m.grp;
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
-        for (std::int64_t i = 0; i < n; ++i) {
-            const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m(i), fx, ref, alpha, h);
-            maxd2 = d2 > maxd2 ? d2 : maxd2;
+            for (std::int64_t i = 0; i < n; ++i) {
+                const double mi = coef[g[i]] * (r[i] * r[i] * r[i]);
+                const double d2 = leapfrog_ball(i, x, v, w, F, T, r, mi, nullptr, ref, alpha, h);
+                maxd2 = d2 > maxd2 ? d2 : maxd2;
+            }
+        } else {
+#pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
+            for (std::int64_t i = 0; i < n; ++i) {
+                const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m(i), fx, ref, alpha, h);
+                maxd2 = d2 > maxd2 ? d2 : maxd2;
+            }
         }
         double maxw = 0.0;
         for (auto& wl : walls) {
