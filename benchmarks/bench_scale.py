@@ -180,7 +180,7 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
     e = m._engine
     mem = {k: v / n for k, v in e.memory.items()}
     vm = vm_status()   # before contacts(): its records (about 180 bytes a contact) are output, not the run
-    records = e.num_history_records
+    records = getattr(e, "num_history_records", -1)   # -1: a seepdem without it (comparisons)
     c = m.contacts()
     bb = int(np.sum(c["i2"] >= 0))
     bw = int(np.sum(c["i2"] < 0))
