@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -16,7 +19,7 @@ struct Grid {
     double lo[3];
     double h;
     std::int64_t n[3];
-    std::vector<std::int64_t> cell_start;   // ncell + 1
+    std::vector<std::int32_t> cell_start;   // ncell + 1 (at most 8 cells a ball: 32-bit)
     std::vector<std::int32_t> items;        // particle indices, by cell
 
     std::int64_t coord(double x, int a) const {
@@ -34,21 +37,62 @@ bool any_nonzero(const double* h, int n) {
 }  // namespace
 
 void NeighborList::set_history_layout(int nslots, const std::vector<double>& sign) {
-    auto remap = [&](std::vector<double>& h, std::size_t entries) {
-        std::vector<double> out(entries * nslots, 0.0);
+    auto remap = [&](std::vector<double>& h) {
+        const std::size_t records = h.size() / static_cast<std::size_t>(stride);
+        std::vector<double> out(records * nslots, 0.0);
         const int keep = std::min(stride, nslots);
-        for (std::size_t e = 0; e < entries; ++e)
+        for (std::size_t e = 0; e < records; ++e)
             for (int s = 0; s < keep; ++s) out[e * nslots + s] = h[e * stride + s];
         h.swap(out);
     };
-    remap(hist, nbr.size());
-    remap(wc_hist, wc_ball.size());
+    remap(hist);
+    remap(wc_hist);
     stride = nslots;
     hist_sign = sign;
 }
 
+void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
+                                 const std::vector<double>& fresh_values) {
+    const std::size_t S = static_cast<std::size_t>(stride);
+    const std::size_t ng = gone.size(), nf = fresh_at.size();
+    if (ng == 0 && nf == 0) return;
+    double* h = hist.data();
+    const std::size_t nold = hist.size() / S;
+    // 1. drop the records that are gone (forward, in place, one block move per run of kept
+    //    records)
+    if (ng > 0) {
+        std::size_t w = static_cast<std::size_t>(gone[0]);
+        for (std::size_t g = 0; g < ng; ++g) {
+            const std::size_t from = static_cast<std::size_t>(gone[g]) + 1;
+            const std::size_t to = g + 1 < ng ? static_cast<std::size_t>(gone[g + 1]) : nold;
+            if (to > from) std::memmove(h + w * S, h + from * S, (to - from) * S * sizeof(double));
+            w += to - from;
+        }
+        hist.resize(w * S);
+    }
+    if (nf == 0) return;
+    // 2. insert the fresh records (backward, in place, one block move per run); a fresh
+    //    record's place counts the old records before it, less those just dropped
+    const std::size_t n1 = hist.size() / S;
+    if (n1 + nf > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
+        throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
+    const std::size_t need = (n1 + nf) * S;
+    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
+    hist.resize(need);
+    h = hist.data();
+    std::size_t g = ng;        // gone[0 .. g) lie before the current fresh record's place
+    std::size_t end = n1;      // records [at, end) move up by k + 1
+    for (std::size_t k = nf; k-- > 0;) {
+        while (g > 0 && gone[g - 1] >= fresh_at[k]) --g;
+        const std::size_t at = static_cast<std::size_t>(fresh_at[k]) - g;
+        if (end > at) std::memmove(h + (at + k + 1) * S, h + at * S, (end - at) * S * sizeof(double));
+        std::copy(fresh_values.data() + k * S, fresh_values.data() + (k + 1) * S, h + (at + k) * S);
+        end = at;
+    }
+}
+
 std::size_t NeighborList::bytes() const {
-    return row_start.capacity() * sizeof(std::int64_t) + nbr.capacity() * sizeof(std::int32_t) +
+    return row_start.capacity() * sizeof(std::int32_t) + nbr.capacity() * sizeof(std::int32_t) +
            hist.capacity() * sizeof(double) +
            (wc_ball.capacity() + wc_wall.capacity()) * sizeof(std::int32_t) +
            wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(float);
@@ -61,8 +105,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     const double* r = p.radius.data();
     ++builds;
 
-    std::vector<std::int64_t> old_start;
-    std::vector<std::int32_t> old_nbr, old_wc_ball, old_wc_wall;
+    std::vector<std::int32_t> old_start, old_nbr, old_wc_ball, old_wc_wall;
     std::vector<double> old_hist, old_wc_hist;
     old_start.swap(row_start);
     old_nbr.swap(nbr);
@@ -71,6 +114,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     old_wc_wall.swap(wc_wall);
     old_wc_hist.swap(wc_hist);
 
+    if (n >= std::numeric_limits<std::int32_t>::max()) throw std::length_error("neighbour list: 2^31 or more balls");
     row_start.assign(n + 1, 0);
     pos_at_build.resize(p.pos.size());
     double xmax = 0.0;
@@ -128,24 +172,29 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             g.n[a] = static_cast<std::int64_t>(std::floor((hi[a] - lo[a]) / g.h)) + 1;
         }
         const std::int64_t ncell = g.n[0] * g.n[1] * g.n[2];
+        if (ncell >= std::numeric_limits<std::int32_t>::max())
+            throw std::length_error("neighbour list: a cell grid of 2^31 or more cells");
         g.cell_start.assign(ncell + 1, 0);
-        std::vector<std::int64_t> cell_of;
+        std::vector<std::int32_t> cell_of;
         cell_of.reserve(lev_count[l]);
         for (std::int64_t i = 0; i < n; ++i) {
             if (level[i] != l) continue;
             std::int64_t c = (g.coord(x[3 * i + 2], 2) * g.n[1] + g.coord(x[3 * i + 1], 1)) * g.n[0] +
                              g.coord(x[3 * i], 0);
-            cell_of.push_back(c);
+            cell_of.push_back(static_cast<std::int32_t>(c));
             ++g.cell_start[c + 1];
         }
         for (std::int64_t c = 0; c < ncell; ++c) g.cell_start[c + 1] += g.cell_start[c];
+        // counting sort, stable in particle index: cell_start[c] runs to the end of cell c,
+        // then moves back one cell
         g.items.resize(lev_count[l]);
-        std::vector<std::int64_t> fill(g.cell_start.begin(), g.cell_start.end() - 1);
         std::int64_t k = 0;
         for (std::int64_t i = 0; i < n; ++i) {
             if (level[i] != l) continue;
-            g.items[fill[cell_of[k++]]++] = static_cast<std::int32_t>(i);
+            g.items[g.cell_start[cell_of[k++]]++] = static_cast<std::int32_t>(i);
         }
+        for (std::int64_t c = ncell; c > 0; --c) g.cell_start[c] = g.cell_start[c - 1];
+        g.cell_start[0] = 0;
     }
 
     // --- search: each thread builds the rows of one contiguous block of particles ---------
@@ -183,7 +232,8 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
                         }
                     }
             }
-            row_start[i + 1] = static_cast<std::int64_t>(my.size());   // local count, fixed below
+            // local count, made global below (a block of 2^31 entries fails the check there)
+            row_start[i + 1] = static_cast<std::int32_t>(std::min<std::size_t>(my.size(), std::numeric_limits<std::int32_t>::max()));
             Vec3 xv{xi, yi, zi}, nn;
             double ov;
             for (int w = 0; w < nwall; ++w) {
@@ -196,47 +246,81 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     }
     // local row ends -> global CSR offsets
     std::int64_t base = 0;
+    for (int t = 0; t < nt; ++t) base += static_cast<std::int64_t>(loc_nbr[t].size());
+    if (base > std::numeric_limits<std::int32_t>::max())
+        throw std::length_error("neighbour list: " + std::to_string(base) +
+                                " pairs, more than the 2^31 - 1 that 32-bit row offsets hold (use a smaller skin)");
+    base = 0;
     for (int t = 0; t < nt; ++t) {
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
-        for (std::int64_t i = i0; i < i1; ++i) row_start[i + 1] += base;
+        for (std::int64_t i = i0; i < i1; ++i) row_start[i + 1] += static_cast<std::int32_t>(base);
         base += static_cast<std::int64_t>(loc_nbr[t].size());
     }
     nbr.resize(base);
     for (int t = 0; t < nt; ++t) {
         const std::int64_t i0 = n * t / nt;
         std::copy(loc_nbr[t].begin(), loc_nbr[t].end(), nbr.begin() + row_start[i0]);
+        std::vector<std::int32_t>().swap(loc_nbr[t]);
         wc_ball.insert(wc_ball.end(), loc_wcb[t].begin(), loc_wcb[t].end());
         wc_wall.insert(wc_wall.end(), loc_wcw[t].begin(), loc_wcw[t].end());
     }
-    hist.assign(nbr.size() * stride, 0.0);
     wc_hist.assign(wc_ball.size() * stride, 0.0);
 
     // --- carry the history over ------------------------------------------------------------
+    // First note for each new entry the old record it inherits (2 * record + 1 if its ends
+    // are swapped), then lay the records out in the new entry order.
     lost_bonds.clear();
     const std::int64_t nold = static_cast<std::int64_t>(old_start.size()) - 1;
+    const std::int64_t old_records = static_cast<std::int64_t>(old_hist.size()) / stride;
+    if (old_records >= (std::int64_t{1} << 30))
+        throw std::length_error("neighbour list: 2^30 or more contact history records");
     auto map = [&](std::int64_t i) -> std::int64_t {
         if (old_to_new == nullptr) return i < n ? i : -1;
         return (*old_to_new)[i];
     };
+    std::vector<std::int32_t> inherit;   // per new entry, -1: nothing to inherit
+    std::int64_t carried = 0, rec = 0;
     for (std::int64_t oi = 0; oi < nold; ++oi) {
         for (std::int64_t e = old_start[oi]; e < old_start[oi + 1]; ++e) {
-            const double* h = &old_hist[e * stride];
+            if (!owns_record(old_nbr[e])) continue;
+            const std::int64_t os = rec++;
+            const double* h = &old_hist[static_cast<std::size_t>(os) * stride];
             if (!any_nonzero(h, stride)) continue;
-            const std::int64_t a = map(oi), b = map(old_nbr[e]);
+            const std::int64_t a = map(oi), b = map(other(old_nbr[e]));
             if (a < 0 || b < 0) continue;
+            if (inherit.empty()) inherit.assign(nbr.size(), -1);
             bool done = false;
             for (std::int64_t f = row_start[a]; f < row_start[a + 1] && !done; ++f)
                 if (nbr[f] == b) {
-                    std::copy(h, h + stride, &hist[f * stride]);
+                    inherit[f] = static_cast<std::int32_t>(2 * os);
                     done = true;
                 }
             for (std::int64_t f = row_start[b]; f < row_start[b + 1] && !done; ++f)
                 if (nbr[f] == a) {
-                    for (int s = 0; s < stride; ++s) hist[f * stride + s] = hist_sign[s] * h[s];
+                    inherit[f] = static_cast<std::int32_t>(2 * os + 1);
                     done = true;
                 }
+            if (done) ++carried;
             if (!done && stride > bond_slot && h[bond_slot] == 1.0) lost_bonds.push_back({a, b});
         }
+    }
+    std::vector<std::int32_t>().swap(old_nbr);
+    // room for the contacts that start before the next build, without doubling
+    hist.reserve(static_cast<std::size_t>(carried + carried / 32 + 64) * stride);
+    hist.resize(static_cast<std::size_t>(carried) * stride);
+    std::size_t next = 0;
+    for (std::size_t f = 0; f < inherit.size(); ++f) {
+        const std::int32_t m = inherit[f];
+        if (m < 0) continue;
+        const double* h = &old_hist[static_cast<std::size_t>(m >> 1) * stride];
+        double* out = &hist[next * stride];
+        if (m & 1) {
+            for (int s = 0; s < stride; ++s) out[s] = hist_sign[s] * h[s];
+        } else {
+            std::copy(h, h + stride, out);
+        }
+        nbr[f] |= kRecord;
+        ++next;
     }
     for (std::size_t e = 0; e < old_wc_ball.size(); ++e) {
         const double* h = &old_wc_hist[e * stride];

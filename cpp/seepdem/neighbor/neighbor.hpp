@@ -7,12 +7,19 @@
 // stencil a single grid sized by the largest sphere would need.
 //
 // The list is a half list in CSR form: row i holds the j with |xi - xj| < ri + rj + skin.
-// Each entry owns `stride` doubles of contact history (the shear spring, ...) oriented as
-// "on the row particle".  Ball-wall candidates (ball within skin of a wall) form a second,
-// flat list with its own history.  When the list is rebuilt — after motion, a spatial sort
-// or deletions — the history of every entry that is still a pair is carried over exactly,
-// through the old -> new index map; an entry found with its two ends swapped has its
-// vector history negated (hist_sign).
+// Contact history (`stride` doubles: the shear spring, ...) oriented as "on the row
+// particle" is held only by the entries that touch (or hold a contact bond): the sign bit of
+// `nbr[e]` marks an entry that owns a record, and the records lie in `hist` in entry order,
+// so a loop over the entries finds each record with a running count (no index per entry;
+// the records of a block of rows start at the count of marked entries before it).  The
+// engine's force pass evaluates a first touch on zeros and drops the record of a pair that
+// separates; merge_records() then moves the records once, after the pass, in entry order
+// (deterministic, and `hist` holds just the contacts).  Ball-wall candidates (ball within
+// skin of a wall) form a second, flat list with one record per candidate (few).  When the
+// list is rebuilt — after motion, a spatial sort or deletions — the history of every entry
+// that is still a pair is carried over exactly, through the old -> new index map, and laid
+// out in the new entry order; an entry found with its two ends swapped has its vector
+// history negated (hist_sign).
 #pragma once
 
 #include <cstdint>
@@ -26,9 +33,12 @@ namespace seepdem {
 class NeighborList {
 public:
     // ball-ball half list (CSR) and its history
-    std::vector<std::int64_t> row_start;   // N + 1
-    std::vector<std::int32_t> nbr;         // j per entry
-    std::vector<double> hist;              // stride doubles per entry
+    std::vector<std::int32_t> row_start;   // N + 1 (at most 2^31 - 1 entries: build() checks)
+    std::vector<std::int32_t> nbr;         // j per entry, sign bit set: the entry owns a record
+    std::vector<double> hist;              // stride doubles per record, in entry order
+    static constexpr std::int32_t kRecord = std::int32_t(-2147483647 - 1);   // the sign bit
+    static std::int32_t other(std::int32_t v) { return v & 0x7fffffff; }    // j of an entry
+    static bool owns_record(std::int32_t v) { return v < 0; }
     // ball-wall candidates and their history (sorted by ball, then wall)
     std::vector<std::int32_t> wc_ball, wc_wall;
     std::vector<double> wc_hist;
@@ -55,6 +65,14 @@ public:
                const std::vector<std::int64_t>* old_to_new);
 
     std::int64_t num_pairs() const { return static_cast<std::int64_t>(nbr.size()); }
+    std::int64_t num_records() const { return static_cast<std::int64_t>(hist.size()) / stride; }
+    // Change the records after a pass over the entries (both lists in increasing order):
+    // remove the records `gone` (record indices; their entries' marks already cleared) and
+    // insert, for each fresh entry, its record `fresh_values` (stride doubles) in front of
+    // old record `fresh_at` (the number of marked entries before it; its mark already set).
+    // O(records), in place; `hist` grows by at least a 32nd when it must (no doubling).
+    void merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
+                       const std::vector<double>& fresh_values);
     std::size_t bytes() const;
 
     // Spatial order for cache locality: particles sorted by the Morton code of their cell in
