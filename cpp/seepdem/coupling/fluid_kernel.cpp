@@ -21,46 +21,6 @@ namespace {
 constexpr int kBatch = 64;    // balls per batch (local arrays: ~6 kB on the stack)
 constexpr int kPad = 8;       // the vector loop runs over a multiple of this (padding lanes benign)
 
-// fast_exp's fast path without the range check (x in (-708, 709), else the result is garbage and
-// the caller redoes the lane): the same operations, with 2^k built from the bits of the shifted
-// sum (its low 12 bits are k mod 4096, k in [-1021, 1023]) instead of an int64 conversion, which
-// SSE2 / AVX2 do not vectorise. Same value bit for bit.
-SEEPDEM_INLINE double exp_lane(double x) {
-    const double shifter = 6755399441055744.0;   // 1.5 * 2^52
-    const double ks = x * 1.4426950408889634074 + shifter;
-    const double k = ks - shifter;
-    const double hi = x - k * kLn2Hi;
-    const double lo = k * kLn2Lo;
-    const double r = hi - lo;
-    const double t = r * r;
-    const double c = r - t * (1.66666666666666019037e-01 +
-                              t * (-2.77777777770155933842e-03 +
-                                   t * (6.61375632143793436117e-05 +
-                                        t * (-1.65339022054652515390e-06 + t * 4.13813679705723846039e-08))));
-    const double y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi);
-    return y * bits_to_double((double_to_bits(ks) + 1023) << 52);
-}
-
-// fast_log's fast path without the range check (x positive, normal and finite): the exponent
-// converted to double through the 2^52 bit trick (exact for these small integers) instead of an
-// int64 conversion, the m > sqrt 2 branch as selects. Same value bit for bit.
-SEEPDEM_INLINE double log_lane(double x) {
-    const std::uint64_t u = double_to_bits(x);
-    const double eb = bits_to_double(0x4330000000000000ull | (u >> 52)) - 4503599627370496.0;   // biased exponent
-    const double m1 = bits_to_double((u & 0x000FFFFFFFFFFFFFull) | 0x3FF0000000000000ull);     // [1, 2)
-    const bool big = m1 > 1.4142135623730950488;
-    const double m = big ? m1 * 0.5 : m1;
-    const double dk = (eb - 1023.0) + (big ? 1.0 : 0.0);
-    const double f = m - 1.0;
-    const double s = f / (2.0 + f);
-    const double z = s * s, w = z * z;
-    const double t1 = w * (3.999999999940941908e-01 + w * (2.222219843214978396e-01 + w * 1.531383769920937332e-01));
-    const double t2 = z * (6.666666666666735130e-01 +
-                           w * (2.857142874366239149e-01 + w * (1.818357216161805012e-01 + w * 1.479819860511658591e-01)));
-    const double hfsq = 0.5 * f * f;
-    return dk * kLn2Hi - ((hfsq - (s * (hfsq + (t2 + t1)) + dk * kLn2Lo)) - f);
-}
-
 void add_scalar(const FluidField& f, std::int64_t i0, std::int64_t i1, const std::int32_t* cell, const double* x,
                 const double* v, const double* r, double* F) {
     for (std::int64_t i = i0; i < i1; ++i)
