@@ -45,6 +45,7 @@ from .fluid.grid import Grid, make_grid
 from .fluid.permeability import Medium, make_medium
 from .fluid.porosity import PorosityField, compute_porosity
 from .fluid.properties import WATER, Fluid
+from .measure import followed_extent
 from ._validate import one_of, whole_number
 
 DRAGS = ("di_felice", "gidaspow", "koch_hill", "beetstra")
@@ -162,20 +163,20 @@ class Coupling:
         self._next_solve = self.model.step
         self._previous = None        # (porosity, model time) of the last solve, for porosity_source
 
-    def _follow_walls(self) -> list:
-        """[(side, wall name, its initial position along the axis)] of ``follow``."""
+    def _follow_walls(self) -> dict:
+        """{side: (wall name, its initial position along the axis)} of ``follow``."""
         if self.follow is None:
-            return []
+            return {}
         names = [self.follow] if isinstance(self.follow, str) else list(self.follow)
         if not 1 <= len(names) <= 2 or not all(isinstance(n, str) for n in names):
             raise ValueError(f"follow = {self.follow!r}: give a wall name, or [top] / [top, bottom] wall names")
         if self.follow_axis not in (0, 1, 2):
             raise ValueError(f"follow_axis = {self.follow_axis!r}: must be 0, 1 or 2")
-        out = []
+        out = {}
         for side, name in zip(("hi", "lo"), names):
             if name not in self.model.walls:
                 raise ValueError(f"follow: no wall named {name!r}; walls: {', '.join(self.model.walls)}")
-            out.append((side, name, float(self.model.walls[name].position[self.follow_axis])))
+            out[side] = (name, float(self.model.walls[name].position[self.follow_axis]))
         self._grid0 = (self.grid.lo.copy(), self.grid.hi.copy())
         return out
 
@@ -184,14 +185,11 @@ class Coupling:
         if not getattr(self, "_follow", None):       # (a coupling pickled before follow existed)
             return False
         a = self.follow_axis
-        lo, hi = self._grid0[0].copy(), self._grid0[1].copy()
-        for side, name, x0 in self._follow:
-            shift = float(self.model.walls[name].position[a]) - x0
-            (hi if side == "hi" else lo)[a] += shift
+        lo, hi = followed_extent(self.model, self._follow, *self._grid0, a)
         if np.array_equal(lo, self.grid.lo) and np.array_equal(hi, self.grid.hi):
             return False
         if hi[a] <= lo[a]:
-            raise CouplingError(f"follow: the walls {', '.join(n for _, n, _ in self._follow)} crossed "
+            raise CouplingError(f"follow: the walls {', '.join(n for n, _ in self._follow.values())} crossed "
                                 f"(grid {lo[a]:.6g} .. {hi[a]:.6g} m along axis {a})", self.model.step)
         self.grid = make_grid(lo, hi, shape=self.grid.shape)
         return True

@@ -357,6 +357,18 @@ def region_grid(lo, hi, shape, kind: str = "sphere", radius: float | None = None
     return RegionGrid(tuple(regs), shp, edges, kind)
 
 
+def followed_extent(model, walls: dict, lo, hi, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """The box [lo, hi] with its faces along ``axis`` shifted by the displacement of the walls it
+    follows: ``walls`` maps "hi" / "lo" to (wall name, the wall's position along ``axis`` when
+    [lo, hi] was taken).  Returns new (lo, hi); the caller checks that they did not cross.
+    Shared by :class:`FollowingGrid` and ``coupling.Coupling(follow=...)``."""
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    for side, (name, x0) in walls.items():
+        shift = float(model.walls[name].position[axis]) - x0
+        (hi if side == "hi" else lo)[axis] += shift
+    return lo, hi
+
+
 class FollowingGrid:
     """A :class:`RegionGrid` whose extent along one axis follows walls: the measurement layers
     of a specimen under a moving roof (the goaf study's 10 layers keep spanning the specimen as
@@ -395,10 +407,7 @@ class FollowingGrid:
 
     def grid(self) -> RegionGrid:
         """The grid at the walls' current positions."""
-        lo, hi = self.lo0.copy(), self.hi0.copy()
-        for side, (name, x0) in self._walls.items():
-            shift = float(self.model.walls[name].position[self.axis]) - x0
-            (hi if side == "hi" else lo)[self.axis] += shift
+        lo, hi = followed_extent(self.model, self._walls, self.lo0, self.hi0, self.axis)
         if hi[self.axis] <= lo[self.axis]:
             raise RuntimeError(f"FollowingGrid: the followed walls crossed (extent {lo[self.axis]:.6g} .. "
                                f"{hi[self.axis]:.6g} m along axis {self.axis})")

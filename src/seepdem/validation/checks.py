@@ -349,16 +349,15 @@ class ErrorAnalysis:
                               overlap=self.overlap, width_d=self.width_d, length_d=self.length_d)
         files = [ea.write_csv(rows, out / "error_analysis.csv"), ea.write_markdown(rows, out / "error_analysis.md"),
                  *ea.plot_errors(rows, out)]
-        sel = [r for r in rows if r.method == "exact" and r.ratio >= self.check_min_ratio
-               and self.check_porosity_min <= r.target_porosity <= self.check_porosity_max]
+        window = [r for r in rows if r.ratio >= self.check_min_ratio
+                  and self.check_porosity_min <= r.target_porosity <= self.check_porosity_max]
+        sel = [r for r in window if r.method == "exact"]
         if not sel:
             raise ValueError("validation: no exact-method row has R >= check_min_ratio and a porosity in "
                              "[check_porosity_min, check_porosity_max]; widen ratios or porosities")
         worst = max(sel, key=lambda r: max(abs(r.velocity_error), abs(r.drag_error)))
         err = worst.velocity_error if abs(worst.velocity_error) >= abs(worst.drag_error) else worst.drag_error
-        by_method = {m: max(max(abs(r.velocity_error), abs(r.drag_error)) for r in rows
-                            if r.method == m and r.ratio >= self.check_min_ratio
-                            and self.check_porosity_min <= r.target_porosity <= self.check_porosity_max)
+        by_method = {m: max(max(abs(r.velocity_error), abs(r.drag_error)) for r in window if r.method == m)
                      for m in self.methods}
         # the checked quantity is an error itself: simulated = 1 + error against a reference of 1
         return CheckResult("error_analysis", f"worst exact-method ratio to theory (R {worst.ratio:g}, porosity "
