@@ -231,6 +231,9 @@ class Coupling:
         if self.porosity_source and self._previous is not None and now > self._previous[1]:
             source = porosity_rate_source(self.porosity.porosity, self._previous[0], now - self._previous[1])
             options["source"] = source
+        if self.flow is not None and "initial_pressure" not in options \
+                and self.flow.dynamic_pressure.shape == self.grid.shape:
+            options["initial_pressure"] = self.flow.dynamic_pressure   # warm start from the last solve
         try:
             flow = solve_flow(self.grid, self.medium, self.boundary, fluid=self.fluid, gravity=self.flow_gravity,
                               warn=self.warn, **options)

@@ -267,3 +267,105 @@ def test_million_cell_darcy_solve_converges():
     f = solve_flow(g, med, {"zmin": Velocity(1e-4), "zmax": Pressure(0.0)}, fluid=WATER)
     assert f.residual <= 1e-8
     assert abs(f.boundary_inflow["zmin"] + f.boundary_inflow["zmax"]) <= 1e-8 * f.boundary_inflow["zmin"]
+
+
+# --- a pressure face open only in part (an outlet channel in an impermeable floor) --------
+@pytest.mark.parametrize("regime,method", [("darcy", "newton"), ("forchheimer", "newton"),
+                                           ("forchheimer", "picard")])
+def test_partly_open_outlet_face_1d(regime, method):
+    """A column whose outlet face is open over a share w of its area: the water crosses the
+    outlet half cell at q / w, so the outlet cell's pressure is (h/2)(a q/w + b (q/w)²) and the
+    rest of the column adds the plain law (1-D, exact for finite volumes)."""
+    g = make_grid([0, 0, 0], [0.05, 0.05, 0.2], shape=(1, 1, 10))
+    med = uniform_medium(g.shape, porosity=0.45, diameter=0.004)
+    K, beta = med.permeability.flat[0], med.beta.flat[0]
+    a, b = MU / K, (1000.0 * beta if regime == "forchheimer" else 0.0)
+    q, w, h = 0.02, 0.3, g.spacing[2]
+    f = solve_flow(g, med, {"zmax": Velocity(q), "zmin": Pressure(0.0, open_fraction=w)}, fluid=WATER,
+                   regime=regime, method=method, rtol=1e-11, max_iter=200, warn=False)
+    p0 = 0.5 * h * (a * q / w + b * (q / w) ** 2)
+    expected = p0 + (a * q + b * q * q) * h * np.arange(10)
+    np.testing.assert_allclose(f.dynamic_pressure[0, 0, :], expected, rtol=1e-8)
+    assert f.boundary_inflow["zmin"] == pytest.approx(-q * 0.05 * 0.05, rel=1e-9)
+    # the fully open face is the same solve without the extra resistance
+    f1 = solve_flow(g, med, {"zmax": Velocity(q), "zmin": Pressure(0.0, open_fraction=1.0)}, fluid=WATER,
+                    regime=regime, method=method, rtol=1e-11, max_iter=200, warn=False)
+    f2 = solve_flow(g, med, {"zmax": Velocity(q), "zmin": Pressure(0.0)}, fluid=WATER,
+                    regime=regime, method=method, rtol=1e-11, max_iter=200, warn=False)
+    np.testing.assert_allclose(f1.dynamic_pressure, f2.dynamic_pressure, rtol=1e-12)
+
+
+@pytest.mark.parametrize("regime", ["darcy", "forchheimer"])
+def test_outlet_channel_concentrates_the_flow(regime):
+    """Water entering over the whole top leaves only through the open floor cell: every other floor
+    cell passes nothing, the outflow equals the inflow, the flow is symmetric about the channel's
+    axis and converges on it (the floor cell above the channel carries the whole flow)."""
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.1], shape=5)
+    med = uniform_medium(g.shape, porosity=0.4, diameter=0.003)
+    w = g.opening_fraction("zmin", [0.05, 0.05, 0.0], 0.006)
+    q = 0.05
+    f = solve_flow(g, med, {"zmax": Velocity(q), "zmin": Pressure(0.0, open_fraction=w)}, fluid=WATER,
+                   regime=regime, rtol=1e-10, warn=False)
+    floor = f.face_velocity[2][:, :, 0]
+    assert np.count_nonzero(floor) == 1 and floor[2, 2] < 0
+    assert f.boundary_inflow["zmin"] == pytest.approx(-q * 0.01, rel=1e-9)
+    assert abs(floor[2, 2]) * 0.02 ** 2 == pytest.approx(q * 0.01, rel=1e-9)
+    p = f.dynamic_pressure
+    np.testing.assert_allclose(p, p[::-1, :, :], rtol=1e-9)
+    np.testing.assert_allclose(p, p[:, ::-1, :], rtol=1e-9)
+    np.testing.assert_allclose(p, np.swapaxes(p, 0, 1), rtol=1e-9)
+    # the pressure falls towards the channel within the bottom layer
+    assert p[2, 2, 0] < p[1, 2, 0] < p[0, 2, 0]
+    # the lateral flux in the bottom layer points at the channel
+    assert f.flux[1, 2, 0, 0] > 0 and f.flux[3, 2, 0, 0] < 0
+
+
+def test_opening_fraction_of_a_round_outlet():
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.1], shape=(5, 4, 3))
+    r = 0.013
+    area = np.pi * r * r
+    for face, ca in (("zmin", 0.02 * 0.025), ("xmax", 0.025 * 0.1 / 3), ("ymin", 0.02 * 0.1 / 3)):
+        # a disc across cell boundaries: the shares add up to its area
+        w = g.opening_fraction(face, [0.047, 0.051, 0.049], r)
+        assert w.shape == g.face_shape(face)
+        assert w.sum() * ca == pytest.approx(area, rel=1e-4)
+        assert np.all((w >= 0) & (w <= 1))
+    # a disc inside one cell opens that cell only, by its area share
+    w = g.opening_fraction("zmin", [0.05, 0.0375, 0.0], 0.004)
+    assert np.count_nonzero(w) == 1 and w[2, 1] == pytest.approx(np.pi * 0.004 ** 2 / (0.02 * 0.025), rel=1e-4)
+    # a disc centred on the face's edge is half inside; one off the face opens nothing
+    w = g.opening_fraction("zmin", [0.0, 0.05, 0.0], 0.006)
+    assert w.sum() * 0.02 * 0.025 == pytest.approx(0.5 * np.pi * 0.006 ** 2, rel=1e-4)
+    assert not g.opening_fraction("zmin", [0.3, 0.05, 0.0], 0.006).any()
+    # a disc larger than the face opens all of it
+    np.testing.assert_allclose(g.opening_fraction("zmin", [0.05, 0.05, 0.0], 1.0), 1.0)
+    with pytest.raises(ValueError, match="radius"):
+        g.opening_fraction("zmin", [0.05, 0.05, 0.0], -1.0)
+
+
+@pytest.mark.parametrize("w,match", [(1.5, r"\[0, 1\]"), (-0.1, r"\[0, 1\]"), (0.0, "no face cell is open"),
+                                     (np.ones((3, 3)), "does not fit"), (np.nan, "open_fraction")])
+def test_open_fraction_refused(w, match):
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.1], shape=(2, 2, 4))
+    med = uniform_medium(g.shape, porosity=0.4, diameter=0.003)
+    with pytest.raises(ValueError, match=match):
+        solve_flow(g, med, {"zmax": Velocity(0.01), "zmin": Pressure(0.0, open_fraction=w)}, fluid=WATER)
+
+
+@pytest.mark.parametrize("regime", ["auto", "forchheimer"])
+def test_warm_start_same_solution_fewer_iterations(regime):
+    """A solve started from the previous solution of a slightly changed medium (as Coupling does
+    between solves) reaches the same answer as a cold one, in fewer Forchheimer iterations."""
+    rng = np.random.default_rng(11)
+    g = make_grid([0, 0, 0], [0.1, 0.1, 0.1], shape=5)
+    phi = rng.uniform(0.3, 0.5, g.shape)
+    w = g.opening_fraction("zmin", [0.05, 0.05, 0.0], 0.006)
+    bc = {"zmax": Velocity(0.05), "zmin": Pressure(0.0, open_fraction=w)}
+    prev = solve_flow(g, make_medium(phi, 0.004), bc, fluid=WATER, regime=regime, rtol=1e-10, warn=False)
+    med = make_medium(np.clip(phi + rng.normal(0.0, 0.005, g.shape), 0.25, 0.6), 0.004)
+    cold = solve_flow(g, med, bc, fluid=WATER, regime=regime, rtol=1e-10, warn=False)
+    warm = solve_flow(g, med, bc, fluid=WATER, regime=regime, rtol=1e-10, warn=False,
+                      initial_pressure=prev.dynamic_pressure)
+    assert cold.regime == warm.regime == "forchheimer"
+    np.testing.assert_allclose(warm.dynamic_pressure, cold.dynamic_pressure, rtol=1e-8)
+    assert warm.iterations < cold.iterations

@@ -126,6 +126,19 @@ BAD = [
     ("fluid.permeability_value=1e-9", "fluid.permeability_value = 1e-09", "only used with"),
     ("fluid.correction=true", "fluid.correction = true", "porosity_method = 'centre'"),
     ("fluid.hi=[0.1, 0.1, 0.1]", "fluid.lo: missing", "together"),
+    ("fluid.boundary.zmax.opening={ center = [0.006, 0.006, 0.024], radius = 0.002, size = 1.0 }",
+     "fluid.boundary.zmax.opening.size: unknown key", "allowed: center, radius"),
+    ("fluid.boundary.zmax.opening={ center = [0.006, 0.006, 0.024] }", "fluid.boundary.zmax.opening.radius: "
+     "missing", "center = [x, y, z]"),
+    ("fluid.boundary.zmax.opening={ center = [0.006, 0.006], radius = 0.002 }",
+     "fluid.boundary.zmax.opening.center = [0.006, 0.006]", "3 finite numbers [m]"),
+    ("fluid.boundary.zmax.opening={ center = [0.006, 0.006, 0.024], radius = -0.002 }",
+     "fluid.boundary.zmax.opening.radius = -0.002", "> 0 [m]"),
+    ("fluid.boundary.zmin.opening={ center = [0.006, 0.006, 0.0], radius = 0.002 }",
+     "fluid.boundary.zmin.opening", "only a pressure face can be partly open (got 'velocity')"),
+    ("fluid.boundary.zmax.opening={ center = [0.5, 0.006, 0.024], radius = 0.002 }",
+     "fluid.boundary.zmax.opening", "misses the face"),
+    ("fluid.boundary.zmax.opening=0.002", "fluid.boundary.zmax.opening = 0.002", "expected a table"),
 ]
 
 
@@ -136,6 +149,29 @@ def test_bad_fluid_key_one_line(tmp_path, capsys, item, key, text):
     assert main(["check", str(p), "--set", item]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and text in lines[0], lines
+
+
+def test_outlet_opening_in_a_pressure_face():
+    """`opening` makes a pressure face open only over a disc: the coupling gets the face cells'
+    open shares (adding up to the disc's area), and a run lets the water out through it only."""
+    case, _ = resolve(BASE.replace("cells = [1, 1, 3]", "cells = [3, 3, 3]"),
+                      "fluid.boundary.zmax.opening={ center = [0.006, 0.006, 0.024], radius = 0.003 }")
+    assert case["fluid"]["boundary"]["zmax"] == {"pressure": 0.0, "opening": {"center": [0.006, 0.006, 0.024],
+                                                                             "radius": 0.003}}
+    c = C.build_case(case, threads=1).coupling
+    w = c.boundary["zmax"].open_fraction
+    assert w.shape == (3, 3) and w.sum() * 0.004 ** 2 == pytest.approx(math.pi * 0.003 ** 2, rel=1e-4)
+    assert w[1, 1] == pytest.approx(1.0) and 0 < w[0, 1] < 1 and 0 < w[0, 0] < w[0, 1]
+    c.run(60)   # one solve
+    top = c.flow.face_velocity[2][:, :, -1]
+    assert np.all(top[w == 0] == 0) and np.all(top[w > 0] > 0)
+    assert c.flow.boundary_inflow["zmax"] == pytest.approx(-0.002 * 0.012 ** 2, rel=1e-6)
+    # across the axis the grid follows, the opening's cells would move: refused
+    with pytest.raises(C.CaseError, match=r"fluid.boundary.zmax.opening: the grid follows walls along x"):
+        resolve(BASE.replace("[specimen]", "[[walls]]\nkind = \"box\"\nlo = [0, 0, 0]\nhi = [0.012, 0.012, 0.024]"
+                             "\n\n[specimen]").replace("method = \"insertion\"", "method = \"insertion\"\nwalls = false"),
+                "fluid.boundary.zmax.opening={ center = [0.006, 0.006, 0.024], radius = 0.003 }",
+                "fluid.follow=['xmax']", "fluid.follow_axis='x'")
 
 
 def test_unbalanced_flux_without_pressure_face():

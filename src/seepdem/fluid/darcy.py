@@ -71,9 +71,16 @@ DIRECT_MAX_CELLS = 2_000
 @dataclass(frozen=True)
 class Pressure:
     """Fixed (total) pressure on a face [Pa]: a number or an array of the face's cell layer
-    shape (``Grid.face_shape``)."""
+    shape (``Grid.face_shape``).
+
+    ``open_fraction`` (optional, same shapes, each in [0, 1]) is the open share of each face
+    cell's area: an outlet that is only part of a face (a channel in an otherwise impermeable
+    floor; ``Grid.opening_fraction`` gives it for a round opening). The flux through a face cell
+    is its open share times the face law's superficial velocity, so the water leaving through a
+    small opening crosses it at the speed the half-cell pressure gradient drives."""
 
     value: object = 0.0
+    open_fraction: object = None
 
 
 @dataclass(frozen=True)
@@ -387,6 +394,7 @@ class _Problem:
         self.has_pressure = any(isinstance(b, Pressure) for b in self.bcs.values())
         # boundary data: dynamic pressure on pressure faces, inflow velocity on flux faces
         self.p_face = {}
+        self.p_open = {}   # open share of each face cell of a partly open pressure face
         self.q_in = {}
         for face, bc in self.bcs.items():
             fshape = grid.face_shape(face)
@@ -395,6 +403,21 @@ class _Problem:
                 val = np.broadcast_to(val, fshape).astype(float)
                 xf = self._face_centres(face)
                 self.p_face[face] = val - rho * (xf - grid.lo) @ self.gravity
+                if bc.open_fraction is not None:
+                    name = f"boundary[{face!r}].open_fraction"
+                    w = finite_array(name, bc.open_fraction)
+                    try:
+                        w = np.broadcast_to(w, fshape).astype(float)
+                    except ValueError:
+                        raise ValueError(f"{name}: shape {w.shape} does not fit the face's cell layer "
+                                         f"{fshape}") from None
+                    if np.any(w < 0.0) or np.any(w > 1.0):
+                        raise ValueError(f"{name}: every value must lie in [0, 1] (got {w.min():.6g} .. "
+                                         f"{w.max():.6g})")
+                    if not np.any(w > 0.0):
+                        raise ValueError(f"{name}: no face cell is open (all zero); make the face "
+                                         "Impermeable instead")
+                    self.p_open[face] = w
             elif isinstance(bc, Velocity):
                 self.q_in[face] = float(finite_array(f"boundary[{face!r}].velocity", bc.velocity))
             elif isinstance(bc, FlowRate):
@@ -460,6 +483,8 @@ class _Problem:
                         q, dq = _face_law(g, self.a_cell[cell], self.b_cell[cell], tang[d][fidx])
                     else:
                         q, dq = g / self.a_cell[cell], 1.0 / self.a_cell[cell]
+                    if face in self.p_open:
+                        q, dq = self.p_open[face] * q, self.p_open[face] * dq
                     f[fidx] = q
                     dbnd[face] = np.broadcast_to(dq, g.shape)
                 elif face in self.q_in:
@@ -544,7 +569,9 @@ def solve_flow(grid: Grid, medium: Medium, boundary: dict, *, fluid: Fluid = WAT
             "direct", "amg" (multigrid CG) or "cg" (Jacobi-preconditioned CG, slow; for checks).
         linear_rtol: relative tolerance of each linear solve (default min(1e-9, rtol/10)).
         relaxation: Picard under-relaxation of the face speeds, in (0, 1].
-        initial_pressure: optional starting (dynamic) pressure per cell [Pa].
+        initial_pressure: optional starting (dynamic) pressure per cell [Pa] (e.g. the previous
+            solve's ``dynamic_pressure``); with regime "auto" the Forchheimer iteration starts
+            from it too, not from the Darcy solution.
         warn: issue ``FlowRegimeWarning`` when Darcy is used where Re > 10.
 
     Returns:
@@ -562,19 +589,22 @@ def solve_flow(grid: Grid, medium: Medium, boundary: dict, *, fluid: Fluid = WAT
             raise ValueError(f"gravity: expected 3 numbers, got shape {gravity.shape}")
     lin_rtol = min(1e-9, rtol / 10.0) if linear_rtol is None else positive("linear_rtol", linear_rtol)
     prob = _Problem(grid, medium, boundary, fluid, gravity, source)
-    p = np.zeros(grid.shape) if initial_pressure is None else np.array(
+    p0 = None if initial_pressure is None else np.array(
         np.broadcast_to(finite_array("initial_pressure", initial_pressure), grid.shape), dtype=float)
+    p = np.zeros(grid.shape) if p0 is None else p0.copy()
 
     stats = {"iterations": 0, "linear": 0}
     forch = regime == "forchheimer"
     p, F, res = _iterate(prob, p, forch and method == "newton", forch and method == "picard", rtol, lin_rtol,
-                         max_iter, linear_solver, relaxation, stats)
+                         max_iter, linear_solver, relaxation, stats, warm=p0 is not None)
     solved = "forchheimer" if forch else "darcy"
     if regime == "auto":
         re = _reynolds(prob, F, medium, fluid)
         if float(re.max()) > re_threshold:
-            p, F, res = _iterate(prob, p, method == "newton", method == "picard", rtol, lin_rtol, max_iter,
-                                 linear_solver, relaxation, stats)
+            # from the given start (a previous Forchheimer solution is closer than the Darcy one)
+            start = p if p0 is None else p0
+            p, F, res = _iterate(prob, start, method == "newton", method == "picard", rtol, lin_rtol, max_iter,
+                                 linear_solver, relaxation, stats, warm=p0 is not None)
             solved = "forchheimer"
     out = _outputs(prob, p, F, medium, fluid, solved, stats, res, time.perf_counter() - t0)
     if warn and solved == "darcy" and out.max_reynolds > DARCY_RE_LIMIT:
@@ -585,11 +615,21 @@ def solve_flow(grid: Grid, medium: Medium, boundary: dict, *, fluid: Fluid = WAT
     return out
 
 
-def _iterate(prob, p, newton, picard, rtol, lin_rtol, max_iter, linear_solver, relaxation, stats):
+def _iterate(prob, p, newton, picard, rtol, lin_rtol, max_iter, linear_solver, relaxation, stats, warm=False):
     forch = newton or picard
     zero_t = [np.zeros(1)] * 3
     tang = zero_t
-    F, dint, dbnd = prob.faces(p, tang, False)
+    if forch and warm:
+        # a start near the Forchheimer solution: its first tangential speeds from that law too
+        # (the Darcy law at that pressure would overstate them)
+        zeros = []
+        for d in range(3):
+            full = list(prob.shape)
+            full[d] += 1
+            zeros.append(np.zeros(full))
+        F, dint, dbnd = prob.faces(p, zeros, True)
+    else:
+        F, dint, dbnd = prob.faces(p, tang, False)
     if forch:
         tang = prob.tangential(F)
     speed = None
@@ -607,6 +647,12 @@ def _iterate(prob, p, newton, picard, rtol, lin_rtol, max_iter, linear_solver, r
             # frozen mobilities 1/(a + b|q|) on every face, |q| under-relaxed
             Fp = F if picard_F is None else picard_F
             new_speed = [np.sqrt(Fp[d] ** 2 + tang[d] ** 2) for d in range(3)]
+            for face, w in prob.p_open.items():
+                # the speed through the open share of a partly open face
+                d, side = face_axis(face)
+                fidx = _slab(d, 0 if side == 0 else prob.shape[d])
+                qo = np.divide(Fp[d][fidx], w, out=np.zeros_like(w), where=w > 0.0)
+                new_speed[d][fidx] = np.sqrt(qo ** 2 + tang[d][fidx] ** 2)
             speed = new_speed if speed is None else [relaxation * s1 + (1 - relaxation) * s0
                                                      for s0, s1 in zip(speed, new_speed)]
             dint_p = []
@@ -622,7 +668,7 @@ def _iterate(prob, p, newton, picard, rtol, lin_rtol, max_iter, linear_solver, r
                 n = prob.shape[d]
                 cell = _slab(d, 0 if side == 0 else -1)
                 s = speed[d][_slab(d, 0 if side == 0 else n)]
-                dbnd_p[face] = 1.0 / (prob.a_cell[cell] + prob.b_cell[cell] * s)
+                dbnd_p[face] = prob.p_open.get(face, 1.0) / (prob.a_cell[cell] + prob.b_cell[cell] * s)
             jac = prob.jacobian(dint_p, dbnd_p)
             # residual of the frozen (linear) problem at p, then one exact solve of it
             Fl = _linear_faces(prob, p, dint_p, dbnd_p)

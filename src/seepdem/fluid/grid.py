@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import finite_array, one_of
+from .._validate import finite_array, one_of, positive
 
 FACES = ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
 
@@ -85,6 +85,30 @@ class Grid:
         """Shape of the cell layer touching a boundary face (the two other axes)."""
         axis, _ = face_axis(face)
         return tuple(s for a, s in enumerate(self.shape) if a != axis)
+
+    def opening_fraction(self, face: str, center, radius: float, samples: int = 1024) -> np.ndarray:
+        """Open share of each cell of a boundary face's layer (``face_shape``) for a round
+        opening of ``radius`` [m] centred at ``center`` (a point [m]; its coordinate along the
+        face's axis is ignored): the area of the disc inside each face cell over the cell's face
+        area, integrated over ``samples`` strips per cell (relative error ~1 / samples²).
+        For ``Pressure(open_fraction=...)``."""
+        axis, _ = face_axis(face)
+        c = finite_array("center", center).reshape(-1)
+        if c.shape != (3,):
+            raise ValueError(f"center: expected 3 numbers, got shape {c.shape}")
+        r = float(positive("radius", radius))
+        a, b = (d for d in range(3) if d != axis)
+        ea, eb = self.edges(a), self.edges(b)
+        ha = float(self.spacing[a])
+        # midpoints of the strips across axis a, cell by cell: (na, samples)
+        u = ea[:-1, None] + (np.arange(samples) + 0.5)[None, :] * (ha / samples)
+        half = np.sqrt(np.maximum(r * r - (u - c[a]) ** 2, 0.0))      # half chord along b
+        lo, hi = c[b] - half, c[b] + half
+        # chord length inside each cell row j: (na, samples, nb)
+        inside = np.clip(np.minimum(hi[..., None], eb[None, None, 1:]) -
+                         np.maximum(lo[..., None], eb[None, None, :-1]), 0.0, None)
+        area = inside.sum(axis=1) * (ha / samples)
+        return np.clip(area / (ha * float(self.spacing[b])), 0.0, 1.0)
 
     def cell_index(self, points) -> np.ndarray:
         """(N, 3) integer cell indices of points [m], clamped to the grid (a point on or beyond

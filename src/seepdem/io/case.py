@@ -221,7 +221,10 @@ SCHEMA: dict[str, Section] = {
                      "Boundary conditions per face in `[fluid.boundary]`: `zmin = { velocity = 0.01 }` "
                      "(superficial velocity INTO the domain [m/s]), `{ flow_rate = 2e-4 }` (into the domain "
                      "[m^3/s]), `{ pressure = 0.0 }` (total pressure [Pa]) or `{ impermeable = true }`; faces "
-                     "not named are impermeable. The time series gets the columns `fluid.pressure_drop` "
+                     "not named are impermeable. A pressure face may be open only in part: `zmin = { pressure "
+                     "= 0.0, opening = { center = [x, y, z], radius = r } }` lets the water out through a "
+                     "round outlet only (each face cell passes the share of its area inside the disc; the "
+                     "rest of the face is impermeable). The time series gets the columns `fluid.pressure_drop` "
                      "(dynamic pressure, inlet-side minus outlet-side cell layer [Pa]), `fluid.flow_rate` "
                      "(inflow [m^3/s]), `fluid.relative_imbalance` (fluid force on the solids against the "
                      "pressure-drop force), `fluid.max_reynolds`, `fluid.mean_porosity` and "
@@ -620,8 +623,8 @@ def _switchable(sec: Section) -> bool:
     return sec.form == "table" and not sec.required and any(k.default is REQUIRED for k in sec.keys.values())
 
 
-def _fluid_boundary(fl: dict) -> dict[str, tuple[str, float | bool]]:
-    """Validate ``fluid.boundary``: face -> (condition keyword, value)."""
+def _fluid_boundary(fl: dict) -> dict[str, tuple[str, float | bool, dict | None]]:
+    """Validate ``fluid.boundary``: face -> (condition keyword, value, opening or None)."""
     from ..fluid.grid import FACES
     out = {}
     for face, bc in fl["boundary"].items():
@@ -632,20 +635,48 @@ def _fluid_boundary(fl: dict) -> dict[str, tuple[str, float | bool]]:
             raise CaseError(f"{p} = {_fmt(bc)}: expected a table such as {{ velocity = 0.01 }} or "
                             f"{{ pressure = 0.0 }}")
         for key in bc:
-            if key not in FLUID_BCS:
-                raise CaseError(f"{p}.{key}: unknown condition; {_suggest(key, FLUID_BCS)}")
-        if len(bc) != 1:
+            if key not in FLUID_BCS and key != "opening":
+                raise CaseError(f"{p}.{key}: unknown condition; {_suggest(key, FLUID_BCS + ('opening',))}")
+        conds = [k for k in bc if k != "opening"]
+        if len(conds) != 1:
             raise CaseError(f"{p}: give exactly one of {', '.join(FLUID_BCS)} "
-                            f"(got {', '.join(bc) or 'none'})")
-        (kind, v), = bc.items()
+                            f"(got {', '.join(conds) or 'none'})")
+        kind = conds[0]
+        v = bc[kind]
         if kind == "impermeable":
             if v is not True:
                 raise CaseError(f"{p}.impermeable = {_fmt(v)}: must be true (or leave the face out)")
         elif not _is_num(v) or not math.isfinite(v):
             unit = {"velocity": "m/s", "flow_rate": "m^3/s", "pressure": "Pa"}[kind]
             raise CaseError(f"{p}.{kind} = {_fmt(v)}: expected a finite number [{unit}]")
-        out[face] = (kind, v if kind == "impermeable" else float(v))
+        opening = None
+        if "opening" in bc:
+            opening = _fluid_opening(p, kind, bc["opening"])
+        out[face] = (kind, v if kind == "impermeable" else float(v), opening)
     return out
+
+
+def _fluid_opening(p: str, kind: str, op) -> dict:
+    """Validate ``fluid.boundary.<face>.opening`` (a round outlet in a pressure face)."""
+    if kind != "pressure":
+        raise CaseError(f"{p}.opening: only a pressure face can be partly open (got {kind!r}); an inflow "
+                        f"spreads over its whole face")
+    if not isinstance(op, dict):
+        raise CaseError(f"{p}.opening = {_fmt(op)}: expected a table {{ center = [x, y, z], radius = r }}")
+    allowed = ("center", "radius")
+    for key in op:
+        if key not in allowed:
+            raise CaseError(f"{p}.opening.{key}: unknown key; {_suggest(key, allowed)}")
+    for key in allowed:
+        if key not in op:
+            raise CaseError(f"{p}.opening.{key}: missing (an opening needs center = [x, y, z] [m] and "
+                            f"radius [m])")
+    c, r = op["center"], op["radius"]
+    if not isinstance(c, list) or len(c) != 3 or not all(_is_num(x) and math.isfinite(x) for x in c):
+        raise CaseError(f"{p}.opening.center = {_fmt(c)}: expected 3 finite numbers [m]")
+    if not _is_num(r) or not math.isfinite(r) or r <= 0:
+        raise CaseError(f"{p}.opening.radius = {_fmt(r)}: expected a finite number > 0 [m]")
+    return {"center": [float(x) for x in c], "radius": float(r)}
 
 
 def fluid_grid(case: dict):
@@ -679,6 +710,7 @@ def flow_axis(case: dict) -> tuple[int, bool]:
 
 
 def _check_fluid(case: dict, warnings: list[str]) -> None:
+    from ..fluid.grid import face_axis
     from ..fluid.porosity import CENTRE_MIN_RATIO as centre_min
     fl = case["fluid"]
     if fl["interpolate"] and fl["closure"] != "drag":
@@ -710,14 +742,26 @@ def _check_fluid(case: dict, warnings: list[str]) -> None:
                 raise CaseError(f"fluid.follow: wall {wname!r} is unknown; {_suggest(wname, walls)}")
     bcs = _fluid_boundary(fl)
     grid = fluid_grid(case)
-    if not any(kind == "pressure" for kind, _ in bcs.values()):
-        flows = [v * grid.face_area(f) if kind == "velocity" else v for f, (kind, v) in bcs.items()
+    for face, (kind, v, opening) in bcs.items():
+        if opening is None:
+            continue
+        axis = "xyz"[face_axis(face)[0]]
+        if fl["follow"] is not None and fl["follow_axis"] != axis:
+            raise CaseError(f"fluid.boundary.{face}.opening: the grid follows walls along "
+                            f"{fl['follow_axis']}, across the face, and the opening's cells would move; "
+                            f"follow along {axis} or drop the opening")
+        if not np.any(grid.opening_fraction(face, opening["center"], opening["radius"]) > 0.0):
+            raise CaseError(f"fluid.boundary.{face}.opening: the disc of radius {opening['radius']:g} m at "
+                            f"{opening['center']} misses the face (the fluid grid spans "
+                            f"{grid.lo.tolist()} .. {grid.hi.tolist()})")
+    if not any(kind == "pressure" for kind, _, _ in bcs.values()):
+        flows = [v * grid.face_area(f) if kind == "velocity" else v for f, (kind, v, _) in bcs.items()
                  if kind in ("velocity", "flow_rate")]
         net, scale = sum(flows), sum(abs(v) for v in flows)
         if abs(net) > 1e-9 * max(scale, 1e-300):
             raise CaseError(f"fluid.boundary: no pressure face and a net inflow of {net:.4g} m^3/s; give one "
                             f"face a pressure, or balance inflow and outflow")
-    fl["boundary"] = {f: {kind: v} for f, (kind, v) in bcs.items()}
+    fl["boundary"] = {f: {kind: v, **({} if op is None else {"opening": op})} for f, (kind, v, op) in bcs.items()}
     if "fluid" in {m["name"] for m in case["measurements"]}:
         raise CaseError("measurements: the name 'fluid' is taken by the [fluid] columns; rename the "
                         "measurement")
@@ -1154,9 +1198,14 @@ def _coupling(m, case):
     fl = case["fluid"]
     make = {"velocity": Velocity, "flow_rate": FlowRate, "pressure": Pressure}
     boundary = {}
+    grid = fluid_grid(case)
     for face, bc in fl["boundary"].items():
-        (kind, v), = bc.items()
-        boundary[face] = Impermeable() if kind == "impermeable" else make[kind](v)
+        kind, v = next(iter(bc.items()))
+        if "opening" in bc:
+            op = bc["opening"]
+            boundary[face] = Pressure(v, open_fraction=grid.opening_fraction(face, op["center"], op["radius"]))
+        else:
+            boundary[face] = Impermeable() if kind == "impermeable" else make[kind](v)
     medium = {"model": fl["permeability"], "cap": fl["porosity_cap"]}
     if fl["permeability"] == "constant":
         medium["permeability"] = fl["permeability_value"]
@@ -1164,7 +1213,7 @@ def _coupling(m, case):
     if fl["correction"]:
         porosity["correction"] = True
     try:
-        return Coupling(m, fluid_grid(case), boundary, fluid=Fluid(fl["density"], fl["viscosity"]),
+        return Coupling(m, grid, boundary, fluid=Fluid(fl["density"], fl["viscosity"]),
                         drag=fl["drag"], velocity=fl["velocity"], closure=fl["closure"],
                         porosity_every=fl["porosity_interval"], solve_every=fl["solve_interval"],
                         porosity_method=fl["porosity_method"], porosity_options=porosity, medium_options=medium,
