@@ -117,6 +117,29 @@ def test_stress_of_the_cylinder_wall_is_refused(tmp_path):
         C.load_case(p)
 
 
+def test_inrush_study_case_is_gap_graded_with_a_channel_outlet():
+    """cases/inrush/inrush.toml: the fines are free to move through the skeleton (Kenney-Lau: the
+    skeleton's smallest grains at least 4x the largest fine), pass the floor channel, and the water
+    leaves through that channel only (a pressure opening matching the wall's hole)."""
+    case, _ = C.load_case(ROOT / "cases" / "inrush" / "inrush.toml")
+    g = case["groups"]
+    skeleton = [k for k in g if k != "fine"]
+    assert len(skeleton) == 3
+    assert min(g[k]["rmin"] for k in skeleton) >= 4.0 * g["fine"]["rmax"]
+    floor = next(w for w in case["walls"] if w["name"] == "floor")
+    assert g["fine"]["rmax"] < floor["hole_radius"] < min(g[k]["rmax"] for k in skeleton)
+    zmin = case["fluid"]["boundary"]["zmin"]
+    assert zmin["pressure"] == 0.0 and zmin["opening"]["radius"] == floor["hole_radius"]
+    assert zmin["opening"]["center"][:2] == floor["point"][:2]
+    assert "velocity" in case["fluid"]["boundary"]["zmax"]
+    assert any(c["cohesion"] and c["cohesion"]["model"] == "sjkr" for c in case["contacts"])
+    grid = C.fluid_grid(case)
+    w = grid.opening_fraction("zmin", zmin["opening"]["center"], zmin["opening"]["radius"])
+    assert np.count_nonzero(w) == 1   # one floor cell over the channel
+    assert w.sum() * float(np.prod(grid.spacing[:2])) == pytest.approx(math.pi * floor["hole_radius"] ** 2,
+                                                                          rel=1e-4)
+
+
 def test_inrush_check_and_short_run_through_the_cli(tmp_path):
     r = cli("check", INRUSH, "--threads", "1")
     assert r.returncode == 0, r.stderr
