@@ -248,7 +248,6 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
 
     // --- rolling resistance ---------------------------------------------------------------
     if (Rolling && p.rolling != kRollNone && touching) {
-        const Vec3 wb = g.wrel - dot(g.wrel, n) * n;   // relative bending rotation rate
         Vec3 mr{hist[kHistRoll], hist[kHistRoll + 1], hist[kHistRoll + 2]};
         const double limit = p.rfric * reff * (fn_el > 0.0 ? fn_el : 0.0);
         double kr;
@@ -259,9 +258,12 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
         }
         bool rslip = false;
         if (update) {
-            // project into the contact plane (no rescaling: the rotation of the plane in one
-            // step is second order, and the moment is bounded by its limit anyway)
-            mr = mr - dot(mr, n) * n - (kr * dt) * wb;
+            // Mr <- P (Mr - kr dt w_rel), P the projection into the contact plane: the same as
+            // P Mr - kr dt w_b with the bending rate w_b = P w_rel (twist not resisted), one
+            // projection fewer.  No rescaling: the rotation of the plane in one step is second
+            // order, and the moment is bounded by its limit anyway.
+            const Vec3 u = mr - (kr * dt) * g.wrel;
+            mr = u - dot(u, n) * n;
             limit_vector(mr, limit, rslip);
             hist[kHistRoll] = mr.x; hist[kHistRoll + 1] = mr.y; hist[kHistRoll + 2] = mr.z;
         } else {
@@ -269,6 +271,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
         }
         Vec3 mtot = mr;
         if (General && p.rolling == kRollEPSD && !rslip && p.rdamp > 0.0) {
+            const Vec3 wb = g.wrel - dot(g.wrel, n) * n;   // relative bending rotation rate
             // viscous part: C_r = rdamp * 2 sqrt(I_r kr), I_r from both bodies' rolling inertia
             const double i1 = 1.4 * g.m1 * g.r1 * g.r1;
             const double ir = g.m2 > 0.0 ? 1.0 / (1.0 / i1 + 1.0 / (1.4 * g.m2 * g.r2 * g.r2)) : i1;
@@ -322,14 +325,16 @@ SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, cons
     Vec3 bmb{state[kPBMb], state[kPBMb + 1], state[kPBMb + 2]};
     if (update) {
         const double vn = dot(g.vrel, n);
-        const Vec3 vt = g.vrel - vn * n;
         const double wn = dot(g.wrel, n);
-        const Vec3 wb = g.wrel - wn * n;
         bfn += p.pb_kn * area * vn * dt;
-        // projected into the contact plane (the plane turns by a second-order angle a step)
-        bfs = bfs - dot(bfs, n) * n - (p.pb_ks * area * dt) * vt;
+        // shear force and bending moment: F <- P (F - k dt v_rel), the same as P F - k dt v_t
+        // with v_t = P v_rel (P the projection into the contact plane, which turns by a
+        // second-order angle a step), one projection fewer; likewise the moment with w_rel
+        const Vec3 us = bfs - (p.pb_ks * area * dt) * g.vrel;
+        bfs = us - dot(us, n) * n;
         bmt -= p.pb_ks * jb * wn * dt;
-        bmb = bmb - dot(bmb, n) * n - (p.pb_kn * ib * dt) * wb;
+        const Vec3 ub = bmb - (p.pb_kn * ib * dt) * g.wrel;
+        bmb = ub - dot(ub, n) * n;
         // one division: q = 1 / (A rb), so 1/A = rb q, rb/I = 4 q and rb/J = 2 q
         const double q = 1.0 / (area * rb);
         const double inv_a = rb * q;

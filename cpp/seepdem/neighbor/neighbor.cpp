@@ -56,39 +56,55 @@ void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const st
     const std::size_t S = static_cast<std::size_t>(stride);
     const std::size_t ng = gone.size(), nf = fresh_at.size();
     if (ng == 0 && nf == 0) return;
-    double* h = hist.data();
     const std::size_t nold = hist.size() / S;
-    // 1. drop the records that are gone (forward, in place, one block move per run of kept
-    //    records)
-    if (ng > 0) {
-        std::size_t w = static_cast<std::size_t>(gone[0]);
-        for (std::size_t g = 0; g < ng; ++g) {
-            const std::size_t from = static_cast<std::size_t>(gone[g]) + 1;
-            const std::size_t to = g + 1 < ng ? static_cast<std::size_t>(gone[g + 1]) : nold;
-            if (to > from) std::memmove(h + w * S, h + from * S, (to - from) * S * sizeof(double));
-            w += to - from;
-        }
-        hist.resize(w * S);
-    }
-    if (nf == 0) return;
-    // 2. insert the fresh records (backward, in place, one block move per run); a fresh
-    //    record's place counts the old records before it, less those just dropped
-    const std::size_t n1 = hist.size() / S;
-    if (n1 + nf > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
+    const std::size_t nnew = nold - ng + nf;
+    if (nnew > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
         throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
-    const std::size_t need = (n1 + nf) * S;
-    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
-    hist.resize(need);
-    h = hist.data();
-    std::size_t g = ng;        // gone[0 .. g) lie before the current fresh record's place
-    std::size_t end = n1;      // records [at, end) move up by k + 1
-    for (std::size_t k = nf; k-- > 0;) {
-        while (g > 0 && gone[g - 1] >= fresh_at[k]) --g;
-        const std::size_t at = static_cast<std::size_t>(fresh_at[k]) - g;
-        if (end > at) std::memmove(h + (at + k + 1) * S, h + at * S, (end - at) * S * sizeof(double));
-        std::copy(fresh_values.data() + k * S, fresh_values.data() + (k + 1) * S, h + (at + k) * S);
-        end = at;
+    // The kept records come in runs between the changes; a run moves by (fresh before it) -
+    // (gone before it) records.  Each record moves at most once, and a run whose shift is 0
+    // stays where it is: the runs that move down go first, in increasing order, then those that
+    // move up, in decreasing order (neither overwrites a record still to move: the order of the
+    // records is kept), then the fresh records fill the gaps.
+    merge_runs_.clear();
+    {
+        std::size_t gi = 0, fi = 0, i = 0;
+        while (i < nold) {
+            while (fi < nf && static_cast<std::size_t>(fresh_at[fi]) <= i) ++fi;
+            if (gi < ng && static_cast<std::size_t>(gone[gi]) == i) {
+                ++gi;
+                ++i;
+                continue;
+            }
+            std::size_t end = nold;
+            if (gi < ng) end = std::min(end, static_cast<std::size_t>(gone[gi]));
+            if (fi < nf) end = std::min(end, static_cast<std::size_t>(fresh_at[fi]));
+            const std::int64_t shift = static_cast<std::int64_t>(fi) - static_cast<std::int64_t>(gi);
+            if (shift != 0) merge_runs_.push_back({static_cast<std::int64_t>(i), static_cast<std::int64_t>(end - i), shift});
+            i = end;
+        }
     }
+    if (nnew > nold) {
+        const std::size_t need = nnew * S;
+        if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
+        hist.resize(need);
+    }
+    double* h = hist.data();
+    const auto move = [h, S](const MergeRun& r) {
+        std::memmove(h + static_cast<std::size_t>(r.from + r.shift) * S, h + static_cast<std::size_t>(r.from) * S,
+                     static_cast<std::size_t>(r.len) * S * sizeof(double));
+    };
+    for (const MergeRun& r : merge_runs_)
+        if (r.shift < 0) move(r);
+    for (auto it = merge_runs_.rbegin(); it != merge_runs_.rend(); ++it)
+        if (it->shift > 0) move(*it);
+    // fresh record k lands after the kept records before its place and the k fresh ones before it
+    std::size_t gi = 0;
+    for (std::size_t k = 0; k < nf; ++k) {
+        while (gi < ng && gone[gi] < fresh_at[k]) ++gi;
+        const std::size_t at = static_cast<std::size_t>(fresh_at[k]) - gi + k;
+        std::copy(fresh_values.data() + k * S, fresh_values.data() + (k + 1) * S, h + at * S);
+    }
+    if (nnew < nold) hist.resize(nnew * S);
 }
 
 std::size_t NeighborList::bytes() const {

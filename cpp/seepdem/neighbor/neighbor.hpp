@@ -70,10 +70,19 @@ public:
     // remove the records `gone` (record indices; their entries' marks already cleared) and
     // insert, for each fresh entry, its record `fresh_values` (stride doubles) in front of
     // old record `fresh_at` (the number of marked entries before it; its mark already set).
-    // O(records), in place; `hist` grows by at least a 32nd when it must (no doubling).
+    // In place, each record moved at most once (none where the changes cancel); `hist` grows
+    // by at least a 32nd when it must (no doubling).
     void merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
                        const std::vector<double>& fresh_values);
     std::size_t bytes() const;
+
+private:
+    struct MergeRun {
+        std::int64_t from, len, shift;   // old record index, records, records moved by
+    };
+    std::vector<MergeRun> merge_runs_;   // merge_records' scratch (kept: no allocation a step)
+
+public:
 
     // Spatial order for cache locality: particles sorted by the Morton code of their cell in
     // a grid of the given cell size (ties by current index, so the order is deterministic).
