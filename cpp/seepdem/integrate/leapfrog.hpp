@@ -5,6 +5,7 @@
 // keeps its value and the position still follows it.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 
 #include "../common.hpp"
@@ -12,10 +13,12 @@
 
 namespace seepdem {
 
+// Branch-free: the sign of v is random from ball to ball, and a branch on it mispredicts about
+// every other component.  (alpha |f|) * (+1 | -1 | 0) is exact, so the values are those of
+// f - alpha |f| sign(v) computed by cases.
 SEEPDEM_HD double damped(double f, double v, double alpha) {
-    if (alpha == 0.0) return f;
-    double af = f < 0.0 ? -f : f;
-    return v > 0.0 ? f - alpha * af : (v < 0.0 ? f + alpha * af : f);
+    const double s = static_cast<double>(v > 0.0) - static_cast<double>(v < 0.0);
+    return f - (alpha * std::fabs(f)) * s;
 }
 
 // Advance ball i (mass m; fixed: FixBits per ball, or nullptr when none is fixed); returns its squared displacement since `ref` (the last neighbour build).
