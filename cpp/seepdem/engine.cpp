@@ -295,6 +295,15 @@ void Engine::compute_forces_impl(bool advance) {
     std::uint8_t* bkeep = bonds.keep.data();
     std::int64_t nbroke = 0;
 
+    // gravity + body acceleration of each group (the same sums as per ball)
+    gacc_.resize(3 * static_cast<std::size_t>(ng));
+    for (int q = 0; q < ng; ++q) {
+        gacc_[3 * q] = gravity.x + body_accel[3 * q];
+        gacc_[3 * q + 1] = gravity.y + body_accel[3 * q + 1];
+        gacc_[3 * q + 2] = gravity.z + body_accel[3 * q + 2];
+    }
+    const double* gacc = gacc_.data();
+
 #pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke)
     {
         const int t = thread_id();
@@ -474,11 +483,13 @@ void Engine::compute_forces_impl(bool advance) {
                     }
                 }
         for (std::int64_t i = i0; i < i1; ++i) {
-            const double* b = &body_accel[3 * grp[i]];
+            // locals: F might alias the accelerations, which would be reloaded after each store
+            const double* a = gacc + 3 * grp[i];
+            const double ax = a[0], ay = a[1], az = a[2];
             const double mi = m(i);
-            F[3 * i] += mi * (gravity.x + b[0]);
-            F[3 * i + 1] += mi * (gravity.y + b[1]);
-            F[3 * i + 2] += mi * (gravity.z + b[2]);
+            F[3 * i] += mi * ax;
+            F[3 * i + 1] += mi * ay;
+            F[3 * i + 2] += mi * az;
             if (applied != nullptr)
                 for (int c = 0; c < 3; ++c) F[3 * i + c] += applied[3 * i + c];
         }

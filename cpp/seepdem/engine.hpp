@@ -174,6 +174,7 @@ private:
     std::vector<std::vector<std::int64_t>> gone_, fresh_at_;
     std::vector<std::vector<double>> fresh_hist_;
     std::vector<std::int64_t> rec_count_;   // records per thread block
+    std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
     std::vector<std::int64_t> gone_all_, fresh_at_all_;   // the per-thread lists in thread order
     std::vector<double> fresh_hist_all_;
     void sync_history_layout();
