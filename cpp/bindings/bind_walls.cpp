@@ -34,6 +34,7 @@ void bind_walls(nb::module_& m) {
         .def_ro("hole_v", &Wall::hole_v)
         .def_ro("hole_a", &Wall::hole_a)
         .def_ro("hole_b", &Wall::hole_b)
+        .def_rw("screen", &Wall::screen)
         .def_rw("servo", &Wall::servo)
         .def_rw("servo_stress", &Wall::servo_stress)
         .def_rw("servo_area", &Wall::servo_area)

@@ -201,6 +201,11 @@ class Wall:
         return (float(d.axial_min), float(d.axial_max)) if d.kind == _core.WallKind.Cylinder else None
 
     @property
+    def screen(self) -> float:
+        """Screen opening [m]: balls of radius below it pass through the wall (0: solid)."""
+        return float(self._data().screen)
+
+    @property
     def velocity(self) -> np.ndarray:
         """Translational velocity [m/s]; set it to move the wall (or let a servo do it)."""
         return np.array(self._data().vel)
@@ -511,7 +516,7 @@ class Model:
             raise ValueError(f"name = {name!r}: a wall of that name exists")
 
     def add_wall(self, name: str, point, normal, *, size=None, axis=None, hole_radius=None, hole_size=None,
-                 hole_center=None) -> Wall:
+                 hole_center=None, screen=None) -> Wall:
         """Add a wall.
 
         Without ``size``: an infinite plane through ``point`` [m] whose ``normal`` points
@@ -523,6 +528,10 @@ class Model:
         a along ``axis``), centred at ``hole_center`` (a point of the plane, default
         ``point``).  Balls pass through it and touch only its rim; with ``add_outlet`` behind
         it, those that pass are removed and counted.
+
+        A screen (a sieve, e.g. the outlet mesh of a permeameter): ``screen`` [m], a radius;
+        balls smaller than it pass through the wall anywhere, larger ones touch it as a solid
+        wall.  The fluid's boundary condition on the face is set separately (``Coupling``).
         """
         self._check_new_wall_name(name)
         w = _core.WallData()
@@ -544,6 +553,8 @@ class Model:
             w.half_u, w.half_v = 0.5 * a, 0.5 * b
         if hole_radius is not None and hole_size is not None:
             raise ValueError("add_wall: give hole_radius (a circle) or hole_size (a rectangle), not both")
+        if screen is not None:
+            w.screen = positive("screen", screen)
         hole = None
         if hole_radius is not None or hole_size is not None:
             t = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])

@@ -59,6 +59,9 @@ struct Wall {
     HoleKind hole = HoleKind::None;
     double hole_u = 0.0, hole_v = 0.0;
     double hole_a = 0.0, hole_b = 0.0;
+    // a screen (sieve): balls of radius below `screen` pass through the wall everywhere, as
+    // through a mesh of that opening; larger balls touch it as usual (0: a solid wall)
+    double screen = 0.0;
     // stress servo (PFC "wall servo"): after every force evaluation inside a cycle the wall's
     // velocity along its normal becomes v = G (F_target - F_measured), G = alpha / (K_c dt),
     // capped at servo_vmax; F_measured = fn_elastic (the balls' elastic push), F_target =
@@ -122,6 +125,7 @@ SEEPDEM_HD bool cylinder_contact(const Wall& w, Vec3 x, double r, double reach, 
 }
 
 SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
+    if (r < w.screen) return false;   // passes the screen's mesh
     if (w.kind == WallKind::Cylinder) return cylinder_contact(w, x, r, reach, n, overlap);
     const Vec3 d = x - w.pos;
     const double dn = dot(d, w.normal);

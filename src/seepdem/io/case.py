@@ -115,6 +115,9 @@ SCHEMA: dict[str, Section] = {
         "hole_radius": _k("float", None, "circular opening radius", "m", lo=0.0, lo_open=True),
         "hole_size": _k("vec2", None, "rectangular opening sides", "m", lo=0.0, lo_open=True),
         "hole_center": _k("vec3", None, "opening centre (a point of the plane; default point)", "m"),
+        "screen": _k("float", None, "a screen (sieve) of this opening radius: balls smaller than it pass through "
+                                    "the wall anywhere (an outlet mesh; an [[outlets]] box behind it removes "
+                                    "them), larger ones rest on it (plane, rectangle)", "m", lo=0.0, lo_open=True),
     }, form="array"),
     "specimen": Section("The container the groups are generated in (`seepdem.generate.generate`).", {
         "container": _k("str", "box", "container shape", choices=("box", "cylinder")),
@@ -902,11 +905,14 @@ def _cross_check(case: dict, warnings: list[str]) -> None:
                     raise CaseError(f"{p}.{key}: missing (required for kind 'box')")
             if any(h <= lo for lo, h in zip(w["lo"], w["hi"])):
                 raise CaseError(f"{p}.hi = {w['hi']}: must exceed {p}.lo = {w['lo']} on every axis [m]")
+            if w["screen"] is not None:
+                raise CaseError(f"{p}.screen: not a key of kind 'box' (a screen is one wall: give it as a "
+                                f"kind 'plane' or 'rectangle')")
         elif w["kind"] == "cylinder":
             for key in ("name", "point", "radius"):
                 if w[key] is None:
                     raise CaseError(f"{p}.{key}: missing (required for kind 'cylinder')")
-            for key in ("normal", "size", "hole_radius", "hole_size", "hole_center", "lo", "hi"):
+            for key in ("normal", "size", "hole_radius", "hole_size", "hole_center", "lo", "hi", "screen"):
                 if w[key] is not None:
                     raise CaseError(f"{p}.{key}: not a key of kind 'cylinder' (point, axis, radius, zmin, "
                                     f"zmax)")
@@ -1148,7 +1154,8 @@ def build_case(case: dict, threads: int | None = None, log=None) -> BuiltCase:
                                     zmin=w["zmin"], zmax=w["zmax"])
             else:
                 m.add_wall(w["name"], w["point"], w["normal"], size=w["size"], axis=w["axis"],
-                           hole_radius=w["hole_radius"], hole_size=w["hole_size"], hole_center=w["hole_center"])
+                           hole_radius=w["hole_radius"], hole_size=w["hole_size"], hole_center=w["hole_center"],
+                           screen=w["screen"])
         except ValueError as exc:
             raise CaseError(f"walls[{i}]: {exc}") from None
     _set_contacts(m, case)
