@@ -13,10 +13,11 @@
 
 namespace seepdem {
 
-// Branch-free: the sign of v is random from ball to ball, and a branch on it mispredicts about
-// every other component.  (alpha |f|) * (+1 | -1 | 0) is exact, so the values are those of
+// Branch-free in v: the sign of v is random from ball to ball, and a branch on it mispredicts
+// about every other component.  (alpha |f|) * (+1 | -1 | 0) is exact, so the values are those of
 // f - alpha |f| sign(v) computed by cases.
 SEEPDEM_HD double damped(double f, double v, double alpha) {
+    if (alpha == 0.0) return f;   // the same for every ball: predicted, and the loop is unswitched
     const double s = static_cast<double>(v > 0.0) - static_cast<double>(v < 0.0);
     return f - (alpha * std::fabs(f)) * s;
 }
