@@ -335,16 +335,19 @@ SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, cons
         bmt -= p.pb_ks * jb * wn * dt;
         const Vec3 ub = bmb - (p.pb_kn * ib * dt) * g.wrel;
         bmb = ub - dot(ub, n) * n;
-        // one division: q = 1 / (A rb), so 1/A = rb q, rb/I = 4 q and rb/J = 2 q
-        const double q = 1.0 / (area * rb);
-        const double inv_a = rb * q;
-        const double rb_i = 4.0 * q;
-        const double sn = bfn * inv_a;
-        const double sigma = sn + p.pb_mcf * std::sqrt(norm2(bmb)) * rb_i;
-        const double tau = std::sqrt(norm2(bfs)) * inv_a + p.pb_mcf * std::fabs(bmt) * (0.5 * rb_i);
-        const double tau_c = p.pb_coh - sn * p.pb_tanfa;
-        if (sigma > p.pb_ten) out.broke = 1;
-        else if (tau > tau_c) out.broke = 2;
+        // The strengths, multiplied through by A rb = pi rb^3 (1/A = rb / (A rb), rb/I = 4 / (A rb),
+        // rb/J = 2 / (A rb)): no division, and the norms compared squared (no square root):
+        //   sigma > ten  <=>  Fn rb + 4 beta |Mb| > ten A rb,
+        //   tau > c - sigma_n tan(phi)  <=>  |Fs| rb + 2 beta |Mt| > (c - sigma_n tan(phi)) A rb,
+        // sigma_n A rb = Fn rb; each as a >= 0 side against the rest, squared when both are >= 0.
+        const double arb = area * rb;
+        const auto exceeds = [](double sq, double rest) {   // sqrt(sq) > rest
+            return rest < 0.0 || sq > rest * rest;
+        };
+        const double bend = 4.0 * p.pb_mcf;
+        const double twist = 2.0 * p.pb_mcf * std::fabs(bmt);
+        if (exceeds(bend * bend * norm2(bmb), p.pb_ten * arb - bfn * rb)) out.broke = 1;
+        else if (exceeds(rb * rb * norm2(bfs), (p.pb_coh * arb - bfn * rb * p.pb_tanfa) - twist)) out.broke = 2;
         if (out.broke) {
             bfn = 0.0; bfs = {0, 0, 0}; bmt = 0.0; bmb = {0, 0, 0};
         }
