@@ -299,6 +299,22 @@ def test_parallel_bond_tensile_strength_times_area():
     assert m.bond_breaks()["mode"].tolist() == [1]
 
 
+def test_parallel_bond_shear_strength_times_area():
+    """Sheared (no normal force, no moment): the bond breaks in shear when |Fs| / A reaches the
+    cohesion, so at |Fs| = c A (within 1 %)."""
+    r, lam, coh = 0.005, 0.8, 1e4
+    bond = ParallelBond(kn=1e9, ks=1e9, tensile_strength=1e9, cohesion=coh, radius_multiplier=lam)
+    m, ids = bonded_pair(bond, v=1e-3, direction=(0, 1, 0))
+    area = math.pi * (lam * r) ** 2
+    peak = 0.0
+    while m.bonds_intact:
+        m.cycle(1)
+        peak = max(peak, abs(float(m.balls.force[m.index_of(ids[0])[0], 1])))
+        assert m.step < 10**6
+    assert peak == pytest.approx(coh * area, rel=0.01)
+    assert m.bond_breaks()["mode"].tolist() == [2]
+
+
 def test_parallel_bond_cantilever_bends_like_a_beam():
     """A row of N + 1 bonded balls, the first held, a small load P on the last: the tip
     deflection of a cantilever P L^3 / (3 E I) with the bonds' E I = kn_b I_b l (l = 2 R the
