@@ -111,7 +111,8 @@ std::size_t NeighborList::bytes() const {
     return row_start.capacity() * sizeof(std::int32_t) + nbr.capacity() * sizeof(std::int32_t) +
            hist.capacity() * sizeof(double) +
            (wc_ball.capacity() + wc_wall.capacity()) * sizeof(std::int32_t) +
-           wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(float);
+           wc_hist.capacity() * sizeof(double) + pos_at_build.capacity() * sizeof(float) +
+           merge_runs_.capacity() * sizeof(MergeRun);
 }
 
 void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthreads,
