@@ -6,7 +6,9 @@
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/string.h>
 
+#include <algorithm>
 #include <stdexcept>
+#include <utility>
 
 namespace seepdem::bind {
 
@@ -106,6 +108,8 @@ void bind_engine(nb::module_& m) {
             return e.bond_pairs(v, gap);
         }, nb::arg("mask"), nb::arg("gap"))
         .def_prop_ro("bonds_intact", &Engine::bonds_intact)
+        .def_prop_ro("bonds_attached", [](const Engine& e) { return e.bonds.attached; },
+                     "Parallel bonds evaluated with their pair's neighbour entry (the rest lie beyond the cutoff).")
         .def("save_state", [](const Engine& e) {
             const std::string s = e.save_state();
             return nb::bytes(s.data(), s.size());
@@ -117,15 +121,27 @@ void bind_engine(nb::module_& m) {
             const size_t k = static_cast<size_t>(e.bonds.size());
             std::vector<std::int64_t> a(k), b(k);
             std::vector<double> fn(k), mt(k), fs(3 * k), mb(3 * k);
-            for (size_t q = 0; q < k; ++q) {
-                a[q] = e.balls.id[e.bonds.b1[q]];
-                b[q] = e.balls.id[e.bonds.b2[q]];
+            // the engine orients a bond as its neighbour entry (which changes with the ball
+            // order): reported with id1 < id2, by (id1, id2), the vectors on ball id1
+            std::vector<size_t> order(k);
+            for (size_t q = 0; q < k; ++q) order[q] = q;
+            auto ends = [&](size_t q) {
+                const std::int64_t u = e.balls.id[e.bonds.b1[q]], w = e.balls.id[e.bonds.b2[q]];
+                return std::make_pair(std::min(u, w), std::max(u, w));
+            };
+            std::sort(order.begin(), order.end(), [&](size_t p, size_t q) { return ends(p) < ends(q); });
+            for (size_t o = 0; o < k; ++o) {
+                const size_t q = order[o];
+                const bool flip = e.balls.id[e.bonds.b1[q]] > e.balls.id[e.bonds.b2[q]];
+                const double sg = flip ? -1.0 : 1.0;
+                a[o] = ends(q).first;
+                b[o] = ends(q).second;
                 const double* s = &e.bonds.state[q * kPBState];
-                fn[q] = s[kPBFn];
-                mt[q] = s[kPBMt];
+                fn[o] = s[kPBFn];
+                mt[o] = s[kPBMt];
                 for (int c = 0; c < 3; ++c) {
-                    fs[3 * q + c] = s[kPBFs + c];
-                    mb[3 * q + c] = s[kPBMb + c];
+                    fs[3 * o + c] = sg * s[kPBFs + c];
+                    mb[3 * o + c] = sg * s[kPBMb + c];
                 }
             }
             nb::dict d;
@@ -136,8 +152,8 @@ void bind_engine(nb::module_& m) {
             d["mt"] = owned_array(std::move(mt), {k});
             d["mb"] = owned_array(std::move(mb), {k, 3});
             return d;
-        }, "Intact parallel bonds: id1, id2, normal force fn (tension +) [N], shear force fs on ball id1 "
-           "(K, 3) [N], twisting moment mt [N m], bending moment mb on ball id1 (K, 3) [N m].")
+        }, "Intact parallel bonds, by (id1, id2) with id1 < id2: normal force fn (tension +) [N], shear force "
+           "fs on ball id1 (K, 3) [N], twisting moment mt [N m], bending moment mb on ball id1 (K, 3) [N m].")
         .def("breaks", [](const Engine& e) {
             const size_t k = e.breaks.size();
             std::vector<double> t(k), p(3 * k);

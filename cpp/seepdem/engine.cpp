@@ -175,7 +175,65 @@ void Engine::rebuild(const std::vector<std::int64_t>* old_to_new) {
         breaks.push_back({time, balls.id[ab.first], balls.id[ab.second], 3, cp.x, cp.y, cp.z});
     }
     dirty_ = false;
+    attach_bonds();
     t_build += seconds_since(t0);
+}
+
+void Engine::attach_bonds() {
+    if (bond_flags_)
+        for (std::int32_t& v : nl.nbr) v &= ~NeighborList::kBond;
+    bond_flags_ = false;
+    bonds.attached = 0;
+    const std::size_t m = static_cast<std::size_t>(bonds.size());
+    if (m == 0) return;
+    const std::int64_t n = balls.size();
+    // the entry of each bond (-1: none), flipping the bond's ends to the entry's orientation
+    std::vector<std::int64_t> entry(m, -1);
+    auto find = [&](std::int64_t i, std::int64_t j) -> std::int64_t {
+        if (i < 0 || i >= n || static_cast<std::size_t>(n) + 1 != nl.row_start.size()) return -1;
+        for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e)
+            if (NeighborList::other(nl.nbr[e]) == j) return e;
+        return -1;
+    };
+    for (std::size_t q = 0; q < m; ++q) {
+        entry[q] = find(bonds.b1[q], bonds.b2[q]);
+        if (entry[q] < 0) {
+            entry[q] = find(bonds.b2[q], bonds.b1[q]);
+            if (entry[q] >= 0) bonds.flip_ends(q);
+        }
+    }
+    // attached in entry order (one bond per entry: a second one on the same pair stays
+    // detached), then the detached by (b1, b2)
+    std::vector<std::size_t> order(m);
+    std::iota(order.begin(), order.end(), std::size_t{0});
+    std::sort(order.begin(), order.end(), [&](std::size_t p, std::size_t q) {
+        const bool ap = entry[p] >= 0, aq = entry[q] >= 0;
+        if (ap != aq) return ap;
+        if (ap && entry[p] != entry[q]) return entry[p] < entry[q];
+        if (bonds.b1[p] != bonds.b1[q]) return bonds.b1[p] < bonds.b1[q];
+        return bonds.b2[p] != bonds.b2[q] ? bonds.b2[p] < bonds.b2[q] : p < q;
+    });
+    std::int64_t att = 0;
+    std::int64_t last = -1;
+    std::vector<std::size_t> attached_order, detached_order;
+    for (const std::size_t q : order) {
+        if (entry[q] >= 0 && entry[q] != last) {
+            attached_order.push_back(q);
+            nl.nbr[entry[q]] |= NeighborList::kBond;
+            last = entry[q];
+            ++att;
+        } else {
+            detached_order.push_back(q);
+        }
+    }
+    std::sort(detached_order.begin(), detached_order.end(), [&](std::size_t p, std::size_t q) {
+        if (bonds.b1[p] != bonds.b1[q]) return bonds.b1[p] < bonds.b1[q];
+        return bonds.b2[p] != bonds.b2[q] ? bonds.b2[p] < bonds.b2[q] : p < q;
+    });
+    attached_order.insert(attached_order.end(), detached_order.begin(), detached_order.end());
+    bonds.permute(attached_order);
+    bonds.attached = att;
+    bond_flags_ = att > 0;
 }
 
 void Engine::set_contact(int ga, int gb, const ContactParams& p) {
@@ -232,7 +290,7 @@ void Engine::ensure_forces() {
     if (!forces_valid_) compute_forces(false);
 }
 
-template <int Mode>
+template <int Mode, bool Bonds>
 void Engine::compute_forces_impl(bool advance) {
     constexpr bool General = Mode == kKernelGeneral;
     // history doubles per entry, known at compile time for the lean instances
@@ -284,10 +342,15 @@ void Engine::compute_forces_impl(bool advance) {
     fresh_at_.resize(nt);
     fresh_hist_.resize(nt);
     rec_count_.assign(static_cast<std::size_t>(nt), 0);
+    bond_count_.assign(static_cast<std::size_t>(nt), 0);
     wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
     const std::int64_t nbonds = bonds.size();
+    const std::int64_t nattached = bonds.attached;
+    // some entries carry a bond (an instance of its own: the bond tests compile out of the others)
+    constexpr bool anyb = Bonds;
+    if (Bonds != (nattached > 0)) throw std::logic_error("compute_forces: the bond instance does not match the bonds");
     const std::int32_t* bb1 = bonds.b1.data();
     const std::int32_t* bb2 = bonds.b2.data();
     double* bstate = bonds.state.data();
@@ -318,15 +381,27 @@ void Engine::compute_forces_impl(bool advance) {
         gone.clear();
         fresh_at.clear();
         fresh_h.clear();
-        // this block's first record: the marked entries of the blocks before it
+        // this block's first record (and attached bond): the marked entries of the blocks before it
         {
-            std::int64_t c = 0;
-            for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+            std::int64_t c = 0, cb = 0;
+            if (anyb) {
+                for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) {
+                    c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+                    cb += NeighborList::has_bond(nb[e]) ? 1 : 0;
+                }
+            } else {
+                for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+            }
             rec_count_[t] = c;
+            bond_count_[t] = cb;
         }
 #pragma omp barrier
-        std::int64_t rec = 0;
-        for (int q = 0; q < t; ++q) rec += rec_count_[q];
+        std::int64_t rec = 0, bq = 0;
+        for (int q = 0; q < t; ++q) {
+            rec += rec_count_[q];
+            bq += bond_count_[q];
+        }
+        if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + bond_count_[t], std::uint8_t{1});
         std::fill(F + 3 * i0, F + 3 * i1, 0.0);
         std::fill(T + 3 * i0, T + 3 * i1, 0.0);
         if (fl) {
@@ -351,31 +426,67 @@ void Engine::compute_forces_impl(bool advance) {
                 const std::int64_t here = rec;   // records before this entry
                 double* he = nullptr;
                 if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H);
-                if (d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0)) {
+                // the parallel bond of the pair, if any (attached bonds run in entry order)
+                const std::int64_t qb = (anyb && NeighborList::has_bond(raw)) ? bq++ : -1;
+                const bool apart = d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0);
+                if (apart) {
                     if (upd && he != nullptr) {   // separated: the record goes after the pass
-                        nb[e] = j;
+                        nb[e] = raw & ~NeighborList::kRecord;
                         gone.push_back(here);
                     }
-                    continue;
+                    if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
                 }
                 const int k = pair[gi * ng + grp[j]];
                 if (k < 0) {
-                    missing_model = true;
+                    missing_model = missing_model || !apart;   // a bond without a model is inert
                     continue;
                 }
                 const ContactGeom g =
                     ball_pair_geom(d, std::sqrt(d2), ri, r[j], mi, m(j), vi, load3(v, j), wi, load3(w, j));
-                // a first touch runs on zeros; what it leaves becomes a record after the pass
-                double fresh[kHistMax];
-                if (he == nullptr) {
-                    for (int q = 0; q < (Hc ? Hc : H); ++q) fresh[q] = 0.0;
-                    he = fresh;
+                ContactResult c;
+                if (!apart) {
+                    // a first touch runs on zeros; what it leaves becomes a record after the pass
+                    double fresh[kHistMax];
+                    if (he == nullptr) {
+                        for (int q = 0; q < (Hc ? Hc : H); ++q) fresh[q] = 0.0;
+                        he = fresh;
+                    }
+                    c = evaluate_contact<Mode>(models[k], g, he, h, upd);
+                    if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) {
+                        nb[e] = raw | NeighborList::kRecord;
+                        fresh_at.push_back(here);
+                        fresh_h.insert(fresh_h.end(), fresh, fresh + (Hc ? Hc : H));
+                    }
+                    if (c.broke && upd) {
+                        const Vec3 cp = xi - g.cr1 * g.n;
+                        broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
+                    }
                 }
-                const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
-                if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) {
-                    nb[e] = j | NeighborList::kRecord;
-                    fresh_at.push_back(here);
-                    fresh_h.insert(fresh_h.end(), fresh, fresh + (Hc ? Hc : H));
+                if (Bonds && qb >= 0 && models[k].bond == kBondParallel) {
+                    // the bond in parallel with the contact, from the same geometry
+                    const BondPart b = parallel_bond_part(models[k], g, bstate + qb * kPBState, h, upd);
+                    if (b.broke) {
+                        if (upd) {
+                            bkeep[qb] = 0;
+                            ++nbroke;
+                            nb[e] &= ~NeighborList::kBond;
+                            const Vec3 cp = xi - g.cr1 * g.n;
+                            broke.push_back({now, ids[i], ids[j], b.broke, cp.x, cp.y, cp.z});
+                        }
+                    } else if (Mode == kKernelPlain) {
+                        // the plain contact's moments are its shear force's lever arms: one
+                        // product for both shear forces
+                        const Vec3 ft = c.fs + b.fs;
+                        const Vec3 nx = cross(g.n, ft);
+                        c.f = (c.fn + b.fn) * g.n + ft;
+                        c.t1 = b.m - g.cr1 * nx;
+                        c.t2 = -(g.cr2 * nx) - b.m;
+                    } else {
+                        const Vec3 nx = cross(g.n, b.fs);
+                        c.f = c.f + (b.fn * g.n + b.fs);
+                        c.t1 = c.t1 + (b.m - g.cr1 * nx);
+                        c.t2 = c.t2 + (-(g.cr2 * nx) - b.m);
+                    }
                 }
                 fi = fi + c.f;
                 ti = ti + c.t1;
@@ -385,18 +496,14 @@ void Engine::compute_forces_impl(bool advance) {
                 } else {
                     owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
                 }
-                if (c.broke && upd) {
-                    const Vec3 cp = xi - g.cr1 * g.n;
-                    broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
-                }
             }
             add3(F, i, fi);
             add3(T, i, ti);
         }
-        // parallel bonds of the balls of this block (the list is sorted by b1)
-        if (nbonds > 0) {
-            const std::int64_t q0 = std::lower_bound(bb1, bb1 + nbonds, i0) - bb1;
-            const std::int64_t q1 = std::lower_bound(bb1, bb1 + nbonds, i1) - bb1;
+        // parallel bonds without a neighbour entry, of the balls of this block (sorted by b1)
+        if (nbonds > nattached) {
+            const std::int64_t q0 = std::lower_bound(bb1 + nattached, bb1 + nbonds, i0) - bb1;
+            const std::int64_t q1 = std::lower_bound(bb1 + nattached, bb1 + nbonds, i1) - bb1;
             if (upd) std::fill(bkeep + q0, bkeep + q1, std::uint8_t{1});
             for (std::int64_t q = q0; q < q1; ++q) {
                 const std::int64_t i = bb1[q], j = bb2[q];
@@ -548,10 +655,17 @@ void Engine::compute_forces(bool advance) {
     for (const auto& m : table.models) mode = std::max(mode, kernel_mode(m));
     // the lean instances assume their own history stride
     if ((mode == kKernelPlain && nl.stride != 3) || (mode == kKernelRolling && nl.stride != 6)) mode = kKernelGeneral;
+    const bool b = bonds.attached > 0;
     switch (mode) {
-        case kKernelPlain: compute_forces_impl<kKernelPlain>(advance); break;
-        case kKernelRolling: compute_forces_impl<kKernelRolling>(advance); break;
-        default: compute_forces_impl<kKernelGeneral>(advance); break;
+        case kKernelPlain:
+            b ? compute_forces_impl<kKernelPlain, true>(advance) : compute_forces_impl<kKernelPlain, false>(advance);
+            break;
+        case kKernelRolling:
+            b ? compute_forces_impl<kKernelRolling, true>(advance) : compute_forces_impl<kKernelRolling, false>(advance);
+            break;
+        default:
+            b ? compute_forces_impl<kKernelGeneral, true>(advance) : compute_forces_impl<kKernelGeneral, false>(advance);
+            break;
     }
 }
 
@@ -867,7 +981,7 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
         }
     }
     nl.merge_records({}, fresh_at, fresh);
-    bonds.sort();
+    attach_bonds();
     forces_valid_ = false;
     return count;
 }

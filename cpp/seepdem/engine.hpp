@@ -122,6 +122,10 @@ public:
     // Contact bonds are a flag in the contact history; parallel bonds go into `bonds`.
     std::int64_t bond_pairs(const std::vector<std::uint8_t>& selected, double gap);
     std::int64_t bonds_intact() const;
+    // Lay the parallel bonds out along the neighbour list (bonds/bonds.hpp): the bonds of
+    // pairs with an entry in entry order, oriented as the entry, the entry flagged; the rest
+    // after them.  Run after every neighbour build and every change of the bond list.
+    void attach_bonds();
     BondList bonds;                  // intact parallel bonds
     std::vector<BondBreak> breaks;   // every bond break so far, in step order
 
@@ -154,7 +158,7 @@ public:
 
 private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);
-    template <int Mode>
+    template <int Mode, bool Bonds>
     void compute_forces_impl(bool advance);
     std::int64_t next_id_ = 0;
     bool dirty_ = true;
@@ -174,6 +178,8 @@ private:
     std::vector<std::vector<std::int64_t>> gone_, fresh_at_;
     std::vector<std::vector<double>> fresh_hist_;
     std::vector<std::int64_t> rec_count_;   // records per thread block
+    std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per thread block
+    bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
     std::vector<std::int64_t> gone_all_, fresh_at_all_;   // the per-thread lists in thread order
     std::vector<double> fresh_hist_all_;

@@ -21,7 +21,8 @@ namespace {
 constexpr std::uint64_t kMagic = 0x5345455044454d31ULL;   // "SEEPDEM1"
 // 3: history records only for the entries that touch (marked by the sign bit of nbr, in
 //    entry order), 32-bit row offsets, masses from a density per group
-constexpr std::uint32_t kVersion = 3;
+// 4: bit 30 of nbr flags an entry held by a parallel bond; the bonds follow the entries
+constexpr std::uint32_t kVersion = 4;
 
 struct Writer {
     std::string out;
@@ -164,6 +165,11 @@ int Engine::load_state(const std::string& blob) {
     }
     e.nthreads = nthreads;   // the thread count stays what this engine was given
     *this = std::move(e);
+    // the bonds' layout along the entries is derived, not trusted: laid out again (the same
+    // layout for a state this build wrote); a stale list is rebuilt, and laid out, before use
+    bond_flags_ = true;
+    if (!dirty_) attach_bonds();
+    else bonds.attached = 0;
     return h.threads;
 }
 

@@ -759,9 +759,10 @@ class Model:
         return int(self._engine.bonds_intact)
 
     def parallel_bonds(self) -> dict[str, np.ndarray]:
-        """Intact parallel bonds: id1, id2, fn (normal force, tension positive) [N], fs (shear
-        force on ball id1, (K, 3)) [N], mt (twisting moment) [N m], mb (bending moment on
-        ball id1, (K, 3)) [N m].  A bond holds until it breaks, however far its balls move."""
+        """Intact parallel bonds, ordered by (id1, id2) with id1 < id2: fn (normal force,
+        tension positive) [N], fs (shear force on ball id1, (K, 3)) [N], mt (twisting moment)
+        [N m], mb (bending moment on ball id1, (K, 3)) [N m].  A bond holds until it breaks,
+        however far its balls move."""
         return self._engine.parallel_bonds()
 
     def bond_breaks(self) -> dict[str, np.ndarray]:

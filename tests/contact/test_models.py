@@ -399,6 +399,72 @@ def test_parallel_bond_holds_beyond_the_neighbour_cutoff():
     assert c["overlap"][0] == pytest.approx(-gap, rel=1e-9)
     fon1 = c["fn"][0] if c["id1"][0] == ids[0] else -c["fn"][0]
     assert fon1[0] == pytest.approx(expect, rel=1e-9)
+    assert m._engine.bonds_attached == 0       # no neighbour entry: evaluated on its own
+
+
+def test_parallel_bond_rejoins_its_neighbour_entry():
+    """Pulled beyond the cutoff and pushed back: while apart the bond has no neighbour entry,
+    back together it is evaluated with its pair's contact again, its tension kn_b A gap all the
+    way (the closing half compresses the bond below the rest gap, where the contact joins in)."""
+    r, lam, kb = 0.005, 0.5, 1e9
+    bond = ParallelBond(kn=kb, ks=kb, tensile_strength=1e12, cohesion=1e12, radius_multiplier=lam)
+    m, ids = bonded_pair(bond, v=1.0)
+    m.skin = 1e-4
+    assert m._engine.bonds_attached == 1
+    area = math.pi * (lam * r) ** 2
+    m.cycle(2000)
+    assert m._engine.bonds_attached == 0
+    m.balls.velocity = [[0, 0, 0], [-1.0, 0, 0]]
+    m.cycle(2500)                               # 0.5 mm closer than at the start
+    assert m._engine.bonds_attached == 1
+    gap = float(np.diff(m.balls.position[m.index_of(ids), 0])[0]) - 2 * r
+    assert gap == pytest.approx(-5e-4, rel=1e-6)
+    f0 = float(m.balls.force[m.index_of(ids[0])[0], 0])
+    # bond and contact in compression: (kn_b A + kn) x overlap pushes ball 1 away (-x)
+    assert f0 == pytest.approx((kb * area + 1e5) * gap, rel=1e-6)
+    assert m.parallel_bonds()["fn"].tolist() == pytest.approx([kb * area * gap], rel=1e-6)
+
+
+def test_parallel_bonds_turn_with_the_ball_order():
+    """A bond is evaluated from its pair's neighbour entry, whose ends swap when the balls are
+    renumbered: the bond's vector state flips with them.  The same bonded, moving cluster with
+    and without a renumbering gives the same motion and the same bond state (to round-off)."""
+    r = 0.002
+    g = np.arange(3) * 2 * r
+    pos = np.array([[x, y, z] for z in g for y in g for x in g])[::-1]
+    vel = np.random.default_rng(7).normal(0, 2e-3, (len(pos), 3))
+    omega = np.random.default_rng(8).normal(0, 0.5, (len(pos), 3))
+
+    def run(renumber):
+        m = seepdem.Model(threads=1)
+        ids = m.add_balls(pos, r, velocity=vel)
+        m.balls.angular_velocity = omega
+        m.set_contact(ContactModel(normal=Linear(kn=1e5, ks=5e4), tangential=LinearSpring(0.5),
+                                   bond=ParallelBond(kn=2e10, ks=1e10, tensile_strength=1e12, cohesion=1e12)))
+        m.sort_interval = 0
+        assert m.bond(gap=1e-12) == 54
+        m.dt = 0.2 * m.critical_timestep()
+        m.cycle(100)
+        if renumber:
+            m._engine.sort_now()
+        m.cycle(300)
+        assert m._engine.bonds_attached == 54
+        order = {int(i): k for k, i in enumerate(m.balls.id)}
+        return m, ids, order
+
+    a, ids, oa = run(False)
+    b, _, ob = run(True)
+    pa, pb = a.parallel_bonds(), b.parallel_bonds()
+    swapped = sum((oa[int(u)] < oa[int(w)]) != (ob[int(u)] < ob[int(w)]) for u, w in zip(pa["id1"], pa["id2"]))
+    assert swapped > 10                       # the renumbering turned many pairs round
+    assert pa["id1"].tolist() == pb["id1"].tolist() and pa["id2"].tolist() == pb["id2"].tolist()
+    scale = {k: np.abs(pa[k]).max() for k in ("fn", "fs", "mt", "mb")}
+    assert all(s > 0 for s in scale.values())
+    for k in ("fn", "fs", "mt", "mb"):
+        np.testing.assert_allclose(pb[k], pa[k], rtol=0, atol=1e-9 * scale[k])
+    xa = a.balls.position[a.index_of(ids)]
+    xb = b.balls.position[b.index_of(ids)]
+    np.testing.assert_allclose(xb, xa, rtol=0, atol=1e-12)
 
 
 def test_parallel_bonds_follow_renumbering_and_deletion():

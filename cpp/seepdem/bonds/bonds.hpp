@@ -3,10 +3,16 @@
 // A parallel bond lives here, not in the contact history of the neighbour list: a bonded
 // pair may drift apart beyond the neighbour cutoff and stay bonded, and only the bonded
 // pairs pay for the bond's 8 doubles (a contact history slot would cost them on every
-// neighbour entry).  Bonds are sorted by (b1, b2), so the thread owning ball b1 evaluates a
-// bond, exactly as it evaluates the contacts of b1's row of the neighbour list.  The state
-// is oriented "on ball b1" and the ends are never swapped, so no sign flips are needed when
-// the balls are renumbered.
+// neighbour entry).  The list has two parts (Engine::attach_bonds lays them out after every
+// neighbour build):
+//   [0, attached)  the bonds of pairs that have a neighbour entry, in entry order and
+//                  oriented as the entry (b1 the row ball); the entry carries the flag
+//                  NeighborList::kBond, and the force pass evaluates the bond with the
+//                  pair's contact, from one geometry, finding the state by a running count;
+//   [attached, n)  bonds whose pair has no entry (beyond the cutoff), sorted by (b1, b2):
+//                  the thread owning ball b1 evaluates them in a loop of their own.
+// The state is oriented "on ball b1": shear force and bending moment flip sign when the
+// ends are swapped, the normal force and the twisting moment do not (flip_ends).
 #pragma once
 
 #include <algorithm>
@@ -29,6 +35,7 @@ struct BondList {
     std::vector<std::int32_t> b1, b2;   // ball indices
     std::vector<double> state;          // kPBState doubles per bond
     std::vector<std::uint8_t> keep;     // scratch of the force pass: 0 marks a bond broken in it
+    std::int64_t attached = 0;          // the first `attached` bonds follow the neighbour entries
 
     std::int64_t size() const { return static_cast<std::int64_t>(b1.size()); }
     bool empty() const { return b1.empty(); }
@@ -36,6 +43,17 @@ struct BondList {
         b1.clear();
         b2.clear();
         state.clear();
+        attached = 0;
+    }
+
+    // Swap the ends of bond k: the vector state changes sign, the scalars keep it.
+    void flip_ends(std::size_t k) {
+        std::swap(b1[k], b2[k]);
+        double* s = &state[k * kPBState];
+        for (int c = 0; c < 3; ++c) {
+            s[kPBFs + c] = -s[kPBFs + c];
+            s[kPBMb + c] = -s[kPBMb + c];
+        }
     }
 
     void add(std::int64_t i, std::int64_t j) {
@@ -44,14 +62,16 @@ struct BondList {
         state.insert(state.end(), kPBState, 0.0);
     }
 
-    // Keep the bonds with keep[k] != 0, in order.
+    // Keep the bonds with keep[k] != 0, in order (both parts keep their order).
     void compact(const std::vector<std::uint8_t>& keep) {
         compact(keep.data());
     }
     void compact(const std::uint8_t* keep) {
         std::size_t o = 0;
+        std::int64_t att = 0;
         for (std::size_t k = 0; k < b1.size(); ++k) {
             if (!keep[k]) continue;
+            if (static_cast<std::int64_t>(k) < attached) ++att;
             b1[o] = b1[k];
             b2[o] = b2[k];
             std::copy(&state[k * kPBState], &state[k * kPBState] + kPBState, &state[o * kPBState]);
@@ -60,10 +80,11 @@ struct BondList {
         b1.resize(o);
         b2.resize(o);
         state.resize(o * kPBState);
+        attached = att;
     }
 
     // Renumber after the balls were permuted or deleted (old_to_new: -1 deleted); a bond of a
-    // deleted ball goes with it.  Re-sorts by (b1, b2).
+    // deleted ball goes with it.  Re-sorts by (b1, b2), all detached until attach_bonds.
     void remap(const std::vector<std::int64_t>& old_to_new) {
         std::vector<std::uint8_t> keep(b1.size(), 1);
         for (std::size_t k = 0; k < b1.size(); ++k) {
@@ -86,6 +107,13 @@ struct BondList {
         std::sort(order.begin(), order.end(), [&](std::size_t p, std::size_t q) {
             return b1[p] != b1[q] ? b1[p] < b1[q] : b2[p] < b2[q];
         });
+        permute(order);
+        attached = 0;
+    }
+
+    // Reorder: bond k of the result is bond order[k] (order a permutation).
+    void permute(const std::vector<std::size_t>& order) {
+        const std::size_t m = b1.size();
         std::vector<std::int32_t> n1(m), n2(m);
         std::vector<double> ns(m * kPBState);
         for (std::size_t k = 0; k < m; ++k) {

@@ -309,31 +309,45 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
 // is a gap).  state has kPBState doubles.  update != 0 advances it by dt and tests the
 // strengths: sigma = Fn/A + beta |Mb| rb / I > tensile strength breaks it in tension (1),
 // tau = |Fs|/A + beta |Mt| rb / J > c - sigma_n tan(phi) in shear (2); a broken bond carries
-// nothing.  Returns force and moments like a contact (f, t1, t2, kn: the bond's normal
-// stiffness kn_b A, ks likewise; broke).
-SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, const ContactGeom& g, double* state,
-                                                    double dt, int update) {
-    ContactResult out;
+// nothing.
+//
+// parallel_bond_part returns the bond's own parts: its normal force on ball 1 along n
+// (compression +, so -Fn), its shear force on ball 1, and its moment on ball 1 besides the
+// shear force's lever arm (Mt n + Mb; ball 2 gets minus that).  The force pass adds them to
+// the pair's contact (one lever-arm product for both shear forces); evaluate_parallel_bond
+// assembles them like a contact for the other callers.
+struct BondPart {
+    double fn = 0.0;    // normal force on ball 1 along n, compression positive (-Fn) [N]
+    Vec3 fs{0, 0, 0};   // shear force on ball 1 [N]
+    Vec3 m{0, 0, 0};    // twisting + bending moment on ball 1 [N m]
+    double kn = 0.0;    // kn_b A [N/m]
+    double ks = 0.0;    // ks_b A [N/m]
+    int broke = 0;
+};
+
+SEEPDEM_INLINE BondPart parallel_bond_part(const ContactParams& p, const ContactGeom& g, double* state, double dt,
+                                           int update) {
+    BondPart out;
     const Vec3 n = g.n;
     const double rb = p.pb_radmult * (g.r1 < g.r2 ? g.r1 : g.r2);
-    const double area = kPi * rb * rb;
-    const double ib = 0.25 * area * rb * rb;   // I = pi rb^4 / 4
-    const double jb = 2.0 * ib;                // J = 2 I
+    const double rb2 = rb * rb;
+    const double area = kPi * rb2;
+    const double kna = p.pb_kn * area, ksa = p.pb_ks * area;   // kn_b A, ks_b A
     double bfn = state[kPBFn];                 // tension positive
     Vec3 bfs{state[kPBFs], state[kPBFs + 1], state[kPBFs + 2]};
     double bmt = state[kPBMt];
     Vec3 bmb{state[kPBMb], state[kPBMb + 1], state[kPBMb + 2]};
     if (update) {
-        const double vn = dot(g.vrel, n);
-        const double wn = dot(g.wrel, n);
-        bfn += p.pb_kn * area * vn * dt;
+        // I = pi rb^4 / 4 = A rb^2 / 4 and J = 2 I: kn_b I = kn_b A rb^2 / 4, ks_b J = ks_b A rb^2 / 2
+        const double kn_dt = kna * dt, ks_dt = ksa * dt;
+        bfn += kn_dt * dot(g.vrel, n);
         // shear force and bending moment: F <- P (F - k dt v_rel), the same as P F - k dt v_t
         // with v_t = P v_rel (P the projection into the contact plane, which turns by a
         // second-order angle a step), one projection fewer; likewise the moment with w_rel
-        const Vec3 us = bfs - (p.pb_ks * area * dt) * g.vrel;
+        const Vec3 us = bfs - ks_dt * g.vrel;
         bfs = us - dot(us, n) * n;
-        bmt -= p.pb_ks * jb * wn * dt;
-        const Vec3 ub = bmb - (p.pb_kn * ib * dt) * g.wrel;
+        bmt -= (0.5 * rb2 * ks_dt) * dot(g.wrel, n);
+        const Vec3 ub = bmb - (0.25 * rb2 * kn_dt) * g.wrel;
         bmb = ub - dot(ub, n) * n;
         // The strengths, multiplied through by A rb = pi rb^3 (1/A = rb / (A rb), rb/I = 4 / (A rb),
         // rb/J = 2 / (A rb)): no division, and the norms compared squared (no square root):
@@ -347,7 +361,7 @@ SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, cons
         const double bend = 4.0 * p.pb_mcf;
         const double twist = 2.0 * p.pb_mcf * std::fabs(bmt);
         if (exceeds(bend * bend * norm2(bmb), p.pb_ten * arb - bfn * rb)) out.broke = 1;
-        else if (exceeds(rb * rb * norm2(bfs), (p.pb_coh * arb - bfn * rb * p.pb_tanfa) - twist)) out.broke = 2;
+        else if (exceeds(rb2 * norm2(bfs), (p.pb_coh * arb - bfn * rb * p.pb_tanfa) - twist)) out.broke = 2;
         if (out.broke) {
             bfn = 0.0; bfs = {0, 0, 0}; bmt = 0.0; bmb = {0, 0, 0};
         }
@@ -359,12 +373,27 @@ SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, cons
     }
     out.fn = -bfn;
     out.fs = bfs;
-    out.f = (-bfn) * n + bfs;
-    const Vec3 nxb = cross(n, bfs);
-    out.t1 = -g.cr1 * nxb + bmt * n + bmb;
-    out.t2 = -g.cr2 * nxb - bmt * n - bmb;
-    out.kn = p.pb_kn * area;
-    out.ks = p.pb_ks * area;
+    out.m = bmt * n + bmb;
+    out.kn = kna;
+    out.ks = ksa;
+    return out;
+}
+
+// The bond alone, like a contact (f, t1, t2, fn, fs, kn: kn_b A, ks likewise; broke).
+SEEPDEM_INLINE ContactResult evaluate_parallel_bond(const ContactParams& p, const ContactGeom& g, double* state,
+                                                    double dt, int update) {
+    ContactResult out;
+    const BondPart b = parallel_bond_part(p, g, state, dt, update);
+    out.broke = b.broke;
+    if (b.broke) return out;
+    out.fn = b.fn;
+    out.fs = b.fs;
+    out.f = b.fn * g.n + b.fs;
+    const Vec3 nxb = cross(g.n, b.fs);
+    out.t1 = b.m - g.cr1 * nxb;
+    out.t2 = -(g.cr2 * nxb) - b.m;
+    out.kn = b.kn;
+    out.ks = b.ks;
     return out;
 }
 

@@ -131,7 +131,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     old_wc_wall.swap(wc_wall);
     old_wc_hist.swap(wc_hist);
 
-    if (n >= std::numeric_limits<std::int32_t>::max()) throw std::length_error("neighbour list: 2^31 or more balls");
+    if (n >= (std::int64_t{1} << 30)) throw std::length_error("neighbour list: 2^30 or more balls (30-bit entries)");
     row_start.assign(n + 1, 0);
     pos_at_build.resize(p.pos.size());
     double xmax = 0.0;

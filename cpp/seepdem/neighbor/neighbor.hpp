@@ -19,7 +19,9 @@
 // list is rebuilt — after motion, a spatial sort or deletions — the history of every entry
 // that is still a pair is carried over exactly, through the old -> new index map, and laid
 // out in the new entry order; an entry found with its two ends swapped has its vector
-// history negated (hist_sign).
+// history negated (hist_sign).  Bit 30 of an entry marks a pair held by a parallel bond: the
+// engine (attach_bonds) keeps those bonds in entry order, so the force pass evaluates each
+// bond with its pair's contact, again by a running count.  So j has 30 bits (build() checks).
 #pragma once
 
 #include <cstdint>
@@ -34,11 +36,13 @@ class NeighborList {
 public:
     // ball-ball half list (CSR) and its history
     std::vector<std::int32_t> row_start;   // N + 1 (at most 2^31 - 1 entries: build() checks)
-    std::vector<std::int32_t> nbr;         // j per entry, sign bit set: the entry owns a record
+    std::vector<std::int32_t> nbr;         // j per entry (30 bits); sign bit: owns a record; bit 30: a parallel bond
     std::vector<double> hist;              // stride doubles per record, in entry order
     static constexpr std::int32_t kRecord = std::int32_t(-2147483647 - 1);   // the sign bit
-    static std::int32_t other(std::int32_t v) { return v & 0x7fffffff; }    // j of an entry
+    static constexpr std::int32_t kBond = std::int32_t(1) << 30;            // set by Engine::attach_bonds
+    static std::int32_t other(std::int32_t v) { return v & 0x3fffffff; }    // j of an entry
     static bool owns_record(std::int32_t v) { return v < 0; }
+    static bool has_bond(std::int32_t v) { return (v & kBond) != 0; }
     // ball-wall candidates and their history (sorted by ball, then wall)
     std::vector<std::int32_t> wc_ball, wc_wall;
     std::vector<double> wc_hist;
