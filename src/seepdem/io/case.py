@@ -329,8 +329,11 @@ FLUID_BCS = ("velocity", "flow_rate", "pressure", "impermeable")
 #: the fluid package's accuracy limit of the centre method (R = cell size / largest diameter)
 CENTRE_MIN_RATIO = 3.0
 
-#: seepdem's rough speed for the run-time estimate of `check` [particle-steps per second per thread]
-SPEED_PER_THREAD = 1.5e6
+#: seepdem's rough speed for the run-time estimate of `check` [particle-steps per second per
+#: thread]: a dense polydisperse bed with rolling resistance on the 2-core development machine
+#: (goaf_settled 8.9e6 with linear, about 7e6 with rrlinear, the inrush bed 6.6e6, one thread);
+#: loose beds run several times faster, so the estimate is an upper bound for them
+SPEED_PER_THREAD = 6e6
 #: rough bytes per ball (state, neighbour list and history at ~8 pairs per ball, Python copies)
 BYTES_PER_BALL = 600
 

@@ -50,11 +50,16 @@ class Diverged(RuntimeError):
     """The run blew up; the message names the ball, the step and the likely cause."""
 
 
+#: the speed the run loop's chunks are sized by [particle-steps per second per thread]; fixed
+#: (not `case.SPEED_PER_THREAD`, the estimate of `check`), so that a case's chunks, and with them
+#: its run, stay what they were
+CHUNK_SPEED_PER_THREAD = 1.5e6
+
+
 def _chunk_steps(balls: int, threads: int) -> int:
-    """Steps per chunk of the run loop: about half a second of cycling at seepdem's rough speed
-    (a function of the case only, so the chunks, and with them the run, are reproducible)."""
-    from .case import SPEED_PER_THREAD
-    return int(min(10_000, max(10, 0.5 * SPEED_PER_THREAD * threads / max(balls, 1))))
+    """Steps per chunk of the run loop: a fraction of a second of cycling (a function of the
+    case only, so the chunks, and with them the run, are reproducible)."""
+    return int(min(10_000, max(10, 0.5 * CHUNK_SPEED_PER_THREAD * threads / max(balls, 1))))
 
 
 def _pascal(p: float) -> str:
