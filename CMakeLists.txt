@@ -21,6 +21,7 @@ find_package(nanobind CONFIG REQUIRED)
 add_library(seepdem_core STATIC
   cpp/seepdem/engine.cpp
   cpp/seepdem/engine_state.cpp
+  cpp/seepdem/contact/batch.cpp
   cpp/seepdem/neighbor/neighbor.cpp
   cpp/seepdem/coupling/porosity.cpp
   cpp/seepdem/coupling/fluid_balance.cpp
@@ -40,6 +41,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # The fluid force pass (fluid_kernel.hpp): no errno from sqrt and no FP traps, so that its
   # branch-free drag-law loop vectorises; no FMA contraction, so that the vector and scalar
   # paths do the same IEEE operations (bit-identical results). None of the three changes a value.
+  # The batched plain contact kernel (contact/batch.hpp): the same three, for the same reasons.
+  set_source_files_properties(cpp/seepdem/contact/batch.cpp PROPERTIES
+    COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")
   set_source_files_properties(cpp/seepdem/coupling/fluid_kernel.cpp PROPERTIES
     COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")
 endif()

@@ -80,6 +80,8 @@ void bind_engine(nb::module_& m) {
         .def_rw("local_damping", &Engine::local_damping)
         .def_rw("nthreads", &Engine::nthreads)
         .def_rw("sort_interval", &Engine::sort_interval)
+        .def_rw("contact_batch", &Engine::contact_batch,
+                "1: plain (PFC linear) contacts through the batched, vectorised kernel; 0: the scalar loop")
         .def_prop_rw("skin", &Engine::skin, &Engine::set_skin)
         .def_prop_rw("gravity", [](const Engine& e) { return arr(e.gravity); },
                      [](Engine& e, std::array<double, 3> g) { e.gravity = vec(g); })

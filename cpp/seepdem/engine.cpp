@@ -6,6 +6,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "contact/batch.hpp"
 #include "coupling/fluid_kernel.hpp"
 #include "integrate/leapfrog.hpp"
 
@@ -337,6 +338,8 @@ void Engine::compute_forces_impl(bool advance) {
     const FluidField& ff = fluid;
 
     foreign_.resize(nt);
+    if (Mode == kKernelPlain && !Bonds && contact_batch != 0 && static_cast<int>(cbatch_.size()) < nt)
+        cbatch_.resize(static_cast<std::size_t>(nt));
     tbreaks_.resize(nt);
     gone_.resize(nt);
     fresh_at_.resize(nt);
@@ -412,93 +415,197 @@ void Engine::compute_forces_impl(bool advance) {
                 if (vp != nullptr && c >= 0) vp[c] += sphere_volume(r[i]);
             }
         }
-        for (std::int64_t i = i0; i < i1; ++i) {
-            const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
-            const double ri = r[i], mi = m(i);
-            const int gi = grp[i];
+        bool batched = false;
+        if constexpr (Mode == kKernelPlain && !Bonds) batched = upd && contact_batch != 0;
+        if constexpr (Mode == kKernelPlain && !Bonds) if (batched) {
+            // The touching pairs of the block's rows, gathered into batches for the vectorised
+            // plain kernel (contact/batch.hpp), then scattered back in entry order: every
+            // force array sees the same additions in the same order as in the loop below.
+            ContactBatch& B = cbatch_[t];
+            int nlane = 0;
+            int bk = -1;             // the batch's contact model
+            std::int64_t cur = -1;   // the row whose sums fi, ti are open
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
-            for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
-                const std::int32_t raw = nb[e];
-                const std::int32_t j = NeighborList::other(raw);
-                const Vec3 d = xi - load3(x, j);
-                const double rsum = ri + r[j];
-                const double d2 = norm2(d);
-                const std::int64_t here = rec;   // records before this entry
-                double* he = nullptr;
-                if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H);
-                // the parallel bond of the pair, if any (attached bonds run in entry order)
-                const std::int64_t qb = (anyb && NeighborList::has_bond(raw)) ? bq++ : -1;
-                const bool apart = d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0);
-                if (apart) {
-                    if (upd && he != nullptr) {   // separated: the record goes after the pass
-                        nb[e] = raw & ~NeighborList::kRecord;
-                        gone.push_back(here);
-                    }
-                    if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
-                }
-                const int k = pair[gi * ng + grp[j]];
-                if (k < 0) {
-                    missing_model = missing_model || !apart;   // a bond without a model is inert
-                    continue;
-                }
-                const ContactGeom g =
-                    ball_pair_geom(d, std::sqrt(d2), ri, r[j], mi, m(j), vi, load3(v, j), wi, load3(w, j));
-                ContactResult c;
-                if (!apart) {
-                    // a first touch runs on zeros; what it leaves becomes a record after the pass
-                    double fresh[kHistMax];
-                    if (he == nullptr) {
-                        for (int q = 0; q < (Hc ? Hc : H); ++q) fresh[q] = 0.0;
-                        he = fresh;
-                    }
-                    c = evaluate_contact<Mode>(models[k], g, he, h, upd);
-                    if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) {
-                        nb[e] = raw | NeighborList::kRecord;
-                        fresh_at.push_back(here);
-                        fresh_h.insert(fresh_h.end(), fresh, fresh + (Hc ? Hc : H));
-                    }
-                    if (c.broke && upd) {
-                        const Vec3 cp = xi - g.cr1 * g.n;
-                        broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
-                    }
-                }
-                if (Bonds && qb >= 0 && models[k].bond == kBondParallel) {
-                    // the bond in parallel with the contact, from the same geometry
-                    const BondPart b = parallel_bond_part(models[k], g, bstate + qb * kPBState, h, upd);
-                    if (b.broke) {
-                        if (upd) {
-                            bkeep[qb] = 0;
-                            ++nbroke;
-                            nb[e] &= ~NeighborList::kBond;
-                            const Vec3 cp = xi - g.cr1 * g.n;
-                            broke.push_back({now, ids[i], ids[j], b.broke, cp.x, cp.y, cp.z});
+            auto run_batch = [&]() {
+                plain_contact_batch(B, nlane, models[bk], h);
+                for (int p = 0; p < nlane; ++p) {
+                    const std::int64_t i = B.i[p], j = B.j[p];
+                    if (i != cur) {
+                        if (cur >= 0) {
+                            add3(F, cur, fi);
+                            add3(T, cur, ti);
                         }
-                    } else if (Mode == kKernelPlain) {
-                        // the plain contact's moments are its shear force's lever arms: one
-                        // product for both shear forces
-                        const Vec3 ft = c.fs + b.fs;
-                        const Vec3 nx = cross(g.n, ft);
-                        c.f = (c.fn + b.fn) * g.n + ft;
-                        c.t1 = b.m - g.cr1 * nx;
-                        c.t2 = -(g.cr2 * nx) - b.m;
+                        cur = i;
+                        fi = {0, 0, 0};
+                        ti = {0, 0, 0};
+                    }
+                    const double hs[3] = {B.hx[p], B.hy[p], B.hz[p]};
+                    if (B.rec[p] != nullptr) {
+                        B.rec[p][0] = hs[0];
+                        B.rec[p][1] = hs[1];
+                        B.rec[p][2] = hs[2];
+                    } else if (any_set(hs, 3)) {   // a first touch that left a spring: a record after the pass
+                        nb[B.entry[p]] |= NeighborList::kRecord;
+                        fresh_at.push_back(B.here[p]);
+                        fresh_h.insert(fresh_h.end(), hs, hs + 3);
+                    }
+                    const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
+                    fi = fi + f;
+                    ti = ti + Vec3{B.t1x[p], B.t1y[p], B.t1z[p]};
+                    if (j >= i0 && j < i1) {
+                        add3(F, j, -f);
+                        add3(T, j, Vec3{B.t2x[p], B.t2y[p], B.t2z[p]});
                     } else {
-                        const Vec3 nx = cross(g.n, b.fs);
-                        c.f = c.f + (b.fn * g.n + b.fs);
-                        c.t1 = c.t1 + (b.m - g.cr1 * nx);
-                        c.t2 = c.t2 + (-(g.cr2 * nx) - b.m);
+                        owed.push_back({j, {-f.x, -f.y, -f.z}, {B.t2x[p], B.t2y[p], B.t2z[p]}});
                     }
                 }
-                fi = fi + c.f;
-                ti = ti + c.t1;
-                if (j >= i0 && j < i1) {
-                    add3(F, j, -c.f);
-                    add3(T, j, c.t2);
-                } else {
-                    owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
+                nlane = 0;
+            };
+            for (std::int64_t i = i0; i < i1; ++i) {
+                const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
+                const double ri = r[i], mi = m(i);
+                const int gi = grp[i];
+                for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
+                    const std::int32_t raw = nb[e];
+                    const std::int32_t j = NeighborList::other(raw);
+                    const Vec3 d = xi - load3(x, j);
+                    const double rsum = ri + r[j];
+                    const double d2 = norm2(d);
+                    const std::int64_t here = rec;   // records before this entry
+                    double* he = nullptr;
+                    if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * 3;
+                    if (d2 >= rsum * rsum) {
+                        if (he != nullptr) {   // separated: the record goes after the pass
+                            nb[e] = raw & ~NeighborList::kRecord;
+                            gone.push_back(here);
+                        }
+                        continue;
+                    }
+                    const int k = pair[gi * ng + grp[j]];
+                    if (k < 0) {
+                        missing_model = true;
+                        continue;
+                    }
+                    if (k != bk) {   // one model per batch
+                        if (nlane > 0) run_batch();
+                        bk = k;
+                    }
+                    const int q = nlane++;
+                    B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
+                    B.r1[q] = ri; B.r2[q] = r[j];
+                    B.m1[q] = mi; B.m2[q] = m(j);
+                    const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
+                    B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
+                    B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
+                    B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
+                    if (he != nullptr) {
+                        B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
+                    } else {
+                        B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
+                    }
+                    B.i[q] = static_cast<std::int32_t>(i);
+                    B.j[q] = j;
+                    B.entry[q] = e;
+                    B.here[q] = here;
+                    B.rec[q] = he;
+                    if (nlane == kContactBatch) run_batch();
                 }
             }
-            add3(F, i, fi);
-            add3(T, i, ti);
+            if (nlane > 0) run_batch();
+            if (cur >= 0) {
+                add3(F, cur, fi);
+                add3(T, cur, ti);
+            }
+        }
+        if (!batched) {
+            for (std::int64_t i = i0; i < i1; ++i) {
+                const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
+                const double ri = r[i], mi = m(i);
+                const int gi = grp[i];
+                Vec3 fi{0, 0, 0}, ti{0, 0, 0};
+                for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
+                    const std::int32_t raw = nb[e];
+                    const std::int32_t j = NeighborList::other(raw);
+                    const Vec3 d = xi - load3(x, j);
+                    const double rsum = ri + r[j];
+                    const double d2 = norm2(d);
+                    const std::int64_t here = rec;   // records before this entry
+                    double* he = nullptr;
+                    if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H);
+                    // the parallel bond of the pair, if any (attached bonds run in entry order)
+                    const std::int64_t qb = (anyb && NeighborList::has_bond(raw)) ? bq++ : -1;
+                    const bool apart = d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0);
+                    if (apart) {
+                        if (upd && he != nullptr) {   // separated: the record goes after the pass
+                            nb[e] = raw & ~NeighborList::kRecord;
+                            gone.push_back(here);
+                        }
+                        if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
+                    }
+                    const int k = pair[gi * ng + grp[j]];
+                    if (k < 0) {
+                        missing_model = missing_model || !apart;   // a bond without a model is inert
+                        continue;
+                    }
+                    const ContactGeom g =
+                        ball_pair_geom(d, std::sqrt(d2), ri, r[j], mi, m(j), vi, load3(v, j), wi, load3(w, j));
+                    ContactResult c;
+                    if (!apart) {
+                        // a first touch runs on zeros; what it leaves becomes a record after the pass
+                        double fresh[kHistMax];
+                        if (he == nullptr) {
+                            for (int q = 0; q < (Hc ? Hc : H); ++q) fresh[q] = 0.0;
+                            he = fresh;
+                        }
+                        c = evaluate_contact<Mode>(models[k], g, he, h, upd);
+                        if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) {
+                            nb[e] = raw | NeighborList::kRecord;
+                            fresh_at.push_back(here);
+                            fresh_h.insert(fresh_h.end(), fresh, fresh + (Hc ? Hc : H));
+                        }
+                        if (c.broke && upd) {
+                            const Vec3 cp = xi - g.cr1 * g.n;
+                            broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
+                        }
+                    }
+                    if (Bonds && qb >= 0 && models[k].bond == kBondParallel) {
+                        // the bond in parallel with the contact, from the same geometry
+                        const BondPart b = parallel_bond_part(models[k], g, bstate + qb * kPBState, h, upd);
+                        if (b.broke) {
+                            if (upd) {
+                                bkeep[qb] = 0;
+                                ++nbroke;
+                                nb[e] &= ~NeighborList::kBond;
+                                const Vec3 cp = xi - g.cr1 * g.n;
+                                broke.push_back({now, ids[i], ids[j], b.broke, cp.x, cp.y, cp.z});
+                            }
+                        } else if (Mode == kKernelPlain) {
+                            // the plain contact's moments are its shear force's lever arms: one
+                            // product for both shear forces
+                            const Vec3 ft = c.fs + b.fs;
+                            const Vec3 nx = cross(g.n, ft);
+                            c.f = (c.fn + b.fn) * g.n + ft;
+                            c.t1 = b.m - g.cr1 * nx;
+                            c.t2 = -(g.cr2 * nx) - b.m;
+                        } else {
+                            const Vec3 nx = cross(g.n, b.fs);
+                            c.f = c.f + (b.fn * g.n + b.fs);
+                            c.t1 = c.t1 + (b.m - g.cr1 * nx);
+                            c.t2 = c.t2 + (-(g.cr2 * nx) - b.m);
+                        }
+                    }
+                    fi = fi + c.f;
+                    ti = ti + c.t1;
+                    if (j >= i0 && j < i1) {
+                        add3(F, j, -c.f);
+                        add3(T, j, c.t2);
+                    } else {
+                        owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
+                    }
+                }
+                add3(F, i, fi);
+                add3(T, i, ti);
+            }
         }
         // parallel bonds without a neighbour entry, of the balls of this block (sorted by b1)
         if (nbonds > nattached) {

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "bonds/bonds.hpp"
+#include "contact/batch.hpp"
 #include "contact/evaluate.hpp"
 #include "coupling/fluid_force.hpp"
 #include "neighbor/neighbor.hpp"
@@ -87,6 +88,7 @@ public:
     double local_damping = 0.0;
     int nthreads = 1;
     int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
+    int contact_batch = 1;            // plain contacts through the batched kernel (0: the scalar loop)
 
     Engine();
 
@@ -181,6 +183,7 @@ private:
     std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per thread block
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
+    std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
     std::vector<std::int64_t> gone_all_, fresh_at_all_;   // the per-thread lists in thread order
     std::vector<double> fresh_hist_all_;
     void sync_history_layout();

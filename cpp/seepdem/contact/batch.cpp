@@ -1,0 +1,93 @@
+// plain_contact_batch (contact/batch.hpp): ball_pair_geom + evaluate_contact<kKernelPlain>,
+// update path, per lane and branch-free.  Compiled with -fno-math-errno -fno-trapping-math
+// -ffp-contract=off (CMakeLists.txt): the sqrt and the selects vectorise, no value changes.
+#include "batch.hpp"
+
+#include <cmath>
+
+#include "../common.hpp"
+#include "params.hpp"
+
+namespace seepdem {
+
+void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
+    // the model's constants (linear_stiffness and the dashpots of evaluate_contact)
+    const bool from_modulus = pm.from_modulus != 0;
+    const double pkn = pm.kn, pks = pm.ks, emod = pm.emod, kratio = pm.kratio;
+    const bool visc = pm.damping == kDampViscous;
+    const double beta_n = visc ? pm.beta_n : 0.0, beta_s = visc ? pm.beta_s : 0.0;
+    const double fric = pm.fric;
+    const bool notens = pm.no_tension != 0;
+    for (int p = 0; p < n; ++p) {
+        // --- geometry (ball_pair_geom) ---
+        const double dist = std::sqrt(b.dx[p] * b.dx[p] + b.dy[p] * b.dy[p] + b.dz[p] * b.dz[p]);
+        const double inv = 1.0 / dist;
+        const double nx = inv * b.dx[p], ny = inv * b.dy[p], nz = inv * b.dz[p];
+        const double ov = b.r1[p] + b.r2[p] - dist;
+        const double cr1 = b.r1[p] - 0.5 * ov, cr2 = b.r2[p] - 0.5 * ov;
+        const double ax = cr1 * b.w1x[p] + cr2 * b.w2x[p];
+        const double ay = cr1 * b.w1y[p] + cr2 * b.w2y[p];
+        const double az = cr1 * b.w1z[p] + cr2 * b.w2z[p];
+        const double vrx = b.vx[p] - (ay * nz - az * ny);
+        const double vry = b.vy[p] - (az * nx - ax * nz);
+        const double vrz = b.vz[p] - (ax * ny - ay * nx);
+        // --- normal spring and dashpots ---
+        const double m1 = b.m1[p], m2 = b.m2[p];
+        const double mc = m1 * m2 / (m1 + m2);
+        const double vn = vrx * nx + vry * ny + vrz * nz;
+        const double vtx = vrx - vn * nx, vty = vry - vn * ny, vtz = vrz - vn * nz;
+        double kn = pkn, ks = pks;
+        if (from_modulus) {   // (uniform over the loop: unswitched)
+            const double r1 = b.r1[p], r2 = b.r2[p];
+            const double rmin = r1 < r2 ? r1 : r2;
+            kn = kPi * rmin * rmin * emod / (r1 + r2);
+            ks = kn / kratio;
+        }
+        const double fn_el = kn * ov;
+        const double cn = beta_n > 0.0 ? 2.0 * beta_n * std::sqrt(mc * kn) : 0.0;
+        const double cs = beta_s > 0.0 ? 2.0 * beta_s * std::sqrt(mc * ks) : 0.0;
+        double fn = fn_el - cn * vn;
+        fn = (notens && fn < 0.0) ? 0.0 : fn;
+        // --- shear spring: turned into the contact plane (magnitude kept), incremented, slip ---
+        const double hx = b.hx[p], hy = b.hy[p], hz = b.hz[p];
+        const double h2 = hx * hx + hy * hy + hz * hz;
+        const double hn = hx * nx + hy * ny + hz * nz;
+        const double qx = hx - hn * nx, qy = hy - hn * ny, qz = hz - hn * nz;
+        const double q2 = qx * qx + qy * qy + qz * qz;
+        const double sc = std::sqrt(h2 / (q2 > 0.0 ? q2 : 1.0));
+        const bool keep = h2 == 0.0;          // a zero spring stays as it is
+        const bool turn = !keep && q2 > 0.0;  // else it is the (zero) projection
+        const double rx = keep ? hx : (turn ? sc * qx : qx);
+        const double ry = keep ? hy : (turn ? sc * qy : qy);
+        const double rz = keep ? hz : (turn ? sc * qz : qz);
+        const double kdt = ks * dt;
+        double sx = rx - kdt * vtx, sy = ry - kdt * vty, sz = rz - kdt * vtz;
+        const double limit = fric * (fn_el > 0.0 ? fn_el : 0.0);
+        const double s2 = sx * sx + sy * sy + sz * sz;
+        const bool slip = s2 > limit * limit;
+        const double ls = limit / std::sqrt(s2 > 0.0 ? s2 : 1.0);
+        sx = slip ? ls * sx : sx;
+        sy = slip ? ls * sy : sy;
+        sz = slip ? ls * sz : sz;
+        b.hx[p] = sx;
+        b.hy[p] = sy;
+        b.hz[p] = sz;
+        const bool dash = cs > 0.0 && !slip;
+        const double fsx = dash ? sx - cs * vtx : sx;
+        const double fsy = dash ? sy - cs * vty : sy;
+        const double fsz = dash ? sz - cs * vtz : sz;
+        // --- force on ball 1 and the moments of the shear force ---
+        b.fx[p] = fn * nx + fsx;
+        b.fy[p] = fn * ny + fsy;
+        b.fz[p] = fn * nz + fsz;
+        const double cx = ny * fsz - nz * fsy, cy = nz * fsx - nx * fsz, cz = nx * fsy - ny * fsx;
+        b.t1x[p] = -cr1 * cx;
+        b.t1y[p] = -cr1 * cy;
+        b.t1z[p] = -cr1 * cz;
+        b.t2x[p] = -cr2 * cx;
+        b.t2y[p] = -cr2 * cy;
+        b.t2z[p] = -cr2 * cz;
+    }
+}
+
+}  // namespace seepdem

@@ -1,0 +1,48 @@
+// A batched, vectorised form of the plain contact kernel (PFC linear: linear normal spring,
+// viscous or no damping, incremental linear shear spring with Coulomb slip), for the force
+// pass of the engine (engine.cpp): the touching pairs of a run of rows are gathered into the
+// local arrays of a ContactBatch (structure of arrays), plain_contact_batch evaluates them in
+// one branch-free loop that the compiler vectorises (both sides of every branch computed, one
+// selected), and the engine scatters the forces back in entry order.  A batch holds the pairs
+// of one contact model (a pair of another model closes it first), so the model's
+// coefficients are the loop's constants.
+//
+// The lane formulas are those of ball_pair_geom + evaluate_contact<kKernelPlain> (update
+// path) in contact/evaluate.hpp, written branch-free.  contact/batch.cpp is compiled with
+// -fno-math-errno -fno-trapping-math (sqrt and the selects vectorise) and -ffp-contract=off, so
+// a batch gives the same numbers on every build; against the scalar kernel they agree to
+// round-off (tests/contact/test_batch.py), the scalar one being contracted (FMA) in native builds.
+#pragma once
+
+#include <cstdint>
+
+namespace seepdem {
+
+constexpr int kContactBatch = 32;   // pairs per batch (~10 kB of local arrays per thread)
+
+struct ContactBatch {
+    // in: per pair (lane)
+    double dx[kContactBatch], dy[kContactBatch], dz[kContactBatch];   // d = x1 - x2
+    double r1[kContactBatch], r2[kContactBatch], m1[kContactBatch], m2[kContactBatch];
+    double vx[kContactBatch], vy[kContactBatch], vz[kContactBatch];   // v1 - v2
+    double w1x[kContactBatch], w1y[kContactBatch], w1z[kContactBatch];
+    double w2x[kContactBatch], w2y[kContactBatch], w2z[kContactBatch];
+    // in and out: the shear spring (history slots 0-2)
+    double hx[kContactBatch], hy[kContactBatch], hz[kContactBatch];
+    // out: force on ball 1, moments on balls 1 and 2
+    double fx[kContactBatch], fy[kContactBatch], fz[kContactBatch];
+    double t1x[kContactBatch], t1y[kContactBatch], t1z[kContactBatch];
+    double t2x[kContactBatch], t2y[kContactBatch], t2z[kContactBatch];
+    // book-keeping of the engine (not read by the kernel)
+    std::int32_t i[kContactBatch], j[kContactBatch];
+    std::int64_t entry[kContactBatch], here[kContactBatch];
+    double* rec[kContactBatch];   // the pair's history record, nullptr: a first touch
+};
+
+struct ContactParams;
+
+// Evaluate lanes [0, n) of b, pairs that all touch and all have the contact model p (a plain
+// one: kernel_mode(p) == kKernelPlain), advancing the shear springs by dt.
+void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt);
+
+}  // namespace seepdem

@@ -1,0 +1,90 @@
+"""The batched, vectorised plain contact kernel (contact/batch.hpp) against the scalar loop:
+the same forces, moments and shear springs to round-off, on a dense, sliding, mixed bed."""
+import numpy as np
+import pytest
+
+import seepdem
+from seepdem import ContactModel, Linear, LinearSpring, Viscous
+
+
+def dense_bed(batch: int, seed: int = 3):
+    """Two groups of different sizes, each pair of groups its own plain model (one from the
+    modulus, one with given springs; shear damping, no-tension on one), loose enough to slide."""
+    rng = np.random.default_rng(seed)
+    m = seepdem.Model(threads=1)
+    m.sort_interval = 0
+    m._engine.contact_batch = batch
+    n = 600
+    r = np.where(rng.random(n) < 0.5, 0.002, 0.0035)
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(10), np.arange(6), indexing="ij"), -1).reshape(-1, 3)
+    pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
+    vel = rng.normal(0, 0.05, (n, 3))
+    small = r < 0.003
+    ids = np.concatenate([m.add_balls(pos[small], r[small], group="small", velocity=vel[small]),
+                          m.add_balls(pos[~small], r[~small], group="big", velocity=vel[~small])])
+    m.balls.angular_velocity = rng.normal(0, 20.0, (n, 3))
+    m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.054, 0.04])
+    soft = ContactModel(normal=Linear(kn=2e4, ks=1e4), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3))
+    stiff = ContactModel(normal=Linear(emod=5e6, kratio=2.0), damping=Viscous(0.1, 0.0),
+                         tangential=LinearSpring(0.6), no_tension=True)
+    m.set_contact(soft, between=("small", "small"))
+    m.set_contact(stiff, between=("small", "big"))
+    m.set_contact(stiff, between=("big", "big"))
+    m.set_contact(soft, between=("small", "wall"))
+    m.set_contact(soft, between=("big", "wall"))
+    m.gravity = (0, 0, -9.81)
+    m.dt = 0.2 * m.critical_timestep()
+    return m, ids
+
+
+def state(m, ids):
+    k = m.index_of(ids)
+    c = m.contacts()
+    return (m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c)
+
+
+def test_batched_plain_contacts_match_the_scalar_loop():
+    a, ids = dense_bed(0)
+    b, _ = dense_bed(1)
+    # the same state after one step: forces and moments to round-off
+    a.cycle(1)
+    b.cycle(1)
+    fa, fb = a.balls.force[a.index_of(ids)], b.balls.force[b.index_of(ids)]
+    ta, tb = a.balls.torque[a.index_of(ids)], b.balls.torque[b.index_of(ids)]
+    assert np.abs(fa).max() > 0 and np.abs(ta).max() > 0
+    np.testing.assert_allclose(fb, fa, rtol=0, atol=1e-12 * np.abs(fa).max())
+    np.testing.assert_allclose(tb, ta, rtol=0, atol=1e-12 * np.abs(ta).max())
+    # a run with touches, separations and slip: the same motion and shear springs
+    a.cycle(400)
+    b.cycle(400)
+    pa, va, _, _, ca = state(a, ids)
+    pb, vb, _, _, cb = state(b, ids)
+    assert len(ca["id1"]) > 500                       # a dense bed: many contacts
+    np.testing.assert_allclose(pb, pa, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(vb, va, rtol=0, atol=1e-8 * np.abs(va).max())
+    key = lambda c: {(int(i), int(j)): tuple(fs) for i, j, fs in zip(c["id1"], c["id2"], c["fs"])}
+    sa, sb = key(ca), key(cb)
+    assert sa.keys() == sb.keys()
+    scale = max(np.abs(np.asarray(list(sa.values()))).max(), 1e-30)
+    assert max(np.abs(np.subtract(sa[k], sb[k])).max() for k in sa) <= 1e-9 * scale
+
+
+def test_batched_kernel_slips_at_the_coulomb_limit():
+    """A ball dragged over a fixed one at constant relative speed: the shear spring grows by
+    ks v dt a step until it reaches mu fn, then stays there (the batched kernel's select)."""
+    for batch in (0, 1):
+        m = seepdem.Model(threads=1)
+        m._engine.contact_batch = batch
+        r, kn, mu, ov = 0.005, 1e5, 0.4, 1e-5
+        ids = m.add_balls([[0, 0, 0], [0, 0, 2 * r - ov]], r)
+        m.set_contact(ContactModel(normal=Linear(kn=kn, ks=kn / 2), tangential=LinearSpring(mu)))
+        m.fix(ids)
+        m.balls.velocity = [[0, 0, 0], [1e-3, 0, 0]]
+        m.dt = 1e-6
+        m.cycle(5)
+        fs = m.contacts()["fs"][0]
+        assert np.linalg.norm(fs) == pytest.approx(kn / 2 * 1e-3 * 1e-6 * 5, rel=1e-6)
+        m.cycle(10000)                    # past mu fn / (ks v dt) = 8,000 steps
+        c = m.contacts()
+        fn = np.linalg.norm(c["fn"][0])
+        assert np.linalg.norm(c["fs"][0]) == pytest.approx(mu * fn, rel=1e-9)
