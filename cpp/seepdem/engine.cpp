@@ -338,7 +338,8 @@ void Engine::compute_forces_impl(bool advance) {
     const FluidField& ff = fluid;
 
     foreign_.resize(nt);
-    if (Mode == kKernelPlain && !Bonds && contact_batch != 0 && static_cast<int>(cbatch_.size()) < nt)
+    if ((Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds && contact_batch != 0 &&
+        static_cast<int>(cbatch_.size()) < nt)
         cbatch_.resize(static_cast<std::size_t>(nt));
     tbreaks_.resize(nt);
     gone_.resize(nt);
@@ -416,8 +417,9 @@ void Engine::compute_forces_impl(bool advance) {
             }
         }
         bool batched = false;
-        if constexpr (Mode == kKernelPlain && !Bonds) batched = upd && contact_batch != 0;
-        if constexpr (Mode == kKernelPlain && !Bonds) if (batched) {
+        constexpr bool Lean = (Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds;
+        if constexpr (Lean) batched = upd && contact_batch != 0;
+        if constexpr (Lean) if (batched) {
             // The touching pairs of the block's rows, gathered into batches for the vectorised
             // plain kernel (contact/batch.hpp), then scattered back in entry order: every
             // force array sees the same additions in the same order as in the loop below.
@@ -427,7 +429,7 @@ void Engine::compute_forces_impl(bool advance) {
             std::int64_t cur = -1;   // the row whose sums fi, ti are open
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
             auto run_batch = [&]() {
-                plain_contact_batch(B, nlane, models[bk], h);
+                plain_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
                 for (int p = 0; p < nlane; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
                     if (i != cur) {
@@ -439,15 +441,18 @@ void Engine::compute_forces_impl(bool advance) {
                         fi = {0, 0, 0};
                         ti = {0, 0, 0};
                     }
-                    const double hs[3] = {B.hx[p], B.hy[p], B.hz[p]};
+                    double hs[6] = {B.hx[p], B.hy[p], B.hz[p], 0.0, 0.0, 0.0};
+                    if (Hc == 6) {
+                        hs[3] = B.mx[p];
+                        hs[4] = B.my[p];
+                        hs[5] = B.mz[p];
+                    }
                     if (B.rec[p] != nullptr) {
-                        B.rec[p][0] = hs[0];
-                        B.rec[p][1] = hs[1];
-                        B.rec[p][2] = hs[2];
-                    } else if (any_set(hs, 3)) {   // a first touch that left a spring: a record after the pass
+                        for (int c = 0; c < Hc; ++c) B.rec[p][c] = hs[c];
+                    } else if (any_set(hs, Hc)) {   // a first touch that left a spring: a record after the pass
                         nb[B.entry[p]] |= NeighborList::kRecord;
                         fresh_at.push_back(B.here[p]);
-                        fresh_h.insert(fresh_h.end(), hs, hs + 3);
+                        fresh_h.insert(fresh_h.end(), hs, hs + Hc);
                     }
                     const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
                     fi = fi + f;
@@ -473,7 +478,7 @@ void Engine::compute_forces_impl(bool advance) {
                     const double d2 = norm2(d);
                     const std::int64_t here = rec;   // records before this entry
                     double* he = nullptr;
-                    if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * 3;
+                    if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * Hc;
                     if (d2 >= rsum * rsum) {
                         if (he != nullptr) {   // separated: the record goes after the pass
                             nb[e] = raw & ~NeighborList::kRecord;
@@ -500,8 +505,12 @@ void Engine::compute_forces_impl(bool advance) {
                     B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
                     if (he != nullptr) {
                         B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
+                        if (Hc == 6) {
+                            B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
+                        }
                     } else {
                         B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
+                        B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
                     }
                     B.i[q] = static_cast<std::int32_t>(i);
                     B.j[q] = j;

@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 
 import seepdem
-from seepdem import ContactModel, Linear, LinearSpring, Viscous
+from seepdem import ContactModel, Linear, LinearSpring, RRLinear, Viscous
 
 
-def dense_bed(batch: int, seed: int = 3):
+def dense_bed(batch: int, rolling: bool, seed: int = 3):
     """Two groups of different sizes, each pair of groups its own plain model (one from the
-    modulus, one with given springs; shear damping, no-tension on one), loose enough to slide."""
+    modulus, one with given springs; shear damping, no-tension on one), loose enough to slide;
+    with `rolling`, rrlinear on all but the walls' model."""
     rng = np.random.default_rng(seed)
     m = seepdem.Model(threads=1)
     m.sort_interval = 0
@@ -24,14 +25,16 @@ def dense_bed(batch: int, seed: int = 3):
                           m.add_balls(pos[~small], r[~small], group="big", velocity=vel[~small])])
     m.balls.angular_velocity = rng.normal(0, 20.0, (n, 3))
     m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.054, 0.04])
-    soft = ContactModel(normal=Linear(kn=2e4, ks=1e4), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3))
-    stiff = ContactModel(normal=Linear(emod=5e6, kratio=2.0), damping=Viscous(0.1, 0.0),
-                         tangential=LinearSpring(0.6), no_tension=True)
+    roll = {"rolling": RRLinear(0.2)} if rolling else {}
+    wall = ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3))
+    soft = ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3), **roll)
+    stiff = ContactModel(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.1, 0.0),
+                         tangential=LinearSpring(0.6), no_tension=True, **roll)
     m.set_contact(soft, between=("small", "small"))
     m.set_contact(stiff, between=("small", "big"))
     m.set_contact(stiff, between=("big", "big"))
-    m.set_contact(soft, between=("small", "wall"))
-    m.set_contact(soft, between=("big", "wall"))
+    m.set_contact(wall, between=("small", "wall"))
+    m.set_contact(wall, between=("big", "wall"))
     m.gravity = (0, 0, -9.81)
     m.dt = 0.2 * m.critical_timestep()
     return m, ids
@@ -43,9 +46,10 @@ def state(m, ids):
     return (m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c)
 
 
-def test_batched_plain_contacts_match_the_scalar_loop():
-    a, ids = dense_bed(0)
-    b, _ = dense_bed(1)
+@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
+def test_batched_plain_contacts_match_the_scalar_loop(rolling):
+    a, ids = dense_bed(0, rolling)
+    b, _ = dense_bed(1, rolling)
     # the same state after one step: forces and moments to round-off
     a.cycle(1)
     b.cycle(1)

@@ -10,7 +10,12 @@
 
 namespace seepdem {
 
-void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
+namespace {
+
+// Roll: the model has rrlinear rolling resistance (a loop of its own, so that both
+// vectorise without conditional stores).
+template <bool Roll>
+void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
     // the model's constants (linear_stiffness and the dashpots of evaluate_contact)
     const bool from_modulus = pm.from_modulus != 0;
     const double pkn = pm.kn, pks = pm.ks, emod = pm.emod, kratio = pm.kratio;
@@ -18,6 +23,7 @@ void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double
     const double beta_n = visc ? pm.beta_n : 0.0, beta_s = visc ? pm.beta_s : 0.0;
     const double fric = pm.fric;
     const bool notens = pm.no_tension != 0;
+    const double rfric = pm.rfric;
     for (int p = 0; p < n; ++p) {
         // --- geometry (ball_pair_geom) ---
         const double dist = std::sqrt(b.dx[p] * b.dx[p] + b.dy[p] * b.dy[p] + b.dz[p] * b.dz[p]);
@@ -81,13 +87,50 @@ void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double
         b.fy[p] = fn * ny + fsy;
         b.fz[p] = fn * nz + fsz;
         const double cx = ny * fsz - nz * fsy, cy = nz * fsx - nx * fsz, cz = nx * fsy - ny * fsx;
-        b.t1x[p] = -cr1 * cx;
-        b.t1y[p] = -cr1 * cy;
-        b.t1z[p] = -cr1 * cz;
-        b.t2x[p] = -cr2 * cx;
-        b.t2y[p] = -cr2 * cy;
-        b.t2z[p] = -cr2 * cz;
+        double t1x = -cr1 * cx, t1y = -cr1 * cy, t1z = -cr1 * cz;
+        double t2x = -cr2 * cx, t2y = -cr2 * cy, t2z = -cr2 * cz;
+        if (Roll) {
+            // rrlinear: Mr <- P (Mr - kr dt w_rel), kr = ks R^2, |Mr| <= mu_r R fn_el
+            const double r1 = b.r1[p], r2 = b.r2[p];
+            const double reff = r1 * r2 / (r1 + r2);
+            const double rlimit = rfric * reff * (fn_el > 0.0 ? fn_el : 0.0);
+            const double kr = ks * reff * reff;
+            const double krdt = kr * dt;
+            const double ux = b.mx[p] - krdt * (b.w1x[p] - b.w2x[p]);
+            const double uy = b.my[p] - krdt * (b.w1y[p] - b.w2y[p]);
+            const double uz = b.mz[p] - krdt * (b.w1z[p] - b.w2z[p]);
+            const double un = ux * nx + uy * ny + uz * nz;
+            double mx = ux - un * nx, my = uy - un * ny, mz = uz - un * nz;
+            const double m2r = mx * mx + my * my + mz * mz;
+            const bool rslip = m2r > rlimit * rlimit;
+            const double rs = rlimit / std::sqrt(m2r > 0.0 ? m2r : 1.0);
+            mx = rslip ? rs * mx : mx;
+            my = rslip ? rs * my : my;
+            mz = rslip ? rs * mz : mz;
+            b.mx[p] = mx;
+            b.my[p] = my;
+            b.mz[p] = mz;
+            t1x = t1x + mx; t1y = t1y + my; t1z = t1z + mz;
+            t2x = t2x - mx; t2y = t2y - my; t2z = t2z - mz;
+        }
+        b.t1x[p] = t1x;
+        b.t1y[p] = t1y;
+        b.t1z[p] = t1z;
+        b.t2x[p] = t2x;
+        b.t2y[p] = t2y;
+        b.t2z[p] = t2z;
     }
 }
+
+}  // namespace
+
+template <bool Rolling>
+void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
+    if (Rolling && pm.rolling == kRollRRLinear) batch_loop<true>(b, n, pm, dt);
+    else batch_loop<false>(b, n, pm, dt);
+}
+
+template void plain_contact_batch<false>(ContactBatch&, int, const ContactParams&, double);
+template void plain_contact_batch<true>(ContactBatch&, int, const ContactParams&, double);
 
 }  // namespace seepdem

@@ -1,5 +1,6 @@
-// A batched, vectorised form of the plain contact kernel (PFC linear: linear normal spring,
-// viscous or no damping, incremental linear shear spring with Coulomb slip), for the force
+// A batched, vectorised form of the lean contact kernels (PFC linear: linear normal spring,
+// viscous or no damping, incremental linear shear spring with Coulomb slip; and with PFC
+// rrlinear rolling resistance), for the force
 // pass of the engine (engine.cpp): the touching pairs of a run of rows are gathered into the
 // local arrays of a ContactBatch (structure of arrays), plain_contact_batch evaluates them in
 // one branch-free loop that the compiler vectorises (both sides of every branch computed, one
@@ -7,8 +8,8 @@
 // of one contact model (a pair of another model closes it first), so the model's
 // coefficients are the loop's constants.
 //
-// The lane formulas are those of ball_pair_geom + evaluate_contact<kKernelPlain> (update
-// path) in contact/evaluate.hpp, written branch-free.  contact/batch.cpp is compiled with
+// The lane formulas are those of ball_pair_geom + evaluate_contact<kKernelPlain or
+// kKernelRolling> (update path) in contact/evaluate.hpp, written branch-free.  contact/batch.cpp is compiled with
 // -fno-math-errno -fno-trapping-math (sqrt and the selects vectorise) and -ffp-contract=off, so
 // a batch gives the same numbers on every build; against the scalar kernel they agree to
 // round-off (tests/contact/test_batch.py), the scalar one being contracted (FMA) in native builds.
@@ -27,8 +28,10 @@ struct ContactBatch {
     double vx[kContactBatch], vy[kContactBatch], vz[kContactBatch];   // v1 - v2
     double w1x[kContactBatch], w1y[kContactBatch], w1z[kContactBatch];
     double w2x[kContactBatch], w2y[kContactBatch], w2z[kContactBatch];
-    // in and out: the shear spring (history slots 0-2)
+    // in and out: the shear spring (history slots 0-2) and, with rolling resistance, the
+    // rolling moment (slots 3-5)
     double hx[kContactBatch], hy[kContactBatch], hz[kContactBatch];
+    double mx[kContactBatch], my[kContactBatch], mz[kContactBatch];
     // out: force on ball 1, moments on balls 1 and 2
     double fx[kContactBatch], fy[kContactBatch], fz[kContactBatch];
     double t1x[kContactBatch], t1y[kContactBatch], t1z[kContactBatch];
@@ -41,8 +44,10 @@ struct ContactBatch {
 
 struct ContactParams;
 
-// Evaluate lanes [0, n) of b, pairs that all touch and all have the contact model p (a plain
-// one: kernel_mode(p) == kKernelPlain), advancing the shear springs by dt.
+// Evaluate lanes [0, n) of b, pairs that all touch and all have the contact model p, advancing
+// the springs by dt.  Rolling = false: kernel_mode(p) == kKernelPlain (the m arrays unused);
+// true: kernel_mode(p) <= kKernelRolling, the rrlinear moment (if p has it) in m.
+template <bool Rolling>
 void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt);
 
 }  // namespace seepdem
