@@ -416,6 +416,26 @@ void Engine::compute_forces_impl(bool advance) {
                 if (vp != nullptr && c >= 0) vp[c] += sphere_volume(r[i]);
             }
         }
+        // entry e of a row of ball (xi, ri): its raw value, j, the offset xi - xj, ri + rj, the
+        // squared distance, the records before it and its record (nullptr: none; counted)
+        struct EntryHead {
+            std::int32_t raw, j;
+            Vec3 d;
+            double rsum, d2;
+            std::int64_t here;
+            double* he;
+        };
+        auto entry_head = [&](std::int64_t e, Vec3 xi, double ri) -> EntryHead {
+            EntryHead q;
+            q.raw = nb[e];
+            q.j = NeighborList::other(q.raw);
+            q.d = xi - load3(x, q.j);
+            q.rsum = ri + r[q.j];
+            q.d2 = norm2(q.d);
+            q.here = rec;
+            q.he = NeighborList::owns_record(q.raw) ? hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H) : nullptr;
+            return q;
+        };
         bool batched = false;
         constexpr bool Lean = (Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds;
         if constexpr (Lean) batched = upd && contact_batch != 0;
@@ -471,14 +491,7 @@ void Engine::compute_forces_impl(bool advance) {
                 const double ri = r[i], mi = m(i);
                 const int gi = grp[i];
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
-                    const std::int32_t raw = nb[e];
-                    const std::int32_t j = NeighborList::other(raw);
-                    const Vec3 d = xi - load3(x, j);
-                    const double rsum = ri + r[j];
-                    const double d2 = norm2(d);
-                    const std::int64_t here = rec;   // records before this entry
-                    double* he = nullptr;
-                    if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * Hc;
+                    const auto [raw, j, d, rsum, d2, here, he] = entry_head(e, xi, ri);
                     if (d2 >= rsum * rsum) {
                         if (he != nullptr) {   // separated: the record goes after the pass
                             nb[e] = raw & ~NeighborList::kRecord;
@@ -533,14 +546,8 @@ void Engine::compute_forces_impl(bool advance) {
                 const int gi = grp[i];
                 Vec3 fi{0, 0, 0}, ti{0, 0, 0};
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
-                    const std::int32_t raw = nb[e];
-                    const std::int32_t j = NeighborList::other(raw);
-                    const Vec3 d = xi - load3(x, j);
-                    const double rsum = ri + r[j];
-                    const double d2 = norm2(d);
-                    const std::int64_t here = rec;   // records before this entry
-                    double* he = nullptr;
-                    if (NeighborList::owns_record(raw)) he = hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H);
+                    const auto [raw, j, d, rsum, d2, here, he0] = entry_head(e, xi, ri);
+                    double* he = he0;
                     // the parallel bond of the pair, if any (attached bonds run in entry order)
                     const std::int64_t qb = (anyb && NeighborList::has_bond(raw)) ? bq++ : -1;
                     const bool apart = d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0);

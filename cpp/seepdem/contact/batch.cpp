@@ -12,6 +12,17 @@ namespace seepdem {
 
 namespace {
 
+// limit_vector, branch-free: (x, y, z) scaled to length `limit` when longer; returns whether it was.
+inline bool limit_lane(double& x, double& y, double& z, double limit) {
+    const double s2 = x * x + y * y + z * z;
+    const bool slip = s2 > limit * limit;
+    const double ls = limit / std::sqrt(s2 > 0.0 ? s2 : 1.0);
+    x = slip ? ls * x : x;
+    y = slip ? ls * y : y;
+    z = slip ? ls * z : z;
+    return slip;
+}
+
 // Roll: the model has rrlinear rolling resistance (a loop of its own, so that both
 // vectorise without conditional stores).
 template <bool Roll>
@@ -68,13 +79,7 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
         const double rz = keep ? hz : (turn ? sc * qz : qz);
         const double kdt = ks * dt;
         double sx = rx - kdt * vtx, sy = ry - kdt * vty, sz = rz - kdt * vtz;
-        const double limit = fric * (fn_el > 0.0 ? fn_el : 0.0);
-        const double s2 = sx * sx + sy * sy + sz * sz;
-        const bool slip = s2 > limit * limit;
-        const double ls = limit / std::sqrt(s2 > 0.0 ? s2 : 1.0);
-        sx = slip ? ls * sx : sx;
-        sy = slip ? ls * sy : sy;
-        sz = slip ? ls * sz : sz;
+        const bool slip = limit_lane(sx, sy, sz, fric * (fn_el > 0.0 ? fn_el : 0.0));
         b.hx[p] = sx;
         b.hy[p] = sy;
         b.hz[p] = sz;
@@ -101,12 +106,7 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
             const double uz = b.mz[p] - krdt * (b.w1z[p] - b.w2z[p]);
             const double un = ux * nx + uy * ny + uz * nz;
             double mx = ux - un * nx, my = uy - un * ny, mz = uz - un * nz;
-            const double m2r = mx * mx + my * my + mz * mz;
-            const bool rslip = m2r > rlimit * rlimit;
-            const double rs = rlimit / std::sqrt(m2r > 0.0 ? m2r : 1.0);
-            mx = rslip ? rs * mx : mx;
-            my = rslip ? rs * my : my;
-            mz = rslip ? rs * mz : mz;
+            limit_lane(mx, my, mz, rlimit);
             b.mx[p] = mx;
             b.my[p] = my;
             b.mz[p] = mz;
