@@ -1135,7 +1135,8 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto& f : gone_) foreign += cap(f);
     for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);
-    foreign += cap(rec_count_) + cap(gone_all_) + cap(fresh_at_all_) + cap(fresh_hist_all_);
+    foreign += cap(rec_count_) + cap(bond_count_) + cap(gone_all_) + cap(fresh_at_all_) + cap(fresh_hist_all_) +
+               cap(cbatch_) + cap(gacc_);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
                       cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.mass_coef) + cap(balls.id) +
