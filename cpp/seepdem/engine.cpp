@@ -190,8 +190,9 @@ void Engine::attach_bonds() {
     const std::int64_t n = balls.size();
     // the entry of each bond (-1: none), flipping the bond's ends to the entry's orientation
     std::vector<std::int64_t> entry(m, -1);
+    if (static_cast<std::size_t>(n) + 1 != nl.row_start.size()) return;   // no list yet: all detached
     auto find = [&](std::int64_t i, std::int64_t j) -> std::int64_t {
-        if (i < 0 || i >= n || static_cast<std::size_t>(n) + 1 != nl.row_start.size()) return -1;
+        if (i < 0 || i >= n) return -1;
         for (std::int64_t e = nl.row_start[i]; e < nl.row_start[i + 1]; ++e)
             if (NeighborList::other(nl.nbr[e]) == j) return e;
         return -1;
@@ -436,6 +437,22 @@ void Engine::compute_forces_impl(bool advance) {
             q.he = NeighborList::owns_record(q.raw) ? hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H) : nullptr;
             return q;
         };
+        // a pair that separated: its record goes after the pass
+        auto drop_record = [&](std::int64_t e, std::int32_t raw, std::int64_t here) {
+            nb[e] = raw & ~NeighborList::kRecord;
+            gone.push_back(here);
+        };
+        // a first touch that left history: a record after the pass (in front of old record `here`)
+        auto new_record = [&](std::int64_t e, std::int64_t here, const double* hv) {
+            nb[e] |= NeighborList::kRecord;
+            fresh_at.push_back(here);
+            fresh_h.insert(fresh_h.end(), hv, hv + (Hc ? Hc : H));
+        };
+        // a bond of ball i and j broke (mode) at the contact point of g
+        auto record_break = [&](std::int64_t i, std::int64_t j, int mode, Vec3 xi, const ContactGeom& g) {
+            const Vec3 cp = xi - g.cr1 * g.n;
+            broke.push_back({now, ids[i], ids[j], mode, cp.x, cp.y, cp.z});
+        };
         bool batched = false;
         constexpr bool Lean = (Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds;
         if constexpr (Lean) batched = upd && contact_batch != 0;
@@ -469,10 +486,8 @@ void Engine::compute_forces_impl(bool advance) {
                     }
                     if (B.rec[p] != nullptr) {
                         for (int c = 0; c < Hc; ++c) B.rec[p][c] = hs[c];
-                    } else if (any_set(hs, Hc)) {   // a first touch that left a spring: a record after the pass
-                        nb[B.entry[p]] |= NeighborList::kRecord;
-                        fresh_at.push_back(B.here[p]);
-                        fresh_h.insert(fresh_h.end(), hs, hs + Hc);
+                    } else if (any_set(hs, Hc)) {
+                        new_record(B.entry[p], B.here[p], hs);
                     }
                     const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
                     fi = fi + f;
@@ -493,10 +508,7 @@ void Engine::compute_forces_impl(bool advance) {
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
                     const auto [raw, j, d, rsum, d2, here, he] = entry_head(e, xi, ri);
                     if (d2 >= rsum * rsum) {
-                        if (he != nullptr) {   // separated: the record goes after the pass
-                            nb[e] = raw & ~NeighborList::kRecord;
-                            gone.push_back(here);
-                        }
+                        if (he != nullptr) drop_record(e, raw, here);
                         continue;
                     }
                     const int k = pair[gi * ng + grp[j]];
@@ -552,10 +564,7 @@ void Engine::compute_forces_impl(bool advance) {
                     const std::int64_t qb = (anyb && NeighborList::has_bond(raw)) ? bq++ : -1;
                     const bool apart = d2 >= rsum * rsum && !(cbonds && he != nullptr && he[kHistBond] == 1.0);
                     if (apart) {
-                        if (upd && he != nullptr) {   // separated: the record goes after the pass
-                            nb[e] = raw & ~NeighborList::kRecord;
-                            gone.push_back(here);
-                        }
+                        if (upd && he != nullptr) drop_record(e, raw, here);
                         if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
                     }
                     const int k = pair[gi * ng + grp[j]];
@@ -574,15 +583,8 @@ void Engine::compute_forces_impl(bool advance) {
                             he = fresh;
                         }
                         c = evaluate_contact<Mode>(models[k], g, he, h, upd);
-                        if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) {
-                            nb[e] = raw | NeighborList::kRecord;
-                            fresh_at.push_back(here);
-                            fresh_h.insert(fresh_h.end(), fresh, fresh + (Hc ? Hc : H));
-                        }
-                        if (c.broke && upd) {
-                            const Vec3 cp = xi - g.cr1 * g.n;
-                            broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
-                        }
+                        if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) new_record(e, here, fresh);
+                        if (c.broke && upd) record_break(i, j, c.broke, xi, g);
                     }
                     if (Bonds && qb >= 0 && models[k].bond == kBondParallel) {
                         // the bond in parallel with the contact, from the same geometry
@@ -592,8 +594,7 @@ void Engine::compute_forces_impl(bool advance) {
                                 bkeep[qb] = 0;
                                 ++nbroke;
                                 nb[e] &= ~NeighborList::kBond;
-                                const Vec3 cp = xi - g.cr1 * g.n;
-                                broke.push_back({now, ids[i], ids[j], b.broke, cp.x, cp.y, cp.z});
+                                record_break(i, j, b.broke, xi, g);
                             }
                         } else if (Mode == kKernelPlain) {
                             // the plain contact's moments are its shear force's lever arms: one
@@ -640,8 +641,7 @@ void Engine::compute_forces_impl(bool advance) {
                     if (upd) {
                         bkeep[q] = 0;
                         ++nbroke;
-                        const Vec3 cp = load3(x, i) - g.cr1 * g.n;
-                        broke.push_back({now, ids[i], ids[j], c.broke, cp.x, cp.y, cp.z});
+                        record_break(i, j, c.broke, load3(x, i), g);
                     }
                     continue;
                 }
