@@ -339,7 +339,7 @@ void Engine::compute_forces_impl(bool advance) {
     const FluidField& ff = fluid;
 
     foreign_.resize(nt);
-    if ((Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds && contact_batch != 0 &&
+    if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 &&
         static_cast<int>(cbatch_.size()) < nt)
         cbatch_.resize(static_cast<std::size_t>(nt));
     tbreaks_.resize(nt);
@@ -454,19 +454,21 @@ void Engine::compute_forces_impl(bool advance) {
             broke.push_back({now, ids[i], ids[j], mode, cp.x, cp.y, cp.z});
         };
         bool batched = false;
-        constexpr bool Lean = (Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds;
+        constexpr bool Lean = Mode == kKernelPlain || Mode == kKernelRolling;
         if constexpr (Lean) batched = upd && contact_batch != 0;
         if constexpr (Lean) if (batched) {
-            // The touching pairs of the block's rows, gathered into batches for the vectorised
-            // plain kernel (contact/batch.hpp), then scattered back in entry order: every
-            // force array sees the same additions in the same order as in the loop below.
+            // The touching (or bonded) pairs of the block's rows, gathered into batches for the
+            // vectorised plain kernel (contact/batch.hpp), then scattered back in entry order:
+            // every force array sees the same additions in the same order as in the loop below.
             ContactBatch& B = cbatch_[t];
             int nlane = 0;
             int bk = -1;             // the batch's contact model
+            bool bbond = false;      // ... and whether it has the parallel bond
             std::int64_t cur = -1;   // the row whose sums fi, ti are open
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
             auto run_batch = [&]() {
-                plain_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
+                if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
+                else plain_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
                 for (int p = 0; p < nlane; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
                     if (i != cur) {
@@ -478,16 +480,35 @@ void Engine::compute_forces_impl(bool advance) {
                         fi = {0, 0, 0};
                         ti = {0, 0, 0};
                     }
-                    double hs[6] = {B.hx[p], B.hy[p], B.hz[p], 0.0, 0.0, 0.0};
-                    if (Hc == 6) {
-                        hs[3] = B.mx[p];
-                        hs[4] = B.my[p];
-                        hs[5] = B.mz[p];
+                    if (Bonds && bbond && B.hasb[p] != 0.0) {
+                        double* s = bstate + B.bond[p] * kPBState;
+                        s[kPBFn] = B.bfn[p];
+                        s[kPBFs] = B.bfsx[p]; s[kPBFs + 1] = B.bfsy[p]; s[kPBFs + 2] = B.bfsz[p];
+                        s[kPBMt] = B.bmt[p];
+                        s[kPBMb] = B.bmbx[p]; s[kPBMb + 1] = B.bmby[p]; s[kPBMb + 2] = B.bmbz[p];
+                        if (B.broke[p] != 0.0) {
+                            bkeep[B.bond[p]] = 0;
+                            ++nbroke;
+                            nb[B.entry[p]] &= ~NeighborList::kBond;
+                            const Vec3 d{B.dx[p], B.dy[p], B.dz[p]};
+                            const Vec3 z{0, 0, 0};
+                            record_break(i, j, static_cast<int>(B.broke[p]), load3(x, i),
+                                         ball_pair_geom(d, std::sqrt(norm2(d)), B.r1[p], B.r2[p], B.m1[p], B.m2[p],
+                                                        z, z, z, z));
+                        }
                     }
-                    if (B.rec[p] != nullptr) {
-                        for (int c = 0; c < Hc; ++c) B.rec[p][c] = hs[c];
-                    } else if (any_set(hs, Hc)) {
-                        new_record(B.entry[p], B.here[p], hs);
+                    if (!Bonds || B.touch[p] != 0.0) {   // (a bonded gap has no contact history)
+                        double hs[6] = {B.hx[p], B.hy[p], B.hz[p], 0.0, 0.0, 0.0};
+                        if (Hc == 6) {
+                            hs[3] = B.mx[p];
+                            hs[4] = B.my[p];
+                            hs[5] = B.mz[p];
+                        }
+                        if (B.rec[p] != nullptr) {
+                            for (int c = 0; c < Hc; ++c) B.rec[p][c] = hs[c];
+                        } else if (any_set(hs, Hc)) {
+                            new_record(B.entry[p], B.here[p], hs);
+                        }
                     }
                     const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
                     fi = fi + f;
@@ -507,20 +528,42 @@ void Engine::compute_forces_impl(bool advance) {
                 const int gi = grp[i];
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
                     const auto [raw, j, d, rsum, d2, here, he] = entry_head(e, xi, ri);
-                    if (d2 >= rsum * rsum) {
+                    // the parallel bond of the pair, if any (attached bonds run in entry order)
+                    const std::int64_t qb = (Bonds && NeighborList::has_bond(raw)) ? bq++ : -1;
+                    const bool apart = d2 >= rsum * rsum;
+                    if (apart) {
                         if (he != nullptr) drop_record(e, raw, here);
-                        continue;
+                        if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
                     }
                     const int k = pair[gi * ng + grp[j]];
                     if (k < 0) {
-                        missing_model = true;
+                        missing_model = missing_model || !apart;   // a bond without a model is inert
                         continue;
                     }
+                    const bool kb = Bonds && models[k].bond == kBondParallel;
+                    if (apart && !kb) continue;   // an inert bond across a gap: nothing
                     if (k != bk) {   // one model per batch
                         if (nlane > 0) run_batch();
                         bk = k;
+                        bbond = kb;
                     }
                     const int q = nlane++;
+                    if (Bonds) {
+                        B.touch[q] = apart ? 0.0 : 1.0;
+                        B.hasb[q] = qb >= 0 ? 1.0 : 0.0;
+                        B.bond[q] = qb;
+                        if (kb) {
+                            const double* s = qb >= 0 ? bstate + qb * kPBState : nullptr;
+                            B.bfn[q] = s ? s[kPBFn] : 0.0;
+                            B.bfsx[q] = s ? s[kPBFs] : 0.0;
+                            B.bfsy[q] = s ? s[kPBFs + 1] : 0.0;
+                            B.bfsz[q] = s ? s[kPBFs + 2] : 0.0;
+                            B.bmt[q] = s ? s[kPBMt] : 0.0;
+                            B.bmbx[q] = s ? s[kPBMb] : 0.0;
+                            B.bmby[q] = s ? s[kPBMb + 1] : 0.0;
+                            B.bmbz[q] = s ? s[kPBMb + 2] : 0.0;
+                        }
+                    }
                     B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
                     B.r1[q] = ri; B.r2[q] = r[j];
                     B.m1[q] = mi; B.m2[q] = m(j);

@@ -1,18 +1,20 @@
 """The batched, vectorised plain contact kernel (contact/batch.hpp) against the scalar loop:
-the same forces, moments and shear springs to round-off, on a dense, sliding, mixed bed."""
+the same forces, moments and shear springs to round-off, on a dense, sliding, mixed bed; and
+with parallel bonds (bonded contacts, bonded gaps, breaks) the same bond states and breaks."""
 import numpy as np
 import pytest
 
 import seepdem
-from seepdem import ContactModel, Linear, LinearSpring, RRLinear, Viscous
+from seepdem import ContactModel, Linear, LinearSpring, ParallelBond, RRLinear, Viscous
 
 
-def dense_bed(batch: int, rolling: bool, seed: int = 3):
+def dense_bed(batch: int, rolling: bool, seed: int = 3, bond: ParallelBond | None = None, threads: int = 1):
     """Two groups of different sizes, each pair of groups its own plain model (one from the
     modulus, one with given springs; shear damping, no-tension on one), loose enough to slide;
-    with `rolling`, rrlinear on all but the walls' model."""
+    with `rolling`, rrlinear on all but the walls' model; with `bond`, that parallel bond on the
+    modulus model (pairs with a big ball), bonded where the gap is at most 0.4 mm."""
     rng = np.random.default_rng(seed)
-    m = seepdem.Model(threads=1)
+    m = seepdem.Model(threads=threads)
     m.sort_interval = 0
     m._engine.contact_batch = batch
     n = 600
@@ -29,13 +31,15 @@ def dense_bed(batch: int, rolling: bool, seed: int = 3):
     wall = ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3))
     soft = ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3), **roll)
     stiff = ContactModel(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.1, 0.0),
-                         tangential=LinearSpring(0.6), no_tension=True, **roll)
+                         tangential=LinearSpring(0.6), no_tension=True, bond=bond, **roll)
     m.set_contact(soft, between=("small", "small"))
     m.set_contact(stiff, between=("small", "big"))
     m.set_contact(stiff, between=("big", "big"))
     m.set_contact(wall, between=("small", "wall"))
     m.set_contact(wall, between=("big", "wall"))
     m.gravity = (0, 0, -9.81)
+    if bond is not None:
+        assert m.bond(gap=4e-4) > 1000
     m.dt = 0.2 * m.critical_timestep()
     return m, ids
 
@@ -92,3 +96,42 @@ def test_batched_kernel_slips_at_the_coulomb_limit():
         c = m.contacts()
         fn = np.linalg.norm(c["fn"][0])
         assert np.linalg.norm(c["fs"][0]) == pytest.approx(mu * fn, rel=1e-9)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
+def test_batched_parallel_bonds_match_the_scalar_loop(rolling, threads):
+    """The bonded kernel against the scalar loop on the mixed bed with parallel bonds on the
+    pairs with a big ball: contacts with and without a bond in one batch, bonded gaps, bonds
+    beyond the cutoff, and breaks in tension and shear.  The same forces after a step, and
+    after 400 steps the same bonds, bond states, breaks and motion."""
+    bond = ParallelBond(kn=3e6, ks=1.5e6, tensile_strength=5e3, cohesion=3e3, friction_angle=20.0,
+                        radius_multiplier=0.6)
+    a, ids = dense_bed(0, rolling, bond=bond, threads=threads)
+    b, _ = dense_bed(1, rolling, bond=bond, threads=threads)
+    n0 = a.bonds_intact
+    a.cycle(1)
+    b.cycle(1)
+    fa, fb = a.balls.force[a.index_of(ids)], b.balls.force[b.index_of(ids)]
+    ta, tb = a.balls.torque[a.index_of(ids)], b.balls.torque[b.index_of(ids)]
+    np.testing.assert_allclose(fb, fa, rtol=0, atol=1e-12 * np.abs(fa).max())
+    np.testing.assert_allclose(tb, ta, rtol=0, atol=1e-12 * np.abs(ta).max())
+    a.cycle(400)
+    b.cycle(400)
+    ca = a.contacts()
+    gaps = int(((ca["overlap"] <= 0) & (ca["bonded"] == 1)).sum())
+    assert gaps > 100                                  # bonded pairs apart: the bond alone
+    assert a._engine.bonds_attached < a.bonds_intact   # and some beyond the cutoff
+    ka, kb = a.bond_breaks(), b.bond_breaks()
+    assert 10 < len(ka["mode"]) < n0 // 4
+    assert set(ka["mode"].tolist()) == {1, 2}          # both modes happen
+    for k in ka:
+        np.testing.assert_allclose(np.asarray(kb[k], float), np.asarray(ka[k], float), rtol=0, atol=1e-12)
+    pa, pb = a.parallel_bonds(), b.parallel_bonds()
+    assert pa["id1"].tolist() == pb["id1"].tolist() and pa["id2"].tolist() == pb["id2"].tolist()
+    for k in ("fn", "fs", "mt", "mb"):
+        scale = np.abs(pa[k]).max()
+        assert scale > 0
+        np.testing.assert_allclose(pb[k], pa[k], rtol=0, atol=1e-9 * scale)
+    xa, xb = a.balls.position[a.index_of(ids)], b.balls.position[b.index_of(ids)]
+    np.testing.assert_allclose(xb, xa, rtol=0, atol=1e-11)

@@ -1,5 +1,6 @@
-// plain_contact_batch (contact/batch.hpp): ball_pair_geom + evaluate_contact<kKernelPlain>,
-// update path, per lane and branch-free.  Compiled with -fno-math-errno -fno-trapping-math
+// plain_contact_batch and bonded_contact_batch (contact/batch.hpp): ball_pair_geom +
+// evaluate_contact<kKernelPlain or kKernelRolling> (+ parallel_bond_part), update path, per
+// lane and branch-free.  Compiled with -fno-math-errno -fno-trapping-math
 // -ffp-contract=off (CMakeLists.txt): the sqrt and the selects vectorise, no value changes.
 #include "batch.hpp"
 
@@ -23,9 +24,9 @@ inline bool limit_lane(double& x, double& y, double& z, double limit) {
     return slip;
 }
 
-// Roll: the model has rrlinear rolling resistance (a loop of its own, so that both
-// vectorise without conditional stores).
-template <bool Roll>
+// Roll: the model has rrlinear rolling resistance; Bond: a parallel bond on the lanes with
+// hasb (each a loop of its own, so that all vectorise without conditional stores).
+template <bool Roll, bool Bond>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
     // the model's constants (linear_stiffness and the dashpots of evaluate_contact)
     const bool from_modulus = pm.from_modulus != 0;
@@ -35,6 +36,8 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
     const double fric = pm.fric;
     const bool notens = pm.no_tension != 0;
     const double rfric = pm.rfric;
+    const double pbr = pm.pb_radmult, pbkn = pm.pb_kn, pbks = pm.pb_ks;
+    const double pbten = pm.pb_ten, pbcoh = pm.pb_coh, pbtanfa = pm.pb_tanfa, pbmcf = pm.pb_mcf;
     for (int p = 0; p < n; ++p) {
         // --- geometry (ball_pair_geom) ---
         const double dist = std::sqrt(b.dx[p] * b.dx[p] + b.dy[p] * b.dy[p] + b.dz[p] * b.dz[p]);
@@ -88,9 +91,6 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
         const double fsy = dash ? sy - cs * vty : sy;
         const double fsz = dash ? sz - cs * vtz : sz;
         // --- force on ball 1 and the moments of the shear force ---
-        b.fx[p] = fn * nx + fsx;
-        b.fy[p] = fn * ny + fsy;
-        b.fz[p] = fn * nz + fsz;
         const double cx = ny * fsz - nz * fsy, cy = nz * fsx - nx * fsz, cz = nx * fsy - ny * fsx;
         double t1x = -cr1 * cx, t1y = -cr1 * cy, t1z = -cr1 * cz;
         double t2x = -cr2 * cx, t2y = -cr2 * cy, t2z = -cr2 * cz;
@@ -113,6 +113,83 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
             t1x = t1x + mx; t1y = t1y + my; t1z = t1z + mz;
             t2x = t2x - mx; t2y = t2y - my; t2z = t2z - mz;
         }
+        if (!Bond) {
+            b.fx[p] = fn * nx + fsx;
+            b.fy[p] = fn * ny + fsy;
+            b.fz[p] = fn * nz + fsz;
+        } else {
+            // --- the parallel bond (parallel_bond_part, update path, branch-free) ---
+            const double r1 = b.r1[p], r2 = b.r2[p];
+            const double rb = pbr * (r1 < r2 ? r1 : r2);
+            const double rb2 = rb * rb;
+            const double area = kPi * rb2;
+            const double kna = pbkn * area, ksa = pbks * area;
+            const double kn_dt = kna * dt, ks_dt = ksa * dt;
+            const double sfn = b.bfn[p] + kn_dt * vn;
+            const double usx = b.bfsx[p] - ks_dt * vrx, usy = b.bfsy[p] - ks_dt * vry, usz = b.bfsz[p] - ks_dt * vrz;
+            const double usn = usx * nx + usy * ny + usz * nz;
+            const double sfx = usx - usn * nx, sfy = usy - usn * ny, sfz = usz - usn * nz;
+            const double wrx = b.w1x[p] - b.w2x[p], wry = b.w1y[p] - b.w2y[p], wrz = b.w1z[p] - b.w2z[p];
+            const double smt = b.bmt[p] - (0.5 * rb2 * ks_dt) * (wrx * nx + wry * ny + wrz * nz);
+            const double kb = 0.25 * rb2 * kn_dt;
+            const double ubx = b.bmbx[p] - kb * wrx, uby = b.bmby[p] - kb * wry, ubz = b.bmbz[p] - kb * wrz;
+            const double ubn = ubx * nx + uby * ny + ubz * nz;
+            const double smx = ubx - ubn * nx, smy = uby - ubn * ny, smz = ubz - ubn * nz;
+            // the strengths, multiplied through by A rb, compared squared (parallel_bond_part)
+            const double arb = area * rb;
+            const double bend = 4.0 * pbmcf;
+            const double twist = 2.0 * pbmcf * std::fabs(smt);
+            const double rest1 = pbten * arb - sfn * rb;
+            // (bitwise, not short-circuit operators: no control flow in the loop)
+            const bool e1 = (rest1 < 0.0) | (bend * bend * (smx * smx + smy * smy + smz * smz) > rest1 * rest1);
+            const double rest2 = (pbcoh * arb - sfn * rb * pbtanfa) - twist;
+            const bool e2 = (rest2 < 0.0) | (rb2 * (sfx * sfx + sfy * sfy + sfz * sfz) > rest2 * rest2);
+            const bool hb = b.hasb[p] != 0.0;
+            const bool brk = e1 | e2;
+            const double mode = e1 ? 1.0 : 2.0;
+            b.broke[p] = (hb & brk) ? mode : 0.0;
+            b.bfn[p] = brk ? 0.0 : sfn;
+            b.bfsx[p] = brk ? 0.0 : sfx;
+            b.bfsy[p] = brk ? 0.0 : sfy;
+            b.bfsz[p] = brk ? 0.0 : sfz;
+            b.bmt[p] = brk ? 0.0 : smt;
+            b.bmbx[p] = brk ? 0.0 : smx;
+            b.bmby[p] = brk ? 0.0 : smy;
+            b.bmbz[p] = brk ? 0.0 : smz;
+            // the bond's parts (none when broken or absent) and the contact's (none in a gap)
+            const bool live = hb & !brk;
+            const double pfn = live ? -sfn : 0.0;
+            const double pfx = live ? sfx : 0.0, pfy = live ? sfy : 0.0, pfz = live ? sfz : 0.0;
+            const double pmx = live ? smt * nx + smx : 0.0;
+            const double pmy = live ? smt * ny + smy : 0.0;
+            const double pmz = live ? smt * nz + smz : 0.0;
+            const bool tch = b.touch[p] != 0.0;
+            const double cfn = tch ? fn : 0.0;
+            const double cfx = tch ? fsx : 0.0, cfy = tch ? fsy : 0.0, cfz = tch ? fsz : 0.0;
+            if (!Roll) {
+                // as the force pass: one lever-arm product for both shear forces
+                const double ftx = cfx + pfx, fty = cfy + pfy, ftz = cfz + pfz;
+                const double fnt = cfn + pfn;
+                b.fx[p] = fnt * nx + ftx;
+                b.fy[p] = fnt * ny + fty;
+                b.fz[p] = fnt * nz + ftz;
+                const double qx = ny * ftz - nz * fty, qy = nz * ftx - nx * ftz, qz = nx * fty - ny * ftx;
+                t1x = pmx - cr1 * qx; t1y = pmy - cr1 * qy; t1z = pmz - cr1 * qz;
+                t2x = -(cr2 * qx) - pmx; t2y = -(cr2 * qy) - pmy; t2z = -(cr2 * qz) - pmz;
+            } else {
+                // the contact (with its rolling moment), then the bond added
+                b.fx[p] = (cfn * nx + cfx) + (pfn * nx + pfx);
+                b.fy[p] = (cfn * ny + cfy) + (pfn * ny + pfy);
+                b.fz[p] = (cfn * nz + cfz) + (pfn * nz + pfz);
+                const double qx = ny * pfz - nz * pfy, qy = nz * pfx - nx * pfz, qz = nx * pfy - ny * pfx;
+                t1x = (tch ? t1x : 0.0) + (pmx - cr1 * qx);
+                t1y = (tch ? t1y : 0.0) + (pmy - cr1 * qy);
+                t1z = (tch ? t1z : 0.0) + (pmz - cr1 * qz);
+                t2x = (tch ? t2x : 0.0) + (-(cr2 * qx) - pmx);
+                t2y = (tch ? t2y : 0.0) + (-(cr2 * qy) - pmy);
+                t2z = (tch ? t2z : 0.0) + (-(cr2 * qz) - pmz);
+            }
+        }
         b.t1x[p] = t1x;
         b.t1y[p] = t1y;
         b.t1z[p] = t1z;
@@ -126,11 +203,19 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
 
 template <bool Rolling>
 void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    if (Rolling && pm.rolling == kRollRRLinear) batch_loop<true>(b, n, pm, dt);
-    else batch_loop<false>(b, n, pm, dt);
+    if (Rolling && pm.rolling == kRollRRLinear) batch_loop<true, false>(b, n, pm, dt);
+    else batch_loop<false, false>(b, n, pm, dt);
+}
+
+template <bool Rolling>
+void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
+    if (Rolling && pm.rolling == kRollRRLinear) batch_loop<true, true>(b, n, pm, dt);
+    else batch_loop<false, true>(b, n, pm, dt);
 }
 
 template void plain_contact_batch<false>(ContactBatch&, int, const ContactParams&, double);
 template void plain_contact_batch<true>(ContactBatch&, int, const ContactParams&, double);
+template void bonded_contact_batch<false>(ContactBatch&, int, const ContactParams&, double);
+template void bonded_contact_batch<true>(ContactBatch&, int, const ContactParams&, double);
 
 }  // namespace seepdem

@@ -32,6 +32,13 @@ struct ContactBatch {
     // rolling moment (slots 3-5)
     double hx[kContactBatch], hy[kContactBatch], hz[kContactBatch];
     double mx[kContactBatch], my[kContactBatch], mz[kContactBatch];
+    // parallel bonds (the Bond kernels): the lane has an intact bond (1) or none (0), and
+    // touches (1) or is a bonded gap (0, no contact part); in and out: the bond state
+    // (kPBFn, kPBFs, kPBMt, kPBMb of contact/params.hpp); out: its break mode (0, 1, 2)
+    double hasb[kContactBatch], touch[kContactBatch];
+    double bfn[kContactBatch], bfsx[kContactBatch], bfsy[kContactBatch], bfsz[kContactBatch];
+    double bmt[kContactBatch], bmbx[kContactBatch], bmby[kContactBatch], bmbz[kContactBatch];
+    double broke[kContactBatch];
     // out: force on ball 1, moments on balls 1 and 2
     double fx[kContactBatch], fy[kContactBatch], fz[kContactBatch];
     double t1x[kContactBatch], t1y[kContactBatch], t1z[kContactBatch];
@@ -40,6 +47,7 @@ struct ContactBatch {
     std::int32_t i[kContactBatch], j[kContactBatch];
     std::int64_t entry[kContactBatch], here[kContactBatch];
     double* rec[kContactBatch];   // the pair's history record, nullptr: a first touch
+    std::int64_t bond[kContactBatch];   // the lane's bond in the bond list (Bond kernels)
 };
 
 struct ContactParams;
@@ -49,5 +57,12 @@ struct ContactParams;
 // true: kernel_mode(p) <= kKernelRolling, the rrlinear moment (if p has it) in m.
 template <bool Rolling>
 void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt);
+
+// The same with the parallel bond of p (p.bond == kBondParallel) on the lanes with hasb = 1,
+// added as the force pass adds parallel_bond_part to the contact (contact/evaluate.hpp), its
+// strengths tested (broke; a broken bond carries nothing and its state is zeroed).  Lanes
+// with touch = 0 are bonded gaps: the bond alone (their shear spring out is meaningless).
+template <bool Rolling>
+void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt);
 
 }  // namespace seepdem
