@@ -469,16 +469,20 @@ void Engine::compute_forces_impl(bool advance) {
             auto run_batch = [&]() {
                 if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
                 else plain_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
+                // the open row and its sums in locals: the captured ones have escaped, and
+                // every store to a force array would write them back and reload them
+                std::int64_t row = cur;
+                Vec3 fr = fi, tr = ti;
                 for (int p = 0; p < nlane; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
-                    if (i != cur) {
-                        if (cur >= 0) {
-                            add3(F, cur, fi);
-                            add3(T, cur, ti);
+                    if (i != row) {
+                        if (row >= 0) {
+                            add3(F, row, fr);
+                            add3(T, row, tr);
                         }
-                        cur = i;
-                        fi = {0, 0, 0};
-                        ti = {0, 0, 0};
+                        row = i;
+                        fr = {0, 0, 0};
+                        tr = {0, 0, 0};
                     }
                     if (Bonds && bbond && B.hasb[p] != 0.0) {
                         double* s = bstate + B.bond[p] * kPBState;
@@ -498,21 +502,21 @@ void Engine::compute_forces_impl(bool advance) {
                         }
                     }
                     if (!Bonds || B.touch[p] != 0.0) {   // (a bonded gap has no contact history)
-                        double hs[6] = {B.hx[p], B.hy[p], B.hz[p], 0.0, 0.0, 0.0};
-                        if (Hc == 6) {
-                            hs[3] = B.mx[p];
-                            hs[4] = B.my[p];
-                            hs[5] = B.mz[p];
-                        }
-                        if (B.rec[p] != nullptr) {
-                            for (int c = 0; c < Hc; ++c) B.rec[p][c] = hs[c];
-                        } else if (any_set(hs, Hc)) {
-                            new_record(B.entry[p], B.here[p], hs);
+                        if (double* rp = B.rec[p]; rp != nullptr) {
+                            rp[0] = B.hx[p]; rp[1] = B.hy[p]; rp[2] = B.hz[p];
+                            if (Hc == 6) {
+                                rp[3] = B.mx[p]; rp[4] = B.my[p]; rp[5] = B.mz[p];
+                            }
+                        } else {
+                            const double hs[6] = {B.hx[p], B.hy[p], B.hz[p],
+                                                  Hc == 6 ? B.mx[p] : 0.0, Hc == 6 ? B.my[p] : 0.0,
+                                                  Hc == 6 ? B.mz[p] : 0.0};
+                            if (any_set(hs, Hc)) new_record(B.entry[p], B.here[p], hs);
                         }
                     }
                     const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
-                    fi = fi + f;
-                    ti = ti + Vec3{B.t1x[p], B.t1y[p], B.t1z[p]};
+                    fr = fr + f;
+                    tr = tr + Vec3{B.t1x[p], B.t1y[p], B.t1z[p]};
                     if (j >= i0 && j < i1) {
                         add3(F, j, -f);
                         add3(T, j, Vec3{B.t2x[p], B.t2y[p], B.t2z[p]});
@@ -520,6 +524,9 @@ void Engine::compute_forces_impl(bool advance) {
                         owed.push_back({j, {-f.x, -f.y, -f.z}, {B.t2x[p], B.t2y[p], B.t2z[p]}});
                     }
                 }
+                cur = row;
+                fi = fr;
+                ti = tr;
                 nlane = 0;
             };
             for (std::int64_t i = i0; i < i1; ++i) {
