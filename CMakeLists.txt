@@ -36,6 +36,13 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     check_cxx_compiler_flag(-march=native SEEPDEM_HAS_MARCH_NATIVE)
     if(SEEPDEM_HAS_MARCH_NATIVE)
       target_compile_options(seepdem_core PRIVATE -march=native)
+      # 256-bit vectors where the CPU has them: GCC 12 tunes a CPU it does not know (the
+      # AMD EPYC of our 2-core machines) as znver1, which prefers 128-bit vectors and halves
+      # the width of the vectorised kernels.  Where 256 is already the choice this is a no-op.
+      check_cxx_compiler_flag(-mprefer-vector-width=256 SEEPDEM_HAS_PREFER_256)
+      if(SEEPDEM_HAS_PREFER_256)
+        target_compile_options(seepdem_core PRIVATE -mprefer-vector-width=256)
+      endif()
     endif()
   endif()
   # The fluid force pass (fluid_kernel.hpp): no errno from sqrt and no FP traps, so that its
