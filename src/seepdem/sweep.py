@@ -248,6 +248,7 @@ def _execute(job: dict) -> dict:
     threads = job["threads"]
     if job["parallel"]:                         # a worker process (in-process runs leave the environment alone)
         os.environ["SEEPDEM_NUM_THREADS"] = str(threads)
+        _unpin_this_thread()
     from .io.case import run_case
     from .io.runner import CHECKPOINT, Diverged, Interrupted, resume_run
 
@@ -255,7 +256,8 @@ def _execute(job: dict) -> dict:
     rec = {"status": "failed", "error": None, "started": _now(), "finished": None,
            "worker": {"host": socket.gethostname(), "pid": os.getpid(),
                       "SEEPDEM_BIND": os.environ.get("SEEPDEM_BIND"),
-                      "OMP_PROC_BIND": os.environ.get("OMP_PROC_BIND"), "threads": threads},
+                      "OMP_PROC_BIND": os.environ.get("OMP_PROC_BIND"), "threads": threads,
+                      "cores": _cores()},
            "warnings": []}
     if os.environ.get("OMP_PROC_BIND") == "true" and job["parallel"]:
         rec["warnings"].append("this worker pins its threads to cores (OMP_PROC_BIND=true): runs sharing the "
@@ -324,6 +326,22 @@ def _cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:                      # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def _unpin_this_thread():
+    """Give the calling thread, and the OpenMP threads it will start, every core of the machine.
+
+    A process inherits the CPU mask of the thread that spawned it. ``seepdem sweep`` imports
+    seepdem (OMP_PROC_BIND=true) and runs OpenMP regions before it starts the cluster, which
+    pins its main thread to the first core; the workers it spawns then all ran on that one core
+    (two 1-thread runs at 42 % of a core each, measured). Only for unpinned workers
+    (``SEEPDEM_BIND=0``)."""
+    if os.environ.get("SEEPDEM_BIND") != "0":
+        return
+    try:
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (AttributeError, OSError, ValueError):   # pragma: no cover - not Linux, or a restricted cpuset
+        pass
 
 
 @contextlib.contextmanager

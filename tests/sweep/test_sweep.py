@@ -163,8 +163,17 @@ def test_local_dask_cluster_runs_unpinned_worker_processes(tmp_path):
     pytest.importorskip("distributed")
     names = ("SEEPDEM_BIND", "SEEPDEM_NUM_THREADS", "OMP_NUM_THREADS", "OMP_PROC_BIND")
     env_before = {k: os.environ.get(k) for k in names}
-    s = sweep.run_sweep(CASE, {"servos.0.stress": [1e4, 1e5]}, tmp_path, workers=2, quiet=True,
-                        overrides=SHORT, plots=False)
+    # this process pinned to one core, as libgomp pins a pinned process's main thread: the
+    # workers inherit that mask, and must still get every core
+    mask = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, range(os.cpu_count()))
+    cores = len(os.sched_getaffinity(0))                   # what an unpinned thread gets here
+    os.sched_setaffinity(0, {min(mask)})
+    try:
+        s = sweep.run_sweep(CASE, {"servos.0.stress": [1e4, 1e5]}, tmp_path, workers=2, quiet=True,
+                            overrides=SHORT, plots=False)
+    finally:
+        os.sched_setaffinity(0, mask)
     assert s["counts"]["done"] == 2
     rec = record(tmp_path)
     assert rec["mode"] == "local" and rec["workers"] == 2
@@ -172,6 +181,7 @@ def test_local_dask_cluster_runs_unpinned_worker_processes(tmp_path):
         w = r["worker"]
         assert w["pid"] != os.getpid()                    # in a worker process
         assert w["SEEPDEM_BIND"] == "0" and w["OMP_PROC_BIND"] != "true" and w["threads"] == 1
+        assert w["cores"] == cores                         # not the one core this process had
         assert read_sidecar(Path(r["folder"]) / "servo_box.csv")["threads"] == 1
     assert {k: os.environ.get(k) for k in names} == env_before          # this process's is restored
 
