@@ -486,10 +486,7 @@ void Engine::compute_forces_impl(bool advance) {
                     }
                     if (Bonds && bbond && B.hasb[p] != 0.0) {
                         double* s = bstate + B.bond[p] * kPBState;
-                        s[kPBFn] = B.bfn[p];
-                        s[kPBFs] = B.bfsx[p]; s[kPBFs + 1] = B.bfsy[p]; s[kPBFs + 2] = B.bfsz[p];
-                        s[kPBMt] = B.bmt[p];
-                        s[kPBMb] = B.bmbx[p]; s[kPBMb + 1] = B.bmby[p]; s[kPBMb + 2] = B.bmbz[p];
+                        for (int c = 0; c < kPBState; ++c) s[c] = B.bs[c][p];
                         if (B.broke[p] != 0.0) {
                             bkeep[B.bond[p]] = 0;
                             ++nbroke;
@@ -561,14 +558,7 @@ void Engine::compute_forces_impl(bool advance) {
                         B.bond[q] = qb;
                         if (kb) {
                             const double* s = qb >= 0 ? bstate + qb * kPBState : nullptr;
-                            B.bfn[q] = s ? s[kPBFn] : 0.0;
-                            B.bfsx[q] = s ? s[kPBFs] : 0.0;
-                            B.bfsy[q] = s ? s[kPBFs + 1] : 0.0;
-                            B.bfsz[q] = s ? s[kPBFs + 2] : 0.0;
-                            B.bmt[q] = s ? s[kPBMt] : 0.0;
-                            B.bmbx[q] = s ? s[kPBMb] : 0.0;
-                            B.bmby[q] = s ? s[kPBMb + 1] : 0.0;
-                            B.bmbz[q] = s ? s[kPBMb + 2] : 0.0;
+                            for (int c = 0; c < kPBState; ++c) B.bs[c][q] = s ? s[c] : 0.0;
                         }
                     }
                     B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;

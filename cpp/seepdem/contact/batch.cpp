@@ -125,14 +125,18 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
             const double area = kPi * rb2;
             const double kna = pbkn * area, ksa = pbks * area;
             const double kn_dt = kna * dt, ks_dt = ksa * dt;
-            const double sfn = b.bfn[p] + kn_dt * vn;
-            const double usx = b.bfsx[p] - ks_dt * vrx, usy = b.bfsy[p] - ks_dt * vry, usz = b.bfsz[p] - ks_dt * vrz;
+            const double sfn = b.bs[kPBFn][p] + kn_dt * vn;
+            const double usx = b.bs[kPBFs][p] - ks_dt * vrx;
+            const double usy = b.bs[kPBFs + 1][p] - ks_dt * vry;
+            const double usz = b.bs[kPBFs + 2][p] - ks_dt * vrz;
             const double usn = usx * nx + usy * ny + usz * nz;
             const double sfx = usx - usn * nx, sfy = usy - usn * ny, sfz = usz - usn * nz;
             const double wrx = b.w1x[p] - b.w2x[p], wry = b.w1y[p] - b.w2y[p], wrz = b.w1z[p] - b.w2z[p];
-            const double smt = b.bmt[p] - (0.5 * rb2 * ks_dt) * (wrx * nx + wry * ny + wrz * nz);
+            const double smt = b.bs[kPBMt][p] - (0.5 * rb2 * ks_dt) * (wrx * nx + wry * ny + wrz * nz);
             const double kb = 0.25 * rb2 * kn_dt;
-            const double ubx = b.bmbx[p] - kb * wrx, uby = b.bmby[p] - kb * wry, ubz = b.bmbz[p] - kb * wrz;
+            const double ubx = b.bs[kPBMb][p] - kb * wrx;
+            const double uby = b.bs[kPBMb + 1][p] - kb * wry;
+            const double ubz = b.bs[kPBMb + 2][p] - kb * wrz;
             const double ubn = ubx * nx + uby * ny + ubz * nz;
             const double smx = ubx - ubn * nx, smy = uby - ubn * ny, smz = ubz - ubn * nz;
             // the strengths, multiplied through by A rb, compared squared (parallel_bond_part)
@@ -148,14 +152,14 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
             const bool brk = e1 | e2;
             const double mode = e1 ? 1.0 : 2.0;
             b.broke[p] = (hb & brk) ? mode : 0.0;
-            b.bfn[p] = brk ? 0.0 : sfn;
-            b.bfsx[p] = brk ? 0.0 : sfx;
-            b.bfsy[p] = brk ? 0.0 : sfy;
-            b.bfsz[p] = brk ? 0.0 : sfz;
-            b.bmt[p] = brk ? 0.0 : smt;
-            b.bmbx[p] = brk ? 0.0 : smx;
-            b.bmby[p] = brk ? 0.0 : smy;
-            b.bmbz[p] = brk ? 0.0 : smz;
+            b.bs[kPBFn][p] = brk ? 0.0 : sfn;
+            b.bs[kPBFs][p] = brk ? 0.0 : sfx;
+            b.bs[kPBFs + 1][p] = brk ? 0.0 : sfy;
+            b.bs[kPBFs + 2][p] = brk ? 0.0 : sfz;
+            b.bs[kPBMt][p] = brk ? 0.0 : smt;
+            b.bs[kPBMb][p] = brk ? 0.0 : smx;
+            b.bs[kPBMb + 1][p] = brk ? 0.0 : smy;
+            b.bs[kPBMb + 2][p] = brk ? 0.0 : smz;
             // the bond's parts (none when broken or absent) and the contact's (none in a gap)
             const bool live = hb & !brk;
             const double pfn = live ? -sfn : 0.0;

@@ -17,6 +17,8 @@
 
 #include <cstdint>
 
+#include "params.hpp"
+
 namespace seepdem {
 
 constexpr int kContactBatch = 32;   // pairs per batch (~10 kB of local arrays per thread)
@@ -33,11 +35,11 @@ struct ContactBatch {
     double hx[kContactBatch], hy[kContactBatch], hz[kContactBatch];
     double mx[kContactBatch], my[kContactBatch], mz[kContactBatch];
     // parallel bonds (the Bond kernels): the lane has an intact bond (1) or none (0), and
-    // touches (1) or is a bonded gap (0, no contact part); in and out: the bond state
-    // (kPBFn, kPBFs, kPBMt, kPBMb of contact/params.hpp); out: its break mode (0, 1, 2)
+    // touches (1) or is a bonded gap (0, no contact part); in and out: the bond state, its
+    // component c (the kPB* offsets of contact/params.hpp) at bs[c][lane]; out: its break
+    // mode (0, 1, 2)
     double hasb[kContactBatch], touch[kContactBatch];
-    double bfn[kContactBatch], bfsx[kContactBatch], bfsy[kContactBatch], bfsz[kContactBatch];
-    double bmt[kContactBatch], bmbx[kContactBatch], bmby[kContactBatch], bmbz[kContactBatch];
+    double bs[kPBState][kContactBatch];
     double broke[kContactBatch];
     // out: force on ball 1, moments on balls 1 and 2
     double fx[kContactBatch], fy[kContactBatch], fz[kContactBatch];
@@ -49,8 +51,6 @@ struct ContactBatch {
     double* rec[kContactBatch];   // the pair's history record, nullptr: a first touch
     std::int64_t bond[kContactBatch];   // the lane's bond in the bond list (Bond kernels)
 };
-
-struct ContactParams;
 
 // Evaluate lanes [0, n) of b, pairs that all touch and all have the contact model p, advancing
 // the springs by dt.  Rolling = false: kernel_mode(p) == kKernelPlain (the m arrays unused);
