@@ -307,7 +307,7 @@ void Engine::compute_forces_impl(bool advance) {
     const double* v = balls.vel.data();
     const double* w = balls.omega.data();
     const double* r = balls.radius.data();
-    const Particles::Masses m = balls.masses();
+    const Particles::Masses m_all = balls.masses();
     const std::int64_t* ids = balls.id.data();
     const double* applied = balls.applied_force.empty() ? nullptr : balls.applied_force.data();
     const std::int32_t* grp = balls.group.data();
@@ -372,10 +372,14 @@ void Engine::compute_forces_impl(bool advance) {
     }
     const double* gacc = gacc_.data();
 
-#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke)
+    // the arrays' pointers private to each thread: shared ones live in memory and are
+    // reloaded after every store that could alias them (the entry loop's hot loads)
+#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke) \
+    firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
+        const Particles::Masses m = m_all;   // (private, as the pointers above)
         auto& owed = foreign_[t];
         auto& broke = tbreaks_[t];
         auto& gone = gone_[t];
@@ -422,7 +426,7 @@ void Engine::compute_forces_impl(bool advance) {
         struct EntryHead {
             std::int32_t raw, j;
             Vec3 d;
-            double rsum, d2;
+            double rj, rsum, d2;
             std::int64_t here;
             double* he;
         };
@@ -431,7 +435,8 @@ void Engine::compute_forces_impl(bool advance) {
             q.raw = nb[e];
             q.j = NeighborList::other(q.raw);
             q.d = xi - load3(x, q.j);
-            q.rsum = ri + r[q.j];
+            q.rj = r[q.j];
+            q.rsum = ri + q.rj;
             q.d2 = norm2(q.d);
             q.here = rec;
             q.he = NeighborList::owns_record(q.raw) ? hist + static_cast<std::size_t>(rec++) * (Hc ? Hc : H) : nullptr;
@@ -466,14 +471,20 @@ void Engine::compute_forces_impl(bool advance) {
             bool bbond = false;      // ... and whether it has the parallel bond
             std::int64_t cur = -1;   // the row whose sums fi, ti are open
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
+            double* const F_ = F, * const T_ = T;
+            const std::int64_t i0_ = i0, i1_ = i1;
             auto run_batch = [&]() {
                 if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
                 else plain_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
-                // the open row and its sums in locals: the captured ones have escaped, and
-                // every store to a force array would write them back and reload them
+                // the open row, its sums, the lane count, the block and the arrays in locals:
+                // the captured ones have escaped, and every store to a force array would
+                // write them back or reload them
                 std::int64_t row = cur;
                 Vec3 fr = fi, tr = ti;
-                for (int p = 0; p < nlane; ++p) {
+                double* const F = F_, * const T = T_;
+                const std::int64_t i0 = i0_, i1 = i1_;
+                const int nlanes = nlane;
+                for (int p = 0; p < nlanes; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
                     if (i != row) {
                         if (row >= 0) {
@@ -531,7 +542,7 @@ void Engine::compute_forces_impl(bool advance) {
                 const double ri = r[i], mi = m(i);
                 const int gi = grp[i];
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
-                    const auto [raw, j, d, rsum, d2, here, he] = entry_head(e, xi, ri);
+                    const auto [raw, j, d, rj, rsum, d2, here, he] = entry_head(e, xi, ri);
                     // the parallel bond of the pair, if any (attached bonds run in entry order)
                     const std::int64_t qb = (Bonds && NeighborList::has_bond(raw)) ? bq++ : -1;
                     const bool apart = d2 >= rsum * rsum;
@@ -539,13 +550,17 @@ void Engine::compute_forces_impl(bool advance) {
                         if (he != nullptr) drop_record(e, raw, here);
                         if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
                     }
-                    const int k = pair[gi * ng + grp[j]];
+                    const int gj = grp[j];
+                    const int k = pair[gi * ng + gj];
                     if (k < 0) {
                         missing_model = missing_model || !apart;   // a bond without a model is inert
                         continue;
                     }
                     const bool kb = Bonds && models[k].bond == kBondParallel;
                     if (apart && !kb) continue;   // an inert bond across a gap: nothing
+                    // the pair's loads before the batch's stores (which could alias them)
+                    const double mj = m.m != nullptr ? m.m[j] : m.coef[gj] * (rj * rj * rj);
+                    const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
                     if (k != bk) {   // one model per batch
                         if (nlane > 0) run_batch();
                         bk = k;
@@ -562,9 +577,8 @@ void Engine::compute_forces_impl(bool advance) {
                         }
                     }
                     B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
-                    B.r1[q] = ri; B.r2[q] = r[j];
-                    B.m1[q] = mi; B.m2[q] = m(j);
-                    const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
+                    B.r1[q] = ri; B.r2[q] = rj;
+                    B.m1[q] = mi; B.m2[q] = mj;
                     B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
                     B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
                     B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
@@ -598,7 +612,7 @@ void Engine::compute_forces_impl(bool advance) {
                 const int gi = grp[i];
                 Vec3 fi{0, 0, 0}, ti{0, 0, 0};
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
-                    const auto [raw, j, d, rsum, d2, here, he0] = entry_head(e, xi, ri);
+                    const auto [raw, j, d, rj, rsum, d2, here, he0] = entry_head(e, xi, ri);
                     double* he = he0;
                     // the parallel bond of the pair, if any (attached bonds run in entry order)
                     const std::int64_t qb = (anyb && NeighborList::has_bond(raw)) ? bq++ : -1;
@@ -613,7 +627,7 @@ void Engine::compute_forces_impl(bool advance) {
                         continue;
                     }
                     const ContactGeom g =
-                        ball_pair_geom(d, std::sqrt(d2), ri, r[j], mi, m(j), vi, load3(v, j), wi, load3(w, j));
+                        ball_pair_geom(d, std::sqrt(d2), ri, rj, mi, m(j), vi, load3(v, j), wi, load3(w, j));
                     ContactResult c;
                     if (!apart) {
                         // a first touch runs on zeros; what it leaves becomes a record after the pass
