@@ -559,7 +559,7 @@ void Engine::compute_forces_impl(bool advance) {
                     const bool kb = Bonds && models[k].bond == kBondParallel;
                     if (apart && !kb) continue;   // an inert bond across a gap: nothing
                     // the pair's loads before the batch's stores (which could alias them)
-                    const double mj = m.m != nullptr ? m.m[j] : m.coef[gj] * (rj * rj * rj);
+                    const double mj = m.of(j, gj, rj);
                     const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
                     if (k != bk) {   // one model per batch
                         if (nlane > 0) run_batch();

@@ -46,6 +46,10 @@ struct Particles {
         SEEPDEM_HD double operator()(std::int64_t i) const {
             return m != nullptr ? m[i] : coef[grp[i]] * (r[i] * r[i] * r[i]);
         }
+        // the same, from the ball's group and radius where the caller has them loaded
+        SEEPDEM_HD double of(std::int64_t i, std::int32_t g, double ri) const {
+            return m != nullptr ? m[i] : coef[g] * (ri * ri * ri);
+        }
     };
     Masses masses() const {
         return {masses_stored ? mass.data() : nullptr, mass_coef.data(), group.data(), radius.data()};
