@@ -87,6 +87,8 @@ void bind_engine(nb::module_& m) {
                      [](Engine& e, std::array<double, 3> g) { e.gravity = vec(g); })
         .def_prop_ro("next_id", &Engine::next_id)
         .def_prop_ro("num_pairs", [](const Engine& e) { return e.nl.num_pairs(); })
+        .def_prop_ro("num_contact_models", [](const Engine& e) { return e.table.models.size(); },
+                     "distinct contact models in the table (pairs of groups with the same model share one)")
         .def_prop_ro("num_history_records", [](const Engine& e) { return e.nl.num_records(); })
         .def_prop_ro("num_wall_candidates", [](const Engine& e) { return static_cast<std::int64_t>(e.nl.wc_ball.size()); })
         .def_prop_ro("builds", [](const Engine& e) { return e.nl.builds; })

@@ -63,8 +63,11 @@ void ContactTable::resize(int n) {
 
 void ContactTable::set(int ga, int gb, const ContactParams& p) {
     if (ga < 0 || gb < 0 || ga >= ngroups || gb >= ngroups) throw std::out_of_range("group index");
-    int k = static_cast<int>(models.size());
-    models.push_back(p);
+    // one index per distinct model: the force pass batches the pairs of one model together,
+    // so that groups with the same model (the usual case) share their batches
+    int k = 0;
+    while (k < static_cast<int>(models.size()) && !same_params(models[k], p)) ++k;
+    if (k == static_cast<int>(models.size())) models.push_back(p);
     pair[ga * ngroups + gb] = k;
     pair[gb * ngroups + ga] = k;
 }

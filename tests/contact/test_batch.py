@@ -135,3 +135,72 @@ def test_batched_parallel_bonds_match_the_scalar_loop(rolling, threads):
         np.testing.assert_allclose(pb[k], pa[k], rtol=0, atol=1e-9 * scale)
     xa, xb = a.balls.position[a.index_of(ids)], b.balls.position[b.index_of(ids)]
     np.testing.assert_allclose(xb, xa, rtol=0, atol=1e-11)
+
+
+def test_groups_with_the_same_model_share_it():
+    """The contact table keeps one index per distinct model (ContactTable::set), so that the
+    force pass batches the pairs of several groups together: a three-group bed with one model
+    runs the same numbers as the same bed in one group, and a model that differs in one bit of
+    one coefficient stays a model of its own."""
+    rng = np.random.default_rng(7)
+    n = 400
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(10), np.arange(4), indexing="ij"), -1).reshape(-1, 3)
+    pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
+    r = rng.choice([0.0022, 0.0026, 0.003], n)
+    vel = rng.normal(0, 0.05, (n, 3))
+    # the balls in group order, in both beds: the same indices, so the same sums
+    kind = np.searchsorted([0.0024, 0.0028], r)
+    order = np.argsort(kind, kind="stable")
+    pos, r, vel, kind = pos[order], r[order], vel[order], kind[order]
+    model = ContactModel(normal=Linear(kn=50.0, ks=25.0), damping=Viscous(0.3, 0.0), tangential=LinearSpring(0.4),
+                         rolling=RRLinear(0.2))
+
+    def bed(groups: bool, model_12=None):
+        m = seepdem.Model(threads=1)
+        m.sort_interval = 0   # (the sorts count builds, and every add_balls builds)
+        names = np.array(["a", "b", "c"])[kind] if groups else np.full(n, "a")
+        ids = np.empty(n, dtype=np.int64)
+        for g in dict.fromkeys(names):
+            s = names == g
+            ids[s] = m.add_balls(pos[s], r[s], group=str(g), velocity=vel[s])
+        m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.054, 0.03])
+        m.set_contact(model)
+        if model_12 is not None:
+            m.set_contact(model_12, between=("a", "b"))
+        m.gravity = (0, 0, -9.81)
+        m.dt = 0.2 * m.critical_timestep()
+        return m, ids
+
+    one, ids1 = bed(False)
+    three, ids3 = bed(True)
+    assert one._engine.num_contact_models == 1
+    assert three._engine.num_contact_models == 1   # walls and all six pairs of groups
+    one.cycle(300)
+    three.cycle(300)
+    assert one.stats()["pairs"] > 300
+    np.testing.assert_array_equal(three.balls.position[three.index_of(ids3)], one.balls.position[one.index_of(ids1)])
+    np.testing.assert_array_equal(three.balls.angular_velocity[three.index_of(ids3)],
+                                  one.balls.angular_velocity[one.index_of(ids1)])
+    # one bit of one coefficient apart: two models, and the a-b pairs follow their own
+    kn2 = np.nextafter(50.0, 100.0)
+    other = ContactModel(normal=Linear(kn=kn2, ks=25.0), damping=Viscous(0.3, 0.0), tangential=LinearSpring(0.4),
+                         rolling=RRLinear(0.2))
+    mixed, idsm = bed(True, other)
+    assert mixed._engine.num_contact_models == 2
+    mixed.cycle(1)
+    three1, _ = bed(True)
+    three1.cycle(1)
+    c, c3 = mixed.contacts(), three1.contacts()
+    np.testing.assert_array_equal(c["i1"], c3["i1"])
+    np.testing.assert_array_equal(c["i2"], c3["i2"])
+    g = mixed.balls.group
+    a, b = mixed.group_index("a"), mixed.group_index("b")
+    balls = c["i2"] >= 0
+    gi, gj = g[c["i1"]], np.where(balls, g[np.maximum(c["i2"], 0)], -1)
+    ab = balls & (((gi == a) & (gj == b)) | ((gi == b) & (gj == a)))
+    assert ab.sum() > 20
+    fn, fn3 = np.linalg.norm(c["fn"], axis=1), np.linalg.norm(c3["fn"], axis=1)
+    np.testing.assert_array_equal(fn[~ab], fn3[~ab])
+    # the a-b contacts felt the other kn (one ulp of kn changes kn * overlap in about half of them)
+    assert np.mean(fn[ab] != fn3[ab]) > 0.2
+    np.testing.assert_allclose(fn[ab], fn3[ab], rtol=1e-12)

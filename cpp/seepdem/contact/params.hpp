@@ -8,6 +8,8 @@
 // This struct is plain data (copyable to a GPU as is).
 #pragma once
 
+#include <cstring>
+
 namespace seepdem {
 
 enum NormalKind : int { kNormalLinear = 0, kNormalHertz = 1 };
@@ -59,6 +61,23 @@ struct ContactParams {
     double pb_tanfa = 0.0;    // tangent of the friction angle [-]
     double pb_mcf = 1.0;      // moment contribution factor beta [-]
 };
+
+// Every field of ContactParams, once (X(name) for each): the bindings and same_params use it.
+#define SEEPDEM_CONTACT_PARAMS_FIELDS(X)                                                          \
+    X(normal) X(from_modulus) X(kn) X(ks) X(emod) X(kratio) X(estar) X(gstar) X(damping)          \
+    X(beta_n) X(beta_s) X(restitution) X(no_tension) X(tangential) X(fric) X(rolling) X(rfric)    \
+    X(rdamp) X(twisting) X(tfric) X(cohesion) X(ced) X(bond) X(cb_tension) X(cb_shear)            \
+    X(pb_radmult) X(pb_kn) X(pb_ks) X(pb_ten) X(pb_coh) X(pb_tanfa) X(pb_mcf)
+
+// The same model: every field the same, bit for bit (so that either gives the same numbers;
+// -0.0 and 0.0 or two NaNs with other payloads count as different).
+inline bool same_params(const ContactParams& a, const ContactParams& b) {
+    bool same = true;
+#define SEEPDEM_SAME(name) same = same && std::memcmp(&a.name, &b.name, sizeof a.name) == 0;
+    SEEPDEM_CONTACT_PARAMS_FIELDS(SEEPDEM_SAME)
+#undef SEEPDEM_SAME
+    return same;
+}
 
 // History layout: fixed offsets; the engine-wide stride is the largest end used by any
 // model in the table (3 doubles for a plain linear model).  A parallel bond keeps its state
