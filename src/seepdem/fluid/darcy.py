@@ -643,6 +643,7 @@ def _iterate(prob, p, newton, picard, rtol, lin_rtol, max_iter, linear_solver, r
         if it == max_iter:
             break
         stats["iterations"] += 1
+        accepted = None   # the faces of the accepted line-search trial (Newton)
         if picard:
             # frozen mobilities 1/(a + b|q|) on every face, |q| under-relaxed
             Fp = F if picard_F is None else picard_F
@@ -691,11 +692,14 @@ def _iterate(prob, p, newton, picard, rtol, lin_rtol, max_iter, linear_solver, r
                     trial = p + alpha * dp
                     Ft, _, _ = prob.faces(trial, tang, True)
                     if float(np.linalg.norm(prob.residual(trial, Ft))) <= (1.0 - 1e-4 * alpha) * norm0:
+                        accepted = Ft
                         break
                     alpha *= 0.5
                 p = p + alpha * dp
         if forch:
-            Fn, _, _ = prob.faces(p, tang, True)
+            # the accepted trial's faces are those at the new p (the same sum, the same tangential
+            # speeds): no second evaluation of the face law
+            Fn = accepted if accepted is not None else prob.faces(p, tang, True)[0]
             tang = prob.tangential(Fn)
     raise ConvergenceError(f"{'Forchheimer' if forch else 'Darcy'} flow solve did not converge",
                            iterations=max_iter, residual=res, tolerance=rtol)
