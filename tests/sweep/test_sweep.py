@@ -19,7 +19,8 @@ from seepdem.io import runner as R
 from seepdem.io.plots import read_columns
 from seepdem.io.timeseries import read_sidecar
 
-CASE = Path(__file__).resolve().parents[2] / "cases" / "sweep" / "servo_box.toml"
+CASES = Path(__file__).resolve().parents[2] / "cases"
+CASE = CASES / "sweep" / "servo_box.toml"
 SHORT = ["run.steps=200", "recorder.interval=100", "specimen.porosity=0.75"]     # 100 balls, fast
 STRESSES = [1e4, 1e5, 1e6]
 
@@ -249,3 +250,34 @@ def test_comparison_plots_from_a_table_with_mass_loss_fluid_and_a_failed_run(tmp
                              **{k: [None] * 3 for k in ("mass.lost.small", "mass.lost.big",
                                                         "fluid.pressure_drop")}},
                             tmp_path / "none", ["servos.0.stress"]) == []
+
+
+def test_the_goaf_case_at_the_studys_seven_stresses_resumes_and_summarises(tmp_path):
+    """Issue 7's check on a reduced specimen: `seepdem sweep` of the goaf case (goaf_quick.toml,
+    the 1/8-scale specimen, cut to 1,200 steps) at the study's seven overburden stresses, one of
+    them interrupted first: every run done, the cut one resumed (and equal to a run that never
+    stopped), one summary row per stress, the comparison plots."""
+    case = CASES / "goaf" / "goaf_quick.toml"
+    stresses = ["1e6", "2e6", "3e6", "4e6", "5e6", "10e6", "15e6"]
+    short = ["run.steps=1200", "recorder.interval=400", "output.vtk_interval=0", "output.plots=false",
+             "output.checkpoint_interval=400"]
+    plan = sweep.plan_runs(case, {"servos.0.stress": stresses}, short)
+    cut = tmp_path / plan[5]["name"]
+    with pytest.raises(R.Interrupted):
+        C.run_case(plan[5]["case"], cut, threads=1, quiet=True, _stop_at=800)
+    assert (cut / R.CHECKPOINT).is_file()
+    rc = cli.main(["sweep", str(case), "--param", "servos.0.stress=" + ",".join(stresses), "--out", str(tmp_path),
+                   "--workers", "0", "--threads-per-run", "1", "--quiet", *sum((["--set", o] for o in short), [])])
+    assert rc == 0
+    runs = record(tmp_path)["runs"]
+    assert [r["action"] for r in runs] == ["fresh"] * 5 + ["resumed", "fresh"]
+    assert all(r["status"] == "done" for r in runs)
+    table = rows(tmp_path / sweep.SUMMARY_CSV)
+    assert [float(r["servos.0.stress"]) for r in table] == [float(s) for s in stresses]
+    assert all(int(r["steps"]) == 1200 for r in table)
+    assert {"roof_z", "disp.small.mean", "disp.big.max", "fluid.pressure_drop"} <= set(table[0])
+    assert all(p.stat().st_size > 0 for p in [tmp_path / "plots" / "displacement.png",
+                                              tmp_path / "plots" / "roof_displacement.png"])
+    ref = tmp_path / "ref"
+    C.run_case(plan[5]["case"], ref, threads=1, quiet=True)
+    assert (ref / "goaf_quick.csv").read_text() == (cut / "goaf_quick.csv").read_text()
