@@ -474,8 +474,6 @@ void Engine::compute_forces_impl(bool advance) {
             bool bbond = false;      // ... and whether it has the parallel bond
             std::int64_t cur = -1;   // the row whose sums fi, ti are open
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
-            double* const F_ = F, * const T_ = T;
-            const std::int64_t i0_ = i0, i1_ = i1;
             auto run_batch = [&]() {
                 if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
                 else plain_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
@@ -484,15 +482,15 @@ void Engine::compute_forces_impl(bool advance) {
                 // write them back or reload them
                 std::int64_t row = cur;
                 Vec3 fr = fi, tr = ti;
-                double* const F = F_, * const T = T_;
-                const std::int64_t i0 = i0_, i1 = i1_;
+                double* const Fb = F, * const Tb = T;
+                const std::int64_t lo = i0, hi = i1;
                 const int nlanes = nlane;
                 for (int p = 0; p < nlanes; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
                     if (i != row) {
                         if (row >= 0) {
-                            add3(F, row, fr);
-                            add3(T, row, tr);
+                            add3(Fb, row, fr);
+                            add3(Tb, row, tr);
                         }
                         row = i;
                         fr = {0, 0, 0};
@@ -528,9 +526,9 @@ void Engine::compute_forces_impl(bool advance) {
                     const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
                     fr = fr + f;
                     tr = tr + Vec3{B.t1x[p], B.t1y[p], B.t1z[p]};
-                    if (j >= i0 && j < i1) {
-                        add3(F, j, -f);
-                        add3(T, j, Vec3{B.t2x[p], B.t2y[p], B.t2z[p]});
+                    if (j >= lo && j < hi) {
+                        add3(Fb, j, -f);
+                        add3(Tb, j, Vec3{B.t2x[p], B.t2y[p], B.t2z[p]});
                     } else {
                         owed.push_back({j, {-f.x, -f.y, -f.z}, {B.t2x[p], B.t2y[p], B.t2z[p]}});
                     }

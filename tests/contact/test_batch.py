@@ -152,10 +152,13 @@ def test_groups_with_the_same_model_share_it():
     kind = np.searchsorted([0.0024, 0.0028], r)
     order = np.argsort(kind, kind="stable")
     pos, r, vel, kind = pos[order], r[order], vel[order], kind[order]
-    model = ContactModel(normal=Linear(kn=50.0, ks=25.0), damping=Viscous(0.3, 0.0), tangential=LinearSpring(0.4),
-                         rolling=RRLinear(0.2))
+    def rrlinear(kn):
+        return ContactModel(normal=Linear(kn=kn, ks=25.0), damping=Viscous(0.3, 0.0), tangential=LinearSpring(0.4),
+                            rolling=RRLinear(0.2))
 
-    def bed(groups: bool, model_12=None):
+    model = rrlinear(50.0)
+
+    def bed(groups: bool, model_ab=None):
         m = seepdem.Model(threads=1)
         m.sort_interval = 0   # (the sorts count builds, and every add_balls builds)
         names = np.array(["a", "b", "c"])[kind] if groups else np.full(n, "a")
@@ -165,8 +168,8 @@ def test_groups_with_the_same_model_share_it():
             ids[s] = m.add_balls(pos[s], r[s], group=str(g), velocity=vel[s])
         m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.054, 0.03])
         m.set_contact(model)
-        if model_12 is not None:
-            m.set_contact(model_12, between=("a", "b"))
+        if model_ab is not None:
+            m.set_contact(model_ab, between=("a", "b"))
         m.gravity = (0, 0, -9.81)
         m.dt = 0.2 * m.critical_timestep()
         return m, ids
@@ -182,10 +185,7 @@ def test_groups_with_the_same_model_share_it():
     np.testing.assert_array_equal(three.balls.angular_velocity[three.index_of(ids3)],
                                   one.balls.angular_velocity[one.index_of(ids1)])
     # one bit of one coefficient apart: two models, and the a-b pairs follow their own
-    kn2 = np.nextafter(50.0, 100.0)
-    other = ContactModel(normal=Linear(kn=kn2, ks=25.0), damping=Viscous(0.3, 0.0), tangential=LinearSpring(0.4),
-                         rolling=RRLinear(0.2))
-    mixed, idsm = bed(True, other)
+    mixed, _ = bed(True, rrlinear(np.nextafter(50.0, 100.0)))
     assert mixed._engine.num_contact_models == 2
     mixed.cycle(1)
     three1, _ = bed(True)

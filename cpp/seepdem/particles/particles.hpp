@@ -43,9 +43,7 @@ struct Particles {
         const double* coef;   // per group
         const std::int32_t* grp;
         const double* r;
-        SEEPDEM_HD double operator()(std::int64_t i) const {
-            return m != nullptr ? m[i] : coef[grp[i]] * (r[i] * r[i] * r[i]);
-        }
+        SEEPDEM_HD double operator()(std::int64_t i) const { return of(i, grp[i], r[i]); }
         // the same, from the ball's group and radius where the caller has them loaded
         SEEPDEM_HD double of(std::int64_t i, std::int32_t g, double ri) const {
             return m != nullptr ? m[i] : coef[g] * (ri * ri * ri);
