@@ -794,20 +794,7 @@ void Engine::compute_forces_impl(bool advance) {
         wl.fn_elastic = a[8];
     }
     // the records of this step's separations go, its first touches get theirs (in entry order)
-    if (upd) {
-        if (nt == 1) {
-            nl.merge_records(gone_[0], fresh_at_[0], fresh_hist_[0]);
-        } else {
-            auto cat = [nt](auto& lists, auto& into) {
-                into.clear();
-                for (int t = 0; t < nt; ++t) into.insert(into.end(), lists[t].begin(), lists[t].end());
-            };
-            cat(gone_, gone_all_);
-            cat(fresh_at_, fresh_at_all_);
-            cat(fresh_hist_, fresh_hist_all_);
-            nl.merge_records(gone_all_, fresh_at_all_, fresh_hist_all_);
-        }
-    }
+    if (upd) nl.merge_records(gone_.data(), fresh_at_.data(), fresh_hist_.data(), nt);
     // keep the per-thread buffers' memory in proportion to their use
     for (auto& f : foreign_)
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
@@ -816,10 +803,6 @@ void Engine::compute_forces_impl(bool advance) {
             if (f.capacity() > 4 * f.size() + 1024) std::vector<std::int64_t>(f).swap(f);
     for (auto& f : fresh_hist_)
         if (f.capacity() > 4 * f.size() + 4096) std::vector<double>(f).swap(f);
-    for (auto* f : {&gone_all_, &fresh_at_all_})
-        if (f->capacity() > 4 * f->size() + 1024) std::vector<std::int64_t>(*f).swap(*f);
-    if (fresh_hist_all_.capacity() > 4 * fresh_hist_all_.size() + 4096)
-        std::vector<double>(fresh_hist_all_).swap(fresh_hist_all_);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
     if (nbroke > 0) bonds.compact(bkeep);   // broken parallel bonds leave the list (in order: deterministic)
     forces_valid_ = true;
@@ -1190,8 +1173,7 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto& f : gone_) foreign += cap(f);
     for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);
-    foreign += cap(rec_count_) + cap(bond_count_) + cap(gone_all_) + cap(fresh_at_all_) + cap(fresh_hist_all_) +
-               cap(cbatch_) + cap(gacc_);
+    foreign += cap(rec_count_) + cap(bond_count_) + cap(cbatch_) + cap(gacc_);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
                       cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.mass_coef) + cap(balls.id) +

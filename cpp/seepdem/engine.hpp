@@ -184,8 +184,6 @@ private:
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
-    std::vector<std::int64_t> gone_all_, fresh_at_all_;   // the per-thread lists in thread order
-    std::vector<double> fresh_hist_all_;
     void sync_history_layout();
     std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
 };

@@ -78,3 +78,46 @@ def test_adding_balls_keeps_history():
     before = shear_by_pair(m, pairs)
     m.add_balls([[0.5, 0.5, 0.5]], 0.001)
     assert np.array_equal(shear_by_pair(m, pairs), before)
+
+
+def lattice_in_motion(threads):
+    """A jittered lattice of touching balls at random velocities: in every step contacts start
+    and end in every thread's block."""
+    rng = np.random.default_rng(11)
+    r = 0.001
+    g = np.stack(np.meshgrid(*[np.arange(12)] * 3, indexing="ij"), -1).reshape(-1, 3) * (2 * r - 1e-5)
+    m = seepdem.Model(threads=threads, skin=2e-4)
+    m.add_balls(g + rng.uniform(-2e-5, 2e-5, g.shape), r)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4, friction=0.5))
+    m.balls.velocity = rng.normal(0, 0.2, g.shape)
+    m.dt = 2e-6
+    return m
+
+
+def springs(m):
+    c = m.contacts()
+    key = np.minimum(c["id1"], c["id2"]) * 10**6 + np.maximum(c["id1"], c["id2"])
+    sign = np.where(c["id1"] < c["id2"], 1.0, -1.0)[:, None]
+    order = np.argsort(key)
+    return key[order], (sign * c["fs"])[order]
+
+
+def test_records_of_first_touches_and_separations_merge_in_place_across_threads():
+    """The force pass's per-thread lists of new and ended contacts are merged into the history
+    in place (no concatenated copy): with three threads every record lands where one thread
+    puts it, step after step, while contacts start and end."""
+    one, three = lattice_in_motion(1), lattice_in_motion(3)
+    changed = 0
+    last = None
+    for step in range(10):
+        one.cycle(1)
+        three.cycle(1)
+        k1, f1 = springs(one)
+        k3, f3 = springs(three)
+        assert np.array_equal(k1, k3), step
+        assert np.allclose(f3, f1, rtol=1e-9, atol=1e-12 * np.abs(f1).max()), step
+        if last is not None:
+            changed += len(np.setxor1d(last, k1))
+        last = k1
+    assert changed > 1000         # contacts did start and end in the steps compared
+    assert np.abs(f1).max() > 0   # ... with shear springs to carry

@@ -51,10 +51,35 @@ void NeighborList::set_history_layout(int nslots, const std::vector<double>& sig
     hist_sign = sign;
 }
 
-void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
-                                 const std::vector<double>& fresh_values) {
+namespace {
+
+// A list given in consecutive pieces, read front to back.
+struct PieceCursor {
+    const std::vector<std::int64_t>* p;
+    int n;
+    int t = 0;
+    std::size_t k = 0;
+    bool done() {
+        while (t < n && k >= p[t].size()) {
+            ++t;
+            k = 0;
+        }
+        return t >= n;
+    }
+    std::int64_t get() const { return p[t][k]; }   // (after done() is false)
+    void next() { ++k; }
+};
+
+}  // namespace
+
+void NeighborList::merge_records(const std::vector<std::int64_t>* gone, const std::vector<std::int64_t>* fresh_at,
+                                 const std::vector<double>* fresh_values, int pieces) {
     const std::size_t S = static_cast<std::size_t>(stride);
-    const std::size_t ng = gone.size(), nf = fresh_at.size();
+    std::size_t ng = 0, nf = 0;
+    for (int t = 0; t < pieces; ++t) {
+        ng += gone[t].size();
+        nf += fresh_at[t].size();
+    }
     if (ng == 0 && nf == 0) return;
     const std::size_t nold = hist.size() / S;
     const std::size_t nnew = nold - ng + nf;
@@ -67,17 +92,22 @@ void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const st
     // records is kept), then the fresh records fill the gaps.
     merge_runs_.clear();
     {
+        PieceCursor g{gone, pieces}, f{fresh_at, pieces};
         std::size_t gi = 0, fi = 0, i = 0;
         while (i < nold) {
-            while (fi < nf && static_cast<std::size_t>(fresh_at[fi]) <= i) ++fi;
-            if (gi < ng && static_cast<std::size_t>(gone[gi]) == i) {
+            while (!f.done() && static_cast<std::size_t>(f.get()) <= i) {
+                f.next();
+                ++fi;
+            }
+            if (!g.done() && static_cast<std::size_t>(g.get()) == i) {
+                g.next();
                 ++gi;
                 ++i;
                 continue;
             }
             std::size_t end = nold;
-            if (gi < ng) end = std::min(end, static_cast<std::size_t>(gone[gi]));
-            if (fi < nf) end = std::min(end, static_cast<std::size_t>(fresh_at[fi]));
+            if (!g.done()) end = std::min(end, static_cast<std::size_t>(g.get()));
+            if (!f.done()) end = std::min(end, static_cast<std::size_t>(f.get()));
             const std::int64_t shift = static_cast<std::int64_t>(fi) - static_cast<std::int64_t>(gi);
             if (shift != 0) merge_runs_.push_back({static_cast<std::int64_t>(i), static_cast<std::int64_t>(end - i), shift});
             i = end;
@@ -98,11 +128,19 @@ void NeighborList::merge_records(const std::vector<std::int64_t>& gone, const st
     for (auto it = merge_runs_.rbegin(); it != merge_runs_.rend(); ++it)
         if (it->shift > 0) move(*it);
     // fresh record k lands after the kept records before its place and the k fresh ones before it
-    std::size_t gi = 0;
-    for (std::size_t k = 0; k < nf; ++k) {
-        while (gi < ng && gone[gi] < fresh_at[k]) ++gi;
-        const std::size_t at = static_cast<std::size_t>(fresh_at[k]) - gi + k;
-        std::copy(fresh_values.data() + k * S, fresh_values.data() + (k + 1) * S, h + at * S);
+    PieceCursor g{gone, pieces};
+    std::size_t gi = 0, k = 0;
+    for (int t = 0; t < pieces; ++t) {
+        const double* vals = fresh_values[t].data();
+        for (std::size_t q = 0; q < fresh_at[t].size(); ++q, ++k) {
+            const std::int64_t place = fresh_at[t][q];
+            while (!g.done() && g.get() < place) {
+                g.next();
+                ++gi;
+            }
+            const std::size_t at = static_cast<std::size_t>(place) - gi + k;
+            std::copy(vals + q * S, vals + (q + 1) * S, h + at * S);
+        }
     }
     if (nnew < nold) hist.resize(nnew * S);
 }

@@ -75,9 +75,16 @@ public:
     // insert, for each fresh entry, its record `fresh_values` (stride doubles) in front of
     // old record `fresh_at` (the number of marked entries before it; its mark already set).
     // In place, each record moved at most once (none where the changes cancel); `hist` grows
-    // by at least a 32nd when it must (no doubling).
+    // by at least a 32nd when it must (no doubling).  Each list may come in `pieces`
+    // consecutive parts (the force pass's per-thread lists, in thread order; piece t of
+    // fresh_values holds the values of piece t of fresh_at), read in place: no concatenated
+    // copy (at a first step every contact is fresh, and a copy would raise the peak memory).
+    void merge_records(const std::vector<std::int64_t>* gone, const std::vector<std::int64_t>* fresh_at,
+                       const std::vector<double>* fresh_values, int pieces);
     void merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
-                       const std::vector<double>& fresh_values);
+                       const std::vector<double>& fresh_values) {
+        merge_records(&gone, &fresh_at, &fresh_values, 1);
+    }
     std::size_t bytes() const;
 
 private:
