@@ -11,6 +11,14 @@ from importlib.metadata import PackageNotFoundError, version
 if os.environ.get("SEEPDEM_BIND", "1") != "0":
     os.environ.setdefault("OMP_PROC_BIND", "true")
 
+# The cores this process may use, read before the OpenMP runtime loads: with OMP_PROC_BIND=true
+# it pins the main thread to one core at its first parallel region, after which the thread's
+# own mask says 1 (the sweep runner sizes its default worker pool by this).
+try:
+    _START_CPUS = frozenset(os.sched_getaffinity(0))
+except AttributeError:  # pragma: no cover - not Linux
+    _START_CPUS = frozenset()
+
 from . import _core  # noqa: E402
 from .contact import (  # noqa: E402
     EPSD, SJKR, ContactBond, ContactModel, Hertz, Linear, LinearContact, LinearSpring, Material, Mindlin,

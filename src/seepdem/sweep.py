@@ -257,7 +257,7 @@ def _execute(job: dict) -> dict:
            "worker": {"host": socket.gethostname(), "pid": os.getpid(),
                       "SEEPDEM_BIND": os.environ.get("SEEPDEM_BIND"),
                       "OMP_PROC_BIND": os.environ.get("OMP_PROC_BIND"), "threads": threads,
-                      "cores": _cores()},
+                      "cores": _thread_cores()},
            "warnings": []}
     if os.environ.get("OMP_PROC_BIND") == "true" and job["parallel"]:
         rec["warnings"].append("this worker pins its threads to cores (OMP_PROC_BIND=true): runs sharing the "
@@ -322,6 +322,15 @@ def _prior(folder: Path, case: dict) -> tuple[str, str | None]:
 
 # ---------------------------------------------------------------------------- executors
 def _cores() -> int:
+    """The cores this process may use: its CPU mask when seepdem was imported, not the calling
+    thread's mask now (libgomp pins a pinned process's main thread to one core, which made the
+    default worker count 1)."""
+    from . import _START_CPUS
+    return len(_START_CPUS) or os.cpu_count() or 1
+
+
+def _thread_cores() -> int:
+    """The cores the calling thread may run on now (a worker's record: after unpinning)."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:                      # pragma: no cover - not Linux

@@ -8,6 +8,7 @@ import csv
 import json
 import os
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -185,6 +186,36 @@ def test_local_dask_cluster_runs_unpinned_worker_processes(tmp_path):
         assert w["cores"] == cores                         # not the one core this process had
         assert read_sidecar(Path(r["folder"]) / "servo_box.csv")["threads"] == 1
     assert {k: os.environ.get(k) for k in names} == env_before          # this process's is restored
+
+
+CORES_AFTER_A_PARALLEL_REGION = """
+import os, sys
+start = len(os.sched_getaffinity(0))
+import numpy as np
+import seepdem
+from seepdem import sweep
+m = seepdem.Model(threads=2)
+m.add_balls(np.random.default_rng(0).uniform(0, 0.05, (500, 3)), 0.002)
+m.set_contact(seepdem.LinearContact(kn=1e5, ks=5e4, friction=0.5))
+m.dt = 1e-6
+m.cycle(5)
+print(start, len(os.sched_getaffinity(0)), sweep._cores())
+"""
+
+
+def test_the_default_worker_count_is_the_processs_cores_not_a_pinned_threads():
+    """libgomp (OMP_PROC_BIND=true, seepdem's default) pins the main thread to one core at the
+    first parallel region; the default number of sweep workers still counts every core the
+    process may use."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_PROC_BIND", "SEEPDEM_BIND", "OMP_NUM_THREADS")}
+    allowed = os.cpu_count() or 1
+    out = subprocess.run([sys.executable, "-c", CORES_AFTER_A_PARALLEL_REGION], env=env, check=True,
+                         capture_output=True, text=True,
+                         preexec_fn=lambda: os.sched_setaffinity(0, range(allowed))).stdout.split()
+    start, thread_now, cores = (int(v) for v in out)
+    assert cores == start
+    if start > 1:
+        assert thread_now == 1          # the pinning that the count must see through
 
 
 @pytest.mark.parametrize("argv, expected", [
