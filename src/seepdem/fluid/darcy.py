@@ -44,6 +44,7 @@ q/φ and particle Reynolds number Re = ρ |q| d / μ (d the cell's grain diamete
 
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -165,26 +166,62 @@ def porosity_rate_source(porosity_new, porosity_old, dt):
 # ----------------------------------------------------------------------------------------
 # Linear algebra
 # ----------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=64)
+def _stencil(shape):
+    """The 7-point matrix's entries on a grid of ``shape``, in CSR order (by row, then column):
+    their columns, the row of each, and where each value comes from in the vector
+    [diagonal (cells), −cond[0], −cond[1], −cond[2]] (the axes with two cells or more)."""
+    n = int(np.prod(shape))
+    cells = np.arange(n).reshape(shape)
+    rows, cols, src = [np.arange(n)], [np.arange(n)], [np.arange(n)]
+    base = n
+    for d in range(3):
+        if shape[d] < 2:
+            continue
+        lo = cells[_slab(d, slice(0, -1))].ravel()
+        hi = cells[_slab(d, slice(1, None))].ravel()
+        k = base + np.arange(lo.size)
+        rows += [lo, hi]
+        cols += [hi, lo]
+        src += [k, k]
+        base += lo.size
+    rows, cols, src = (np.concatenate(v) for v in (rows, cols, src))
+    order = np.lexsort((cols, rows))
+    return rows[order], cols[order], src[order]
+
+
 def _laplacian(shape, cond, diag_extra):
     """Sparse SPD matrix of the 7-point graph Laplacian with face conductances ``cond[d]``
-    (interior faces, shape with n_d − 1 along d) plus ``diag_extra`` (cells) on the diagonal."""
+    (interior faces, shape with n_d − 1 along d) plus ``diag_extra`` (cells) on the diagonal.
+    Zero entries are left out.  Built straight in CSR form from a cached stencil (the same
+    matrix as ``scipy.sparse.diags`` gives, at a fraction of the cost on small grids)."""
+    shape = tuple(int(s) for s in shape)
     n = int(np.prod(shape))
-    strides = (shape[1] * shape[2], shape[2], 1)
     diag = np.array(diag_extra, dtype=float).reshape(shape)
-    data, offsets = [], []
+    vals = [None]
     for d in range(3):
         if shape[d] < 2:
             continue
         c = cond[d]
-        lo, hi = _slab(d, slice(0, -1)), _slab(d, slice(1, None))
-        diag[lo] += c
-        diag[hi] += c
-        full = np.zeros(shape)
-        full[lo] = c
-        off = full.ravel()[: n - strides[d]]   # coupling of flat cell m with m + stride
-        data += [-off, -off]
-        offsets += [strides[d], -strides[d]]
-    return sp.diags([diag.ravel()] + data, [0] + offsets, shape=(n, n), format="csr")
+        diag[_slab(d, slice(0, -1))] += c
+        diag[_slab(d, slice(1, None))] += c
+        vals.append(-np.broadcast_to(c, _slab_shape(shape, d)).ravel())
+    vals[0] = diag.ravel()
+    rows, cols, src = _stencil(shape)
+    data = np.concatenate(vals)[src]
+    keep = data != 0.0
+    if not keep.all():
+        rows, cols, data = rows[keep], cols[keep], data[keep]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return sp.csr_matrix((data, cols, indptr), shape=(n, n))
+
+
+def _slab_shape(shape, d):
+    """The shape of the interior faces along axis d (n_d − 1 along d)."""
+    s = list(shape)
+    s[d] -= 1
+    return tuple(s)
 
 
 def _pair_sum(x, axis):
@@ -343,21 +380,32 @@ def _slab(d, sl):
     return tuple(s)
 
 
-def _face_law(g, a, b, t):
+def _face_law(g, a, b, t, starts=(0,)):
     """Superficial face velocity q solving a q + b √(q² + t²) q = g, and dq/dg.
 
     For t = 0 the root is q = 2g / (a + √(a² + 4 b |g|)); otherwise Newton's method from that
-    value (above the root of the convex increasing function, so it converges monotonically)."""
+    value (above the root of the convex increasing function, so it converges monotonically).
+    The faces may come in sets (flat arrays, set k from ``starts[k]``): each set iterates until
+    all its faces have converged, as when solved alone (the same numbers), in one loop."""
     s = np.abs(g)
     x = 2.0 * s / (a + np.sqrt(a * a + 4.0 * b * s))
-    if np.any(t > 0) and np.any(b > 0):
+    starts = np.asarray(starts)
+    active = np.logical_or.reduceat(np.broadcast_to(t > 0, s.shape), starts) & \
+        np.logical_or.reduceat(np.broadcast_to(b > 0, s.shape), starts)
+    if active.any():
+        sizes = np.diff(np.append(starts, s.size))
+        t2 = t * t
         for _ in range(60):
-            rt = np.sqrt(x * x + t * t)
+            x2 = x * x
+            rt = np.sqrt(x2 + t2)
             f = a * x + b * x * rt - s
-            fp = a + b * (rt + np.where(rt > 0, x * x / np.where(rt > 0, rt, 1.0), 0.0))
+            # (x² / rt is 0 where rt is 0, and where rt < 1e-300, since x <= rt there: x² underflows)
+            fp = a + b * (rt + x2 / np.maximum(rt, 1e-300))
             dx = f / fp
-            x = np.maximum(x - dx, 0.0)
-            if np.all(np.abs(dx) <= 4e-15 * np.maximum(x, 1e-300)):
+            xn = np.maximum(x - dx, 0.0)
+            x = np.where(np.repeat(active, sizes), xn, x) if not active.all() else xn
+            active &= ~np.logical_and.reduceat(np.abs(dx) <= 4e-15 * np.maximum(xn, 1e-300), starts)
+            if not active.any():
                 break
     rt = np.sqrt(x * x + t * t)
     fp = a + b * (rt + np.where(rt > 0, x * x / np.where(rt > 0, rt, 1.0), 0.0))
@@ -453,24 +501,25 @@ class _Problem:
     # --- face velocities for given cell pressures ---------------------------------------
     def faces(self, p, tang, forch):
         """Face velocities per axis (full arrays, n+1 along the axis), and the derivatives
-        dq/dG on interior faces and on pressure boundary faces."""
+        dq/dG on interior faces and on pressure boundary faces.  With Forchheimer's law, the
+        faces of every axis and boundary are solved in one call of the face law (on a small grid
+        the cost is per call, not per face)."""
         F, dint, dbnd = [], [], {}
+        law = []   # (G, a, b, tangential speed, where the result goes) of each set of faces
         for d in range(3):
             n = self.shape[d]
             full_shape = list(self.shape)
             full_shape[d] = n + 1
             f = np.zeros(full_shape)
             h = self.h[d]
+            dint.append(None)
             if n > 1:
                 g = (p[_slab(d, slice(0, -1))] - p[_slab(d, slice(1, None))]) / h
                 if forch:
-                    q, dq = _face_law(g, self.a_int[d], self.b_int[d], tang[d][_slab(d, slice(1, -1))])
+                    law.append((g, self.a_int[d], self.b_int[d], tang[d][_slab(d, slice(1, -1))], (d, f, None, None)))
                 else:
-                    q, dq = g / self.a_int[d], 1.0 / self.a_int[d]
-                f[_slab(d, slice(1, -1))] = q
-                dint.append(np.broadcast_to(dq, g.shape))
-            else:
-                dint.append(None)
+                    f[_slab(d, slice(1, -1))] = g / self.a_int[d]
+                    dint[d] = np.broadcast_to(1.0 / self.a_int[d], g.shape)
             for side, face in ((0, FACES[2 * d]), (1, FACES[2 * d + 1])):
                 cell = _slab(d, 0 if side == 0 else -1)
                 fidx = _slab(d, 0 if side == 0 else n)
@@ -480,9 +529,9 @@ class _Problem:
                     dp = self.p_face[face] - pc if side == 0 else pc - self.p_face[face]
                     g = dp / (0.5 * h)
                     if forch:
-                        q, dq = _face_law(g, self.a_cell[cell], self.b_cell[cell], tang[d][fidx])
-                    else:
-                        q, dq = g / self.a_cell[cell], 1.0 / self.a_cell[cell]
+                        law.append((g, self.a_cell[cell], self.b_cell[cell], tang[d][fidx], (d, f, face, fidx)))
+                        continue
+                    q, dq = g / self.a_cell[cell], 1.0 / self.a_cell[cell]
                     if face in self.p_open:
                         q, dq = self.p_open[face] * q, self.p_open[face] * dq
                     f[fidx] = q
@@ -490,6 +539,25 @@ class _Problem:
                 elif face in self.q_in:
                     f[fidx] = self.q_in[face] if side == 0 else -self.q_in[face]
             F.append(f)
+        if law:
+            shapes = [np.shape(item[0]) for item in law]
+            cat = [np.concatenate([(v if np.shape(v) == sh else np.broadcast_to(v, sh)).ravel()
+                                   for v, sh in zip((item[k] for item in law), shapes)])
+                   for k in range(4)]
+            q_all, dq_all = _face_law(*cat, starts=np.cumsum([0] + [item[0].size for item in law[:-1]]))
+            at = 0
+            for (g, _, _, _, (d, f, face, fidx)), sh in zip(law, shapes):
+                size = g.size
+                q, dq = q_all[at:at + size].reshape(sh), dq_all[at:at + size].reshape(sh)
+                at += size
+                if face is None:
+                    f[_slab(d, slice(1, -1))] = q
+                    dint[d] = dq
+                    continue
+                if face in self.p_open:
+                    q, dq = self.p_open[face] * q, self.p_open[face] * dq
+                f[fidx] = q
+                dbnd[face] = dq
         return F, dint, dbnd
 
     def residual(self, p, F):
