@@ -369,3 +369,72 @@ def test_warm_start_same_solution_fewer_iterations(regime):
     assert cold.regime == warm.regime == "forchheimer"
     np.testing.assert_allclose(warm.dynamic_pressure, cold.dynamic_pressure, rtol=1e-8)
     assert warm.iterations < cold.iterations
+
+
+def test_face_law_root_and_face_sets_solved_together_as_alone():
+    """The face law's q solves a q + b √(q² + t²) q = G, and dq/dG is the inverse of its
+    derivative; several face sets solved in one call give each set's numbers exactly as a call of
+    its own (a set iterates until all its faces converge), sets without Newton steps included."""
+    from seepdem.fluid.darcy import _face_law
+    rng = np.random.default_rng(5)
+    sets = []
+    for k, n in enumerate([7, 1, 12, 5, 3]):
+        g = rng.normal(0, 1e4, n)
+        a = rng.uniform(1e3, 1e5, n)
+        b = rng.uniform(1e4, 1e7, n) * (k != 1)        # set 1: Darcy (b = 0), closed form only
+        t = rng.uniform(0, 0.05, n) * (k != 3)         # set 3: no tangential speed, closed form
+        sets.append((g, a, b, t))
+    alone = [_face_law(*s) for s in sets]
+    cat = [np.concatenate([s[i] for s in sets]) for i in range(4)]
+    starts = np.cumsum([0] + [len(s[0]) for s in sets[:-1]])
+    q, dq = _face_law(*cat, starts=starts)
+    assert np.array_equal(q, np.concatenate([r[0] for r in alone]))
+    assert np.array_equal(dq, np.concatenate([r[1] for r in alone]))
+    g, a, b, t = cat
+    rt = np.sqrt(q * q + t * t)
+    assert np.allclose(a * q + b * rt * q, g, rtol=1e-12, atol=1e-12 * np.abs(g).max())
+    deriv = a + b * (rt + np.divide(q * q, rt, out=np.zeros_like(rt), where=rt > 0))
+    assert np.allclose(dq, 1.0 / deriv, rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_flow_matrix_is_the_seven_point_laplacian(seed):
+    """The flow matrix, built from a cached stencil, is the 7-point Laplacian of the face
+    conductances plus the diagonal extra, zero entries left out: entry for entry the matrix
+    scipy.sparse.diags gives from the same diagonals."""
+    import scipy.sparse as sp
+
+    from seepdem.fluid.darcy import _laplacian
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        shape = tuple(int(v) for v in rng.integers(1, 6, 3))
+        n = int(np.prod(shape))
+        cond, diags, offsets = [], [], []
+        diag = rng.uniform(0, 1, shape) * (rng.random(shape) < 0.5)
+        de = diag.copy()
+        strides = (shape[1] * shape[2], shape[2], 1)
+        for d in range(3):
+            if shape[d] < 2:
+                cond.append(np.zeros(0))
+                continue
+            s = list(shape)
+            s[d] -= 1
+            c = rng.uniform(0.1, 2.0, s) * (rng.random(s) < 0.8)     # some impermeable faces
+            cond.append(c)
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[d], hi[d] = slice(0, -1), slice(1, None)
+            diag[tuple(lo)] += c
+            diag[tuple(hi)] += c
+            full = np.zeros(shape)
+            full[tuple(lo)] = c
+            off = full.ravel()[: n - strides[d]]
+            diags += [-off, -off]
+            offsets += [strides[d], -strides[d]]
+        ref = sp.diags([diag.ravel()] + diags, [0] + offsets, shape=(n, n), format="csr")
+        got = _laplacian(shape, cond, de)
+        assert np.array_equal(got.indptr, ref.indptr)
+        assert np.array_equal(got.indices, ref.indices)
+        assert np.array_equal(got.data, ref.data)
+        assert not np.any(got.data == 0.0)
+        assert np.allclose(got.toarray(), got.toarray().T)
