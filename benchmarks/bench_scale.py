@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -147,6 +148,14 @@ def bed(n_target: int, tile_pos: np.ndarray, tile_r: np.ndarray):
     return pos, rad, (nx, ny, nz)
 
 
+def all_cores() -> None:
+    """In a child before it starts: the cores this process had when it imported seepdem.  libgomp
+    (OMP_PROC_BIND=true, seepdem's default) pins the importing thread to one core, and a child
+    inherits that mask: before 2026-12-18 both threads of every bed ran on one core here."""
+    cpus = getattr(seepdem, "_START_CPUS", None) or range(os.cpu_count() or 1)
+    os.sched_setaffinity(0, cpus)
+
+
 def vm_status() -> dict:
     out = {}
     for line in Path("/proc/self/status").read_text().splitlines():
@@ -209,7 +218,9 @@ def main(argv=None) -> int:
     ap.add_argument("--single", action="store_true", help=argparse.SUPPRESS)   # one bed, JSON on stdout
     a = ap.parse_args(argv)
     if a.single:
-        print(json.dumps(run_one(a.n[0], a.threads, a.nwarm, a.nsteps, a.cache)))
+        r = run_one(a.n[0], a.threads, a.nwarm, a.nsteps, a.cache)
+        r["cores"] = len(getattr(seepdem, "_START_CPUS", ()))   # the cores its OpenMP runtime found
+        print(json.dumps(r))
         return 0
     make_tile(a.cache, a.threads)   # once, before any timing
     print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, "
@@ -221,8 +232,11 @@ def main(argv=None) -> int:
         for n in a.n:
             cmd = [sys.executable, __file__, "--single", "--n", str(n), "--threads", str(a.threads),
                    "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--cache", str(a.cache)]
-            r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+            r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True,
+                                          preexec_fn=all_cores).stdout)
             runs.append(r)
+            if 0 < r.get("cores", 0) < a.threads:
+                print(f"warning: the run had {r['cores']} core(s) for {a.threads} threads", flush=True)
             parts = " ".join(f"{k} {v:.1f}" for k, v in r["memory_per_particle"].items() if v > 0.05)
             print(f"{r['n']:9d} {'x'.join(map(str, r['tiles'])):>8s} {r['particle_steps_per_s']:10.3e} "
                   f"{r['contacts_per_particle']:10.2f} {r['pairs_per_particle']:8.2f} {r['builds']:6d} "
