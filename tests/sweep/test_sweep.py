@@ -189,7 +189,7 @@ def test_local_dask_cluster_runs_unpinned_worker_processes(tmp_path):
 
 
 CORES_AFTER_A_PARALLEL_REGION = """
-import os, sys
+import os, subprocess, sys
 start = len(os.sched_getaffinity(0))
 import numpy as np
 import seepdem
@@ -199,23 +199,26 @@ m.add_balls(np.random.default_rng(0).uniform(0, 0.05, (500, 3)), 0.002)
 m.set_contact(seepdem.LinearContact(kn=1e5, ks=5e4, friction=0.5))
 m.dt = 1e-6
 m.cycle(5)
-print(start, len(os.sched_getaffinity(0)), sweep._cores())
+child = subprocess.run([sys.executable, "-c", "import os; print(len(os.sched_getaffinity(0)))"],
+                       capture_output=True, text=True, check=True).stdout
+print(start, len(os.sched_getaffinity(0)), sweep._cores(), child)
 """
 
 
-def test_the_default_worker_count_is_the_processs_cores_not_a_pinned_threads():
-    """libgomp (OMP_PROC_BIND=true, seepdem's default) pins the main thread to one core at the
-    first parallel region; the default number of sweep workers still counts every core the
-    process may use."""
+def test_processes_started_after_openmp_ran_get_every_core():
+    """libgomp (OMP_PROC_BIND=true, seepdem's default) pins the importing thread to one core, and
+    a process inherits the mask of the thread that starts it: the thread gets its mask back at
+    import, so that after parallel regions a process started from it (and the default number of
+    sweep workers) still has every core of this one."""
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_PROC_BIND", "SEEPDEM_BIND", "OMP_NUM_THREADS")}
     allowed = os.cpu_count() or 1
     out = subprocess.run([sys.executable, "-c", CORES_AFTER_A_PARALLEL_REGION], env=env, check=True,
                          capture_output=True, text=True,
                          preexec_fn=lambda: os.sched_setaffinity(0, range(allowed))).stdout.split()
-    start, thread_now, cores = (int(v) for v in out)
+    start, thread_now, cores, child = (int(v) for v in out)
+    assert thread_now == start
+    assert child == start
     assert cores == start
-    if start > 1:
-        assert thread_now == 1          # the pinning that the count must see through
 
 
 @pytest.mark.parametrize("argv, expected", [
