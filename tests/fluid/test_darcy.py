@@ -390,6 +390,11 @@ def test_face_law_root_and_face_sets_solved_together_as_alone():
     q, dq = _face_law(*cat, starts=starts)
     assert np.array_equal(q, np.concatenate([r[0] for r in alone]))
     assert np.array_equal(dq, np.concatenate([r[1] for r in alone]))
+    # a set given as grids (and scalars), as one flat set
+    grid = [v.reshape(4, 7) for v in cat[:3]] + [float(cat[3][0])]
+    qg, dqg = _face_law(*grid)
+    qf, dqf = _face_law(*cat[:3], np.full(28, cat[3][0]))
+    assert qg.shape == (4, 7) and np.array_equal(qg.ravel(), qf) and np.array_equal(dqg.ravel(), dqf)
     g, a, b, t = cat
     rt = np.sqrt(q * q + t * t)
     assert np.allclose(a * q + b * rt * q, g, rtol=1e-12, atol=1e-12 * np.abs(g).max())

@@ -385,8 +385,12 @@ def _face_law(g, a, b, t, starts=(0,)):
 
     For t = 0 the root is q = 2g / (a + √(a² + 4 b |g|)); otherwise Newton's method from that
     value (above the root of the convex increasing function, so it converges monotonically).
-    The faces may come in sets (flat arrays, set k from ``starts[k]``): each set iterates until
+    The faces may come in sets (set k from flat index ``starts[k]``): each set iterates until
     all its faces have converged, as when solved alone (the same numbers), in one loop."""
+    shape = np.shape(g)
+    if len(shape) != 1 or any(np.shape(v) != shape for v in (a, b, t)):
+        shape = np.broadcast_shapes(shape, np.shape(a), np.shape(b), np.shape(t))
+        g, a, b, t = (np.broadcast_to(v, shape).ravel() for v in (g, a, b, t))
     s = np.abs(g)
     x = 2.0 * s / (a + np.sqrt(a * a + 4.0 * b * s))
     starts = np.asarray(starts)
@@ -409,7 +413,7 @@ def _face_law(g, a, b, t, starts=(0,)):
                 break
     rt = np.sqrt(x * x + t * t)
     fp = a + b * (rt + np.where(rt > 0, x * x / np.where(rt > 0, rt, 1.0), 0.0))
-    return np.sign(g) * x, 1.0 / fp
+    return (np.sign(g) * x).reshape(shape), (1.0 / fp).reshape(shape)
 
 
 class _Problem:
