@@ -9,8 +9,8 @@ from importlib.metadata import PackageNotFoundError, version
 # OpenMP runtime loads.  SEEPDEM_BIND=0 leaves the runtime's default (do that when several
 # seepdem processes share a machine; the sweep runner does it for its workers).
 _WE_BIND = os.environ.get("SEEPDEM_BIND", "1") != "0" and "OMP_PROC_BIND" not in os.environ
-if os.environ.get("SEEPDEM_BIND", "1") != "0":
-    os.environ.setdefault("OMP_PROC_BIND", "true")
+if _WE_BIND:
+    os.environ["OMP_PROC_BIND"] = "true"
 
 # The cores this process may use, read before the OpenMP runtime loads: with OMP_PROC_BIND=true
 # it pins the importing thread to the first core as it loads (the sweep runner sizes its

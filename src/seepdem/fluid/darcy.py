@@ -169,8 +169,9 @@ def porosity_rate_source(porosity_new, porosity_old, dt):
 @functools.lru_cache(maxsize=64)
 def _stencil(shape):
     """The 7-point matrix's entries on a grid of ``shape``, in CSR order (by row, then column):
-    their columns, the row of each, and where each value comes from in the vector
-    [diagonal (cells), −cond[0], −cond[1], −cond[2]] (the axes with two cells or more)."""
+    the row and column of each, where each value comes from in the vector
+    [diagonal (cells), −cond[0], −cond[1], −cond[2]] (the axes with two cells or more), and the
+    row offsets (indptr) with every entry kept."""
     n = int(np.prod(shape))
     cells = np.arange(n).reshape(shape)
     rows, cols, src = [np.arange(n)], [np.arange(n)], [np.arange(n)]
@@ -187,7 +188,9 @@ def _stencil(shape):
         base += lo.size
     rows, cols, src = (np.concatenate(v) for v in (rows, cols, src))
     order = np.lexsort((cols, rows))
-    return rows[order], cols[order], src[order]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return rows[order], cols[order], src[order], indptr
 
 
 def _laplacian(shape, cond, diag_extra):
@@ -205,23 +208,16 @@ def _laplacian(shape, cond, diag_extra):
         c = cond[d]
         diag[_slab(d, slice(0, -1))] += c
         diag[_slab(d, slice(1, None))] += c
-        vals.append(-np.broadcast_to(c, _slab_shape(shape, d)).ravel())
+        vals.append(-np.broadcast_to(c, diag[_slab(d, slice(0, -1))].shape).ravel())
     vals[0] = diag.ravel()
-    rows, cols, src = _stencil(shape)
+    rows, cols, src, indptr = _stencil(shape)
     data = np.concatenate(vals)[src]
     keep = data != 0.0
     if not keep.all():
-        rows, cols, data = rows[keep], cols[keep], data[keep]
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        cols, data = cols[keep], data[keep]
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows[keep], minlength=n), out=indptr[1:])
     return sp.csr_matrix((data, cols, indptr), shape=(n, n))
-
-
-def _slab_shape(shape, d):
-    """The shape of the interior faces along axis d (n_d − 1 along d)."""
-    s = list(shape)
-    s[d] -= 1
-    return tuple(s)
 
 
 def _pair_sum(x, axis):
@@ -393,27 +389,28 @@ def _face_law(g, a, b, t, starts=(0,)):
         g, a, b, t = (np.broadcast_to(v, shape).ravel() for v in (g, a, b, t))
     s = np.abs(g)
     x = 2.0 * s / (a + np.sqrt(a * a + 4.0 * b * s))
+    t2 = t * t
+
+    def slope(x2, rt):
+        # d(a q + b √(q² + t²) q)/dq; x² / rt is 0 where rt is 0, and where rt < 1e-300 (x <= rt:
+        # x² underflows there)
+        return a + b * (rt + x2 / np.maximum(rt, 1e-300))
+
     starts = np.asarray(starts)
-    active = np.logical_or.reduceat(np.broadcast_to(t > 0, s.shape), starts) & \
-        np.logical_or.reduceat(np.broadcast_to(b > 0, s.shape), starts)
+    active = np.logical_or.reduceat(t > 0, starts) & np.logical_or.reduceat(b > 0, starts)
     if active.any():
         sizes = np.diff(np.append(starts, s.size))
-        t2 = t * t
         for _ in range(60):
             x2 = x * x
             rt = np.sqrt(x2 + t2)
-            f = a * x + b * x * rt - s
-            # (x² / rt is 0 where rt is 0, and where rt < 1e-300, since x <= rt there: x² underflows)
-            fp = a + b * (rt + x2 / np.maximum(rt, 1e-300))
-            dx = f / fp
+            dx = (a * x + b * x * rt - s) / slope(x2, rt)
             xn = np.maximum(x - dx, 0.0)
             x = np.where(np.repeat(active, sizes), xn, x) if not active.all() else xn
             active &= ~np.logical_and.reduceat(np.abs(dx) <= 4e-15 * np.maximum(xn, 1e-300), starts)
             if not active.any():
                 break
-    rt = np.sqrt(x * x + t * t)
-    fp = a + b * (rt + np.where(rt > 0, x * x / np.where(rt > 0, rt, 1.0), 0.0))
-    return (np.sign(g) * x).reshape(shape), (1.0 / fp).reshape(shape)
+    x2 = x * x
+    return (np.sign(g) * x).reshape(shape), (1.0 / slope(x2, np.sqrt(x2 + t2))).reshape(shape)
 
 
 class _Problem:
