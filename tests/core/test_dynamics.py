@@ -115,6 +115,42 @@ def test_local_damping_formula():
     assert m.balls.velocity[0, 2] == pytest.approx(-1.0 - 0.3 * 9.81 * 1e-4, rel=1e-12)
 
 
+@pytest.mark.parametrize("alpha", [0.0, 0.7])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_law_of_motion_of_every_ball_against_the_formula(threads, alpha):
+    """The blocked (vectorised) update of the balls, one step from a known state, against
+    v' = v + (F - alpha |F| sign v) / m dt, w' = w + (T - alpha |T| sign w) / I dt, x' = x + v' dt,
+    component by component: balls in several blocks of the update and a part block, velocities
+    of both signs, torques from contacts, two groups, one of them with two densities (masses
+    stored per ball)."""
+    rng = np.random.default_rng(5)
+    m = seepdem.Model(threads=threads)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4, friction=0.5))
+    n = 203
+    pos = rng.uniform(0, 0.03, (n, 3))
+    rad = rng.uniform(0.001, 0.002, n)
+    m.add_balls(pos[:120], rad[:120], density=np.where(np.arange(120) % 2 == 0, 2600.0, 1800.0), group="a",
+                velocity=rng.normal(0, 0.05, (120, 3)))
+    m.add_balls(pos[120:], rad[120:], density=3000.0, group="b", velocity=rng.normal(0, 0.05, (n - 120, 3)))
+    m.balls.angular_velocity = rng.normal(0, 20.0, (n, 3))
+    m.gravity = [0, 0, -9.81]
+    m.local_damping = alpha
+    m.dt = 1e-6
+    m.sort_interval = 0          # keep the order between the two reads
+    for _ in range(3):
+        m.cycle(1)
+        x, v, w = m.balls.position.copy(), m.balls.velocity.copy(), m.balls.angular_velocity.copy()
+        f, t = m.balls.force.copy(), m.balls.torque.copy()
+        mass, inertia = m.balls.mass, m.balls.inertia
+        assert np.count_nonzero(t) > 30 and (v > 0).any() and (v < 0).any()
+        m.cycle(1)
+        v1 = v + (f - alpha * np.abs(f) * np.sign(v)) / mass[:, None] * m.dt
+        w1 = w + (t - alpha * np.abs(t) * np.sign(w)) / inertia[:, None] * m.dt
+        np.testing.assert_allclose(m.balls.velocity, v1, rtol=1e-13, atol=1e-18)
+        np.testing.assert_allclose(m.balls.angular_velocity, w1, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(m.balls.position, x + m.balls.velocity * m.dt, rtol=1e-14, atol=1e-19)
+
+
 @pytest.mark.parametrize("threads", [1, 2])
 def test_bit_identical_reruns(threads):
     runs = []

@@ -1,0 +1,149 @@
+#!/usr/bin/env python3
+"""seepdem against LIGGGHTS 3.8 on the shared benchmark specimens, in one sitting, with ratios.
+
+For every round and every specimen this runs, one after the other (nothing else on the cores):
+  - LIGGGHTS with --ranks MPI ranks (benchmarks/liggghts_reference.py),
+  - seepdem with --threads threads, once per contact model of --models
+    (benchmarks/bench_core.py: linear; rrlinear adds PFC rolling resistance),
+  - with --scaling, also LIGGGHTS with 1 rank and seepdem linear with 1 thread.
+Each run is its own process (windows A and B of --nsteps steps after --nwarm, as the LIGGGHTS
+decks).  Alternating the codes round by round spreads the host's drift over both.  The table
+gives per code the median particle-steps/s over every window of every round, then the ratios
+against the targets of the performance issue: seepdem / LIGGGHTS (dense beds >= 3x, the loose
+goaf >= 1.5x), rrlinear against linear (at most 25 % slower) and the 1 -> 2 thread speed-up
+(aim >= 1.8x).
+
+    python benchmarks/side_by_side.py                          # three specimens, 2 rounds
+    python benchmarks/side_by_side.py goaf_settled --rounds 3 --scaling --json sitting.json
+
+Needs the Debian packages liggghts and openmpi-bin (apt-get install liggghts openmpi-bin).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_BENCH_DIR = HERE.parents[0].parent / "shared" / "bench"
+SPECIMENS = ["goaf_settled", "mono_settled", "goaf"]
+# seepdem / LIGGGHTS (2 ranks) asked for by the performance issue
+TARGET = {"goaf_settled": 3.0, "mono_settled": 3.0, "goaf": 1.5}
+ROLLING_MAX = 1.25   # rrlinear at most 25 % slower than linear
+THREADS_AIM = 1.8
+
+
+def _run(cmd: list[str], what: str) -> None:
+    r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"{what} failed (exit {r.returncode}): {' '.join(cmd)}\n{r.stdout[-3000:]}")
+
+
+def liggghts(name: str, ranks: int, a, tmp: Path) -> list[float]:
+    out = tmp / f"lg_{name}_{ranks}.json"
+    _run([sys.executable, str(HERE / "liggghts_reference.py"), name, "--ranks", str(ranks),
+          "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--bench-dir", str(a.bench_dir),
+          "--json", str(out)], f"LIGGGHTS {name} ({ranks} ranks)")
+    return [r["particle_steps_per_s"] for r in json.loads(out.read_text())[name]["runs"]]
+
+
+def seepdem(name: str, threads: int, model: str, a, tmp: Path) -> tuple[list[float], dict]:
+    out = tmp / f"sd_{name}_{threads}_{model}.json"
+    _run([sys.executable, str(HERE / "bench_core.py"), name, "--threads", str(threads), "--model", model,
+          "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--bench-dir", str(a.bench_dir),
+          "--json", str(out)], f"seepdem {name} ({threads} threads, {model})")
+    res = json.loads(out.read_text())[name]
+    return [r["pps"] for r in res["runs"]], res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog=__doc__.split("\n", 1)[1])
+    ap.add_argument("specimens", nargs="*", default=SPECIMENS)
+    ap.add_argument("--bench-dir", type=Path, default=DEFAULT_BENCH_DIR)
+    ap.add_argument("--rounds", type=int, default=2, help="times each run is repeated, alternating (default 2)")
+    ap.add_argument("--ranks", type=int, default=2, help="LIGGGHTS MPI ranks (default 2)")
+    ap.add_argument("--threads", type=int, default=2, help="seepdem threads (default 2)")
+    ap.add_argument("--models", default="linear,rrlinear", help="seepdem contact models, comma-separated "
+                    "(linear, rrlinear, pbond; default linear,rrlinear)")
+    ap.add_argument("--scaling", action="store_true", help="also 1 LIGGGHTS rank and 1 seepdem thread (linear)")
+    ap.add_argument("--nwarm", type=int, default=500)
+    ap.add_argument("--nsteps", type=int, default=3000)
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+    models = [m.strip() for m in a.models.split(",") if m.strip()]
+    bad = [m for m in models if m not in ("linear", "rrlinear", "pbond")]
+    if bad or not models:
+        ap.error(f"--models {a.models!r}: a comma-separated list of linear, rrlinear, pbond")
+    if a.rounds < 1 or a.ranks < 1 or a.threads < 1 or a.nsteps < 1 or a.nwarm < 0:
+        ap.error("need --rounds, --ranks, --threads, --nsteps >= 1 and --nwarm >= 0")
+    a.bench_dir = a.bench_dir.resolve()
+    missing = [n for n in a.specimens if not (a.bench_dir / f"{n}.txt").is_file()]
+    if missing:
+        ap.error(f"specimen(s) {' '.join(missing)} not found in {a.bench_dir} (use --bench-dir)")
+
+    # what runs, per specimen: (label, callable)
+    runs = [(f"LIGGGHTS {a.ranks}r", lambda n, t: liggghts(n, a.ranks, a, t))]
+    runs += [(f"seepdem {a.threads}t {m}", lambda n, t, m=m: seepdem(n, a.threads, m, a, t)[0]) for m in models]
+    if a.scaling:
+        runs += [("LIGGGHTS 1r", lambda n, t: liggghts(n, 1, a, t)),
+                 ("seepdem 1t linear", lambda n, t: seepdem(n, 1, "linear", a, t)[0])]
+    pps: dict[str, dict[str, list[float]]] = {n: {lab: [] for lab, _ in runs} for n in a.specimens}
+    print(f"{'round':>5s} {'specimen':14s} {'run':22s} {'p-steps/s (A, B)':>24s}", flush=True)
+    with tempfile.TemporaryDirectory(prefix="side_by_side_") as td:
+        tmp = Path(td)
+        for k in range(a.rounds):
+            for name in a.specimens:
+                for lab, fn in runs:
+                    vals = fn(name, tmp)
+                    pps[name][lab] += vals
+                    print(f"{k + 1:5d} {name:14s} {lab:22s} {', '.join(f'{v:.3e}' for v in vals):>24s}", flush=True)
+
+    med = {n: {lab: statistics.median(v) for lab, v in d.items()} for n, d in pps.items()}
+    lg = f"LIGGGHTS {a.ranks}r"
+    print(f"\nmedians over {a.rounds} round(s), windows A and B ({time.strftime('%Y-%m-%d %H:%M')}, "
+          f"{os.cpu_count()} CPUs)")
+    print(f"{'specimen':14s} {'run':22s} {'p-steps/s':>10s} {'/ LIGGGHTS':>10s} {'target':>7s}")
+    summary = {}
+    for name in a.specimens:
+        s = {"pps": med[name], "ratio": {}}
+        for lab, _ in runs:
+            ratio = med[name][lab] / med[name][lg]
+            tgt = ""
+            if lab.startswith("seepdem") and lab.endswith("linear") and not lab.endswith("rrlinear") \
+                    and lab.startswith(f"seepdem {a.threads}t"):
+                tgt = f">= {TARGET.get(name, 1.0):.1f}"
+                s["ratio"]["seepdem / LIGGGHTS"] = ratio
+            print(f"{name:14s} {lab:22s} {med[name][lab]:10.3e} {ratio:10.2f} {tgt:>7s}")
+        lin = f"seepdem {a.threads}t linear"
+        if lin in med[name]:
+            for m in models:
+                if m != "linear":
+                    slow = med[name][lin] / med[name][f"seepdem {a.threads}t {m}"]
+                    s["ratio"][f"{m} slowdown"] = slow
+                    print(f"{name:14s} {m + ' / linear time':22s} {slow:10.2f}x {'':10s} "
+                          f"{'<= %.2f' % ROLLING_MAX if m == 'rrlinear' else '':>7s}")
+            if a.scaling:
+                sp = med[name][lin] / med[name]["seepdem 1t linear"]
+                lsp = med[name][lg] / med[name]["LIGGGHTS 1r"]
+                s["ratio"]["seepdem threads speed-up"] = sp
+                s["ratio"]["LIGGGHTS ranks speed-up"] = lsp
+                print(f"{name:14s} {'1 -> %d threads' % a.threads:22s} {sp:10.2f}x {'':10s} {'>= %.1f' % THREADS_AIM:>7s}"
+                      f"   (LIGGGHTS 1 -> {a.ranks} ranks {lsp:.2f}x)")
+        summary[name] = s
+    if a.json:
+        a.json.write_text(json.dumps({"specimens": summary, "runs": pps, "rounds": a.rounds, "nsteps": a.nsteps,
+                                      "nwarm": a.nwarm, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=1))
+        print(f"wrote {a.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
