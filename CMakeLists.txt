@@ -48,9 +48,13 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # The fluid force pass (fluid_kernel.hpp): no errno from sqrt and no FP traps, so that its
   # branch-free drag-law loop vectorises; no FMA contraction, so that the vector and scalar
   # paths do the same IEEE operations (bit-identical results). None of the three changes a value.
-  # The batched plain contact kernel (contact/batch.hpp): the same three, for the same reasons.
+  # The batched plain contact kernel (contact/batch.hpp): the same three, for the same reasons,
+  # and 512-bit vectors where the CPU has AVX-512 (a no-op elsewhere): its loop is long and
+  # branch-free, and on the AMD EPYC (Zen 5) of our machines 8 lanes a vector instead of 4 gave
+  # rrlinear beds about 25 % more particle-steps/s and linear ones a few per cent; the lanes'
+  # operations are the same IEEE ones at either width (bit-identical results).
   set_source_files_properties(cpp/seepdem/contact/batch.cpp PROPERTIES
-    COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")
+    COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off;-mprefer-vector-width=512")
   set_source_files_properties(cpp/seepdem/coupling/fluid_kernel.cpp PROPERTIES
     COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")
 endif()
