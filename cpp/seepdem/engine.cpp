@@ -326,6 +326,9 @@ void Engine::compute_forces_impl(bool advance) {
     const double h = dt;
     const double now = time;
     const int upd = advance ? 1 : 0;
+    // the law of motion of this cycle zeroed the force arrays (Engine::cycle)
+    const bool prezeroed = forces_zeroed_ && advance;
+    forces_zeroed_ = false;
 
     // fluid: cell of every ball (own block), and for the momentum closure the ball volume per
     // cell from per-thread partial sums added in thread order (serial when the grid is large)
@@ -414,8 +417,10 @@ void Engine::compute_forces_impl(bool advance) {
             bq += bond_count_[q];
         }
         if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + bond_count_[t], std::uint8_t{1});
-        std::fill(F + 3 * i0, F + 3 * i1, 0.0);
-        std::fill(T + 3 * i0, T + 3 * i1, 0.0);
+        if (!prezeroed) {
+            std::fill(F + 3 * i0, F + 3 * i1, 0.0);
+            std::fill(T + 3 * i0, T + 3 * i1, 0.0);
+        }
         if (fl) {
             double* vp = fpart ? fluid.vpart.data() + static_cast<std::size_t>(t) * nfc : nullptr;
             for (std::int64_t i = i0; i < i1; ++i) {
@@ -842,8 +847,8 @@ void Engine::cycle(std::int64_t nsteps) {
         double* x = balls.pos.data();
         double* v = balls.vel.data();
         double* w = balls.omega.data();
-        const double* F = balls.force.data();
-        const double* T = balls.torque.data();
+        double* F = balls.force.data();
+        double* T = balls.torque.data();
         const double* r = balls.radius.data();
         const Particles::Masses m = balls.masses();
         const std::uint8_t* fx = balls.fixed.empty() ? nullptr : balls.fixed.data();
@@ -866,8 +871,13 @@ void Engine::cycle(std::int64_t nsteps) {
             for (std::int64_t i = 0; i < n; ++i) {
                 const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m(i), fx, ref, alpha, h);
                 maxd2 = d2 > maxd2 ? d2 : maxd2;
+                for (int c = 0; c < 3; ++c) F[3 * i + c] = T[3 * i + c] = 0.0;
             }
         }
+        // the forces were used up (zeroed): the step's force pass adds onto them without a fill
+        // (sorting, rebuilding and deleting balls keep zeros zeros)
+        forces_zeroed_ = true;
+        forces_valid_ = false;
         double maxw = 0.0;
         for (auto& wl : walls) {
             wl.pos = wl.pos + h * wl.vel;

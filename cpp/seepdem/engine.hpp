@@ -165,6 +165,7 @@ private:
     std::int64_t next_id_ = 0;
     bool dirty_ = true;
     bool forces_valid_ = false;
+    bool forces_zeroed_ = false;   // the force and moment arrays hold zeros (the law of motion zeroed them)
     bool unsorted_ = true;       // balls added since the last spatial sort
     // Force and torque that a thread owes a ball outside its own block, applied by the
     // owner after the contact loop in thread order (deterministic, race free).

@@ -115,6 +115,32 @@ def test_local_damping_formula():
     assert m.balls.velocity[0, 2] == pytest.approx(-1.0 - 0.3 * 9.81 * 1e-4, rel=1e-12)
 
 
+@pytest.mark.parametrize("fixed", [False, True])
+def test_forces_after_cycles_are_those_of_the_state_reached(fixed):
+    """The law of motion zeroes the force arrays it has used, and the step's force pass adds onto
+    them: after cycles (with a spatial sort and neighbour rebuilds among them) the forces must be
+    those of a fresh evaluation of the state, not sums over steps; with a fixed ball the update
+    takes the per-ball path."""
+    m = dense_elastic(threads=2)
+    m.set_contact(LinearContact(kn=1e5, ks=5e4, friction=0.5))    # shear forces: moments
+    m.dt = 0.2 * m.critical_timestep()
+    m.gravity = [0, 0, -9.81]
+    m.local_damping = 0.3
+    m.sort_interval = 2
+    if fixed:
+        m.fix(m.balls.id[:5], ["x", "z"])
+    builds = m.stats()["builds"]
+    for _ in range(4):
+        m.cycle(200)
+        f, t = m.balls.force.copy(), m.balls.torque.copy()
+        m.invalidate()                      # rebuild and re-evaluate the same state
+        np.testing.assert_allclose(m.balls.force, f, rtol=1e-9, atol=1e-9 * np.abs(f).max())
+        np.testing.assert_allclose(m.balls.torque, t, rtol=1e-9, atol=1e-9 * np.abs(t).max())
+        assert np.abs(f).max() > 10 * 9.81 * m.balls.mass.max()    # contact forces, not just weight
+        assert np.count_nonzero(t) > len(t)
+    assert m.stats()["builds"] > builds
+
+
 @pytest.mark.parametrize("alpha", [0.0, 0.7])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_law_of_motion_of_every_ball_against_the_formula(threads, alpha):

@@ -48,12 +48,13 @@ SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w,
 // contiguous), then the squared displacements per ball.  Each value is computed by the same
 // operations in the same order as leapfrog_ball (bit-identical, FMA contraction included: the
 // compiler contracts the same products in both).  Returns the largest squared displacement,
-// folded into `maxd2` as the caller's loop does.
+// folded into `maxd2` as the caller's loop does.  The force and moment of the block are zeroed
+// once read (the next force pass adds onto zeros: Engine::cycle; one pass over them fewer).
 constexpr int kLeapfrogBlock = 64;
 
 template <bool Damp>
 inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, double* __restrict v,
-                             double* __restrict w, const double* __restrict f, const double* __restrict t,
+                             double* __restrict w, double* __restrict f, double* __restrict t,
                              const double* __restrict r, const double* __restrict mass,
                              const double* __restrict coef, const std::int32_t* __restrict g,
                              const float* __restrict ref, double alpha, double dt, double maxd2) {
@@ -76,6 +77,8 @@ inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, doub
         const double td = Damp ? t[k] - (alpha * std::fabs(t[k])) * (static_cast<double>(wk > 0.0) -
                                                                     static_cast<double>(wk < 0.0))
                                : t[k];
+        f[k] = 0.0;
+        t[k] = 0.0;
         const double vn = vk + fd * im[q] * dt;
         v[k] = vn;
         w[k] = wk + td * ii[q] * dt;
