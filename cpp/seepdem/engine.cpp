@@ -543,17 +543,35 @@ void Engine::compute_forces_impl(bool advance) {
                 ti = tr;
                 nlane = 0;
             };
-            for (std::int64_t i = i0; i < i1; ++i) {
+            // The rows are gathered in runs that stop where a batch must be evaluated (full, or
+            // the next pair has another model); the batch runs between them and the run resumes
+            // at the entry after, reloading the row.  So no call lies inside the entry loop
+            // (every vector register is clobbered by a call, and the row's values, live across
+            // it, sat on the stack), and the separations go into `gone` by index, its room made
+            // per row (each entry drops at most one record).
+            std::int64_t ngone = static_cast<std::int64_t>(gone.size());
+            std::int64_t i = i0, e = rs[i0];
+            while (i < i1) {
+                const std::int64_t ee = rs[i + 1];
+                if (static_cast<std::int64_t>(gone.size()) < ngone + (ee - e))
+                    gone.resize(std::max<std::size_t>(2 * gone.size(), static_cast<std::size_t>(ngone + (ee - e) + 64)));
+                std::int64_t* const gbuf = gone.data();
                 const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
                 const double ri = r[i], mi = m(i);
                 const int gi = grp[i];
-                for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
+                int stop = 0;        // 1: the batch is full, 2: lane wq waits to open a batch of model nk
+                int nk = -1, wq = 0;
+                bool nkb = false;
+                for (; e < ee; ++e) {
                     const auto [raw, j, d, rj, rsum, d2, here, he] = entry_head(e, xi, ri);
                     // the parallel bond of the pair, if any (attached bonds run in entry order)
                     const std::int64_t qb = (Bonds && NeighborList::has_bond(raw)) ? bq++ : -1;
                     const bool apart = d2 >= rsum * rsum;
                     if (apart) {
-                        if (he != nullptr) drop_record(e, raw, here);
+                        if (he != nullptr) {   // drop_record, without the call of a push_back
+                            nb[e] = raw & ~NeighborList::kRecord;
+                            gbuf[ngone++] = here;
+                        }
                         if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
                     }
                     const int gj = grp[j];
@@ -567,12 +585,23 @@ void Engine::compute_forces_impl(bool advance) {
                     // the pair's loads before the batch's stores (which could alias them)
                     const double mj = m.of(j, gj, rj);
                     const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
+                    int q;
                     if (k != bk) {   // one model per batch
-                        if (nlane > 0) run_batch();
-                        bk = k;
-                        bbond = kb;
+                        if (nlane > 0) {
+                            // the batch so far runs first; this lane waits at index nlane (< the batch's
+                            // capacity) and becomes lane 0 of the next
+                            q = wq = nlane;
+                            stop = 2;
+                            nk = k;
+                            nkb = kb;
+                        } else {
+                            bk = k;
+                            bbond = kb;
+                            q = nlane++;
+                        }
+                    } else {
+                        q = nlane++;
                     }
-                    const int q = nlane++;
                     if (Bonds) {
                         B.touch[q] = apart ? 0.0 : 1.0;
                         B.hasb[q] = qb >= 0 ? 1.0 : 0.0;
@@ -602,9 +631,25 @@ void Engine::compute_forces_impl(bool advance) {
                     B.entry[q] = e;
                     B.here[q] = here;
                     B.rec[q] = he;
-                    if (nlane == kContactBatch) run_batch();
+                    if (stop != 0 || nlane == kContactBatch) {
+                        if (stop == 0) stop = 1;
+                        ++e;
+                        break;
+                    }
+                }
+                if (stop == 0) {   // the row is done (e == ee == rs[i + 1])
+                    ++i;
+                    continue;
+                }
+                run_batch();
+                if (stop == 2) {   // the waiting lane opens the next batch
+                    B.copy_lane(wq, 0);
+                    nlane = 1;
+                    bk = nk;
+                    bbond = nkb;
                 }
             }
+            gone.resize(static_cast<std::size_t>(ngone));
             if (nlane > 0) run_batch();
             if (cur >= 0) {
                 add3(F, cur, fi);

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <cstdint>
+#include <initializer_list>
 
 #include "params.hpp"
 
@@ -50,6 +51,20 @@ struct ContactBatch {
     std::int64_t entry[kContactBatch], here[kContactBatch];
     double* rec[kContactBatch];   // the pair's history record, nullptr: a first touch
     std::int64_t bond[kContactBatch];   // the lane's bond in the bond list (Bond kernels)
+
+    // Lane `from`'s inputs and book-keeping to lane `to` (a lane gathered for the next batch).
+    void copy_lane(int from, int to) {
+        for (double* a : {dx, dy, dz, r1, r2, m1, m2, vx, vy, vz, w1x, w1y, w1z, w2x, w2y, w2z, hx, hy, hz, mx, my,
+                          mz, hasb, touch})
+            a[to] = a[from];
+        for (auto& a : bs) a[to] = a[from];
+        i[to] = i[from];
+        j[to] = j[from];
+        entry[to] = entry[from];
+        here[to] = here[from];
+        rec[to] = rec[from];
+        bond[to] = bond[from];
+    }
 };
 
 // Evaluate lanes [0, n) of b, pairs that all touch and all have the contact model p, advancing
