@@ -19,6 +19,33 @@ namespace seepdem {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+// Software prefetch in the force pass of beds whose arrays outgrow the caches: the entry loop
+// asks, kPrefetchAhead entries ahead, for the lines of the neighbour's radius, group, position,
+// velocity, spin, force and moment.  A spatially sorted bed's neighbours lie in several streams
+// of the arrays that the hardware prefetchers do not follow; on the 2,000,000-ball bench_scale
+// bed (Zen 5) this gave 20-30 % more particle-steps/s (16 entries ahead; 8 and 32: less; the
+// radius and group: another 10-17 %), on the 20,000-ball beds (which live in the L2/L3
+// caches) nothing measurable either way.  It changes no value.
+constexpr std::int64_t kPrefetchBalls = 100000;
+constexpr std::int64_t kPrefetchAhead = 16;
+
+// the lines of ball j's state that the force pass reads and adds to
+SEEPDEM_INLINE void prefetch_ball(std::int64_t j, const double* x, const double* r, const std::int32_t* g,
+                                  const double* v, const double* w, const double* f, const double* t) {
+#if defined(__GNUC__)
+    const std::int64_t k = 3 * j;
+    __builtin_prefetch(r + j);
+    __builtin_prefetch(g + j);
+    __builtin_prefetch(x + k);
+    __builtin_prefetch(v + k);
+    __builtin_prefetch(w + k);
+    __builtin_prefetch(f + k, 1);
+    __builtin_prefetch(t + k, 1);
+#else
+    (void)j; (void)x; (void)r; (void)g; (void)v; (void)w; (void)f; (void)t;
+#endif
+}
+
 double seconds_since(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
 }
@@ -466,6 +493,8 @@ void Engine::compute_forces_impl(bool advance) {
             const Vec3 cp = xi - g.cr1 * g.n;
             broke.push_back({now, ids[i], ids[j], mode, cp.x, cp.y, cp.z});
         };
+        const std::int64_t e_end = rs[i1];              // the block's entries end
+        const bool prefetch = n >= kPrefetchBalls;
         bool batched = false;
         constexpr bool Lean = Mode == kKernelPlain || Mode == kKernelRolling;
         if constexpr (Lean) batched = upd && contact_batch != 0;
@@ -563,6 +592,8 @@ void Engine::compute_forces_impl(bool advance) {
                 int nk = -1, wq = 0;
                 bool nkb = false;
                 for (; e < ee; ++e) {
+                    if (prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
+                        prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, F, T);
                     const auto [raw, j, d, rj, rsum, d2, here, he] = entry_head(e, xi, ri);
                     // the parallel bond of the pair, if any (attached bonds run in entry order)
                     const std::int64_t qb = (Bonds && NeighborList::has_bond(raw)) ? bq++ : -1;
@@ -663,6 +694,8 @@ void Engine::compute_forces_impl(bool advance) {
                 const int gi = grp[i];
                 Vec3 fi{0, 0, 0}, ti{0, 0, 0};
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
+                    if (prefetch && e + kPrefetchAhead < e_end)
+                        prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, F, T);
                     const auto [raw, j, d, rj, rsum, d2, here, he0] = entry_head(e, xi, ri);
                     double* he = he0;
                     // the parallel bond of the pair, if any (attached bonds run in entry order)
