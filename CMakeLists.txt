@@ -26,7 +26,11 @@ add_library(seepdem_core STATIC
   cpp/seepdem/coupling/porosity.cpp
   cpp/seepdem/coupling/fluid_balance.cpp
   cpp/seepdem/coupling/fluid_kernel.cpp)
-set_target_properties(seepdem_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# Hidden symbols: the core is linked into the one extension module, so its functions bind there
+# and are called directly (with default visibility every call between them went through the
+# PLT, interposable: the batch runs of the force pass, the wall contact test, the merge).
+set_target_properties(seepdem_core PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
+                      VISIBILITY_INLINES_HIDDEN ON)
 target_include_directories(seepdem_core PUBLIC cpp)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # -O3 without -ffast-math: results must be reproducible and IEEE (determinism tests).
