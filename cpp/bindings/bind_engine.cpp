@@ -82,6 +82,8 @@ void bind_engine(nb::module_& m) {
         .def_rw("sort_interval", &Engine::sort_interval)
         .def_rw("contact_batch", &Engine::contact_batch,
                 "1: plain (PFC linear) contacts through the batched, vectorised kernel; 0: the scalar loop")
+        .def_rw("prefetch_from", &Engine::prefetch_from,
+                "balls from which the force pass prefetches its neighbours' state (beds larger than the caches)")
         .def_prop_rw("skin", &Engine::skin, &Engine::set_skin)
         .def_prop_rw("gravity", [](const Engine& e) { return arr(e.gravity); },
                      [](Engine& e, std::array<double, 3> g) { e.gravity = vec(g); })

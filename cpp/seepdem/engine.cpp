@@ -25,8 +25,8 @@ using Clock = std::chrono::steady_clock;
 // of the arrays that the hardware prefetchers do not follow; on the 2,000,000-ball bench_scale
 // bed (Zen 5) this gave 20-30 % more particle-steps/s (16 entries ahead; 8 and 32: less; the
 // radius and group: another 10-17 %), on the 20,000-ball beds (which live in the L2/L3
-// caches) nothing measurable either way.  It changes no value.
-constexpr std::int64_t kPrefetchBalls = 100000;
+// caches) nothing measurable either way.  It changes no value.  From Engine::prefetch_from balls
+// (100,000 by default).
 constexpr std::int64_t kPrefetchAhead = 16;
 
 // the lines of ball j's state that the force pass reads and adds to
@@ -494,7 +494,7 @@ void Engine::compute_forces_impl(bool advance) {
             broke.push_back({now, ids[i], ids[j], mode, cp.x, cp.y, cp.z});
         };
         const std::int64_t e_end = rs[i1];              // the block's entries end
-        const bool prefetch = n >= kPrefetchBalls;
+        const bool prefetch = n >= prefetch_from;
         bool batched = false;
         constexpr bool Lean = Mode == kKernelPlain || Mode == kKernelRolling;
         if constexpr (Lean) batched = upd && contact_batch != 0;

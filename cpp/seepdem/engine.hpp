@@ -89,6 +89,7 @@ public:
     int nthreads = 1;
     int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
     int contact_batch = 1;            // plain contacts through the batched kernel (0: the scalar loop)
+    std::int64_t prefetch_from = 100000;   // balls from which the force pass prefetches the neighbours' lines
 
     Engine();
 

@@ -204,3 +204,20 @@ def test_groups_with_the_same_model_share_it():
     # the a-b contacts felt the other kn (one ulp of kn changes kn * overlap in about half of them)
     assert np.mean(fn[ab] != fn3[ab]) > 0.2
     np.testing.assert_allclose(fn[ab], fn3[ab], rtol=1e-12)
+
+
+@pytest.mark.parametrize("batch", [0, 1], ids=["scalar", "batched"])
+def test_prefetching_the_neighbours_changes_no_value(batch):
+    """The force pass of a large bed prefetches its neighbours' state (Engine::prefetch_from,
+    100,000 balls by default): switched on for this small bed, a run with touches, separations
+    and slip, two model groups and two threads must give the same bits as without it."""
+    runs = []
+    for start in (10**9, 0):
+        m, ids = dense_bed(batch, rolling=True, threads=2)
+        m._engine.prefetch_from = start
+        m.cycle(300)
+        p, v, f, t, c = state(m, ids)
+        runs.append((p, v, f, t, c["fs"]))
+        assert len(c["id1"]) > 500
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
