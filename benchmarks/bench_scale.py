@@ -40,7 +40,10 @@ and seepdem), the input arrays and the transients of the neighbour builds; beds 
 (``--repeat`` rounds of all sizes), so that a loaded machine slows them alike.  Printed per
 run: particle-steps per second, ball-ball contacts and neighbour pairs per particle, engine
 bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
-and the cost ratio (time per particle-step) of the largest bed to the smallest.
+and the cost ratio (time per particle-step, medians over all runs) of the largest bed to the
+smallest.  A small bed's timed window is a fraction of a second, so in every round a bed runs
+in as many fresh processes as its windows need to add up to ``--min-particle-steps`` (2e7: four
+runs of the 20k bed, one of the 2M bed).
 
     python benchmarks/bench_scale.py                        # 20k and 2M, 2 rounds
     python benchmarks/bench_scale.py --n 20000 --repeat 1 --json out.json
@@ -49,6 +52,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -205,6 +209,16 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
             "vm_hwm_bytes": vm.get("VmHWM", 0), "tile": info}
 
 
+def report(r: dict, threads: int) -> None:
+    """One run's line of the table."""
+    if 0 < r.get("cores", 0) < threads:
+        print(f"warning: the run had {r['cores']} core(s) for {threads} threads", flush=True)
+    parts = " ".join(f"{k} {v:.1f}" for k, v in r["memory_per_particle"].items() if v > 0.05)
+    print(f"{r['n']:9d} {'x'.join(map(str, r['tiles'])):>8s} {r['particle_steps_per_s']:10.3e} "
+          f"{r['contacts_per_particle']:10.2f} {r['pairs_per_particle']:8.2f} {r['builds']:6d} "
+          f"{r['bytes_per_particle']:8.1f} {r['vm_hwm_per_particle']:7.1f}  {parts}", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, nargs="+", default=[20_000, 2_000_000],
@@ -213,6 +227,9 @@ def main(argv=None) -> int:
     ap.add_argument("--nwarm", type=int, default=100)
     ap.add_argument("--nsteps", type=int, default=300)
     ap.add_argument("--repeat", type=int, default=2, help="rounds over all sizes, interleaved")
+    ap.add_argument("--min-particle-steps", type=float, default=2e7,
+                    help="per round, a bed runs (in fresh processes) until its timed windows add up to this "
+                         "many particle-steps: a small bed's window alone is a fraction of a second")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/seepdem_bench_scale_tile.npz"))
     ap.add_argument("--json", type=Path)
     ap.add_argument("--single", action="store_true", help=argparse.SUPPRESS)   # one bed, JSON on stdout
@@ -228,19 +245,17 @@ def main(argv=None) -> int:
     print(f"{'N':>9s} {'tiles':>8s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} {'builds':>6s} "
           f"{'bytes/p':>8s} {'HWM/p':>7s}  by part (bytes/p)")
     runs = []
+    if a.repeat < 1 or a.nsteps < 1 or a.nwarm < 0:
+        ap.error("need --repeat >= 1, --nsteps >= 1, --nwarm >= 0")
     for _ in range(a.repeat):
         for n in a.n:
-            cmd = [sys.executable, __file__, "--single", "--n", str(n), "--threads", str(a.threads),
-                   "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--cache", str(a.cache)]
-            r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True,
-                                          preexec_fn=all_cores).stdout)
-            runs.append(r)
-            if 0 < r.get("cores", 0) < a.threads:
-                print(f"warning: the run had {r['cores']} core(s) for {a.threads} threads", flush=True)
-            parts = " ".join(f"{k} {v:.1f}" for k, v in r["memory_per_particle"].items() if v > 0.05)
-            print(f"{r['n']:9d} {'x'.join(map(str, r['tiles'])):>8s} {r['particle_steps_per_s']:10.3e} "
-                  f"{r['contacts_per_particle']:10.2f} {r['pairs_per_particle']:8.2f} {r['builds']:6d} "
-                  f"{r['bytes_per_particle']:8.1f} {r['vm_hwm_per_particle']:7.1f}  {parts}", flush=True)
+            for _ in range(max(1, math.ceil(a.min_particle_steps / (n * a.nsteps)))):
+                cmd = [sys.executable, __file__, "--single", "--n", str(n), "--threads", str(a.threads),
+                       "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--cache", str(a.cache)]
+                r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True,
+                                              preexec_fn=all_cores).stdout)
+                runs.append(r)
+                report(r, a.threads)
     by_n = {}
     for r in runs:
         by_n.setdefault(r["n"], []).append(r)
