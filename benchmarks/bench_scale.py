@@ -234,6 +234,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--single", action="store_true", help=argparse.SUPPRESS)   # one bed, JSON on stdout
     a = ap.parse_args(argv)
+    if a.repeat < 1 or a.nsteps < 1 or a.nwarm < 0:
+        ap.error("need --repeat >= 1, --nsteps >= 1, --nwarm >= 0")
     if a.single:
         r = run_one(a.n[0], a.threads, a.nwarm, a.nsteps, a.cache)
         r["cores"] = len(getattr(seepdem, "_START_CPUS", ()))   # the cores its OpenMP runtime found
@@ -245,8 +247,6 @@ def main(argv=None) -> int:
     print(f"{'N':>9s} {'tiles':>8s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} {'builds':>6s} "
           f"{'bytes/p':>8s} {'HWM/p':>7s}  by part (bytes/p)")
     runs = []
-    if a.repeat < 1 or a.nsteps < 1 or a.nwarm < 0:
-        ap.error("need --repeat >= 1, --nsteps >= 1, --nwarm >= 0")
     for _ in range(a.repeat):
         for n in a.n:
             for _ in range(max(1, math.ceil(a.min_particle_steps / (n * a.nsteps)))):

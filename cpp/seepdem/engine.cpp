@@ -933,16 +933,13 @@ void Engine::cycle(std::int64_t nsteps) {
         const float* ref = nl.pos_at_build.data();
         const double alpha = local_damping;
         if (fx == nullptr) {   // the common case: blocks of balls through the vectorised update
-            const double* coef = m.coef;
-            const std::int32_t* g = m.grp;
-            const double* ms = m.m;
             const std::int64_t nblk = (n + kLeapfrogBlock - 1) / kLeapfrogBlock;
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
             for (std::int64_t b = 0; b < nblk; ++b) {
                 const std::int64_t i = b * kLeapfrogBlock;
                 const int nb = static_cast<int>(std::min<std::int64_t>(kLeapfrogBlock, n - i));
-                maxd2 = alpha == 0.0 ? leapfrog_block<false>(i, nb, x, v, w, F, T, r, ms, coef, g, ref, alpha, h, maxd2)
-                                     : leapfrog_block<true>(i, nb, x, v, w, F, T, r, ms, coef, g, ref, alpha, h, maxd2);
+                maxd2 = alpha == 0.0 ? leapfrog_block<false>(i, nb, x, v, w, F, T, r, m, ref, alpha, h, maxd2)
+                                     : leapfrog_block<true>(i, nb, x, v, w, F, T, r, m, ref, alpha, h, maxd2);
             }
         } else {
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)

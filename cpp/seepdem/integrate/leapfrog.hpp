@@ -42,7 +42,7 @@ SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w,
 }
 
 // The same update for the balls [i0, i0 + nb) (nb <= kLeapfrogBlock) of a model where no ball
-// is fixed, mass m_i = coef[g_i] r_i^3 (or mass[i] where the masses are stored: mass != nullptr),
+// is fixed (masses from Particles::Masses),
 // written for the vectoriser: the inverse masses and inertias of the block first, replicated per
 // component, then one flat loop over the 3 nb components of x, v and w (the (N, 3) arrays are
 // contiguous), then the squared displacements per ball.  Each value is computed by the same
@@ -55,13 +55,12 @@ constexpr int kLeapfrogBlock = 64;
 template <bool Damp>
 inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, double* __restrict v,
                              double* __restrict w, double* __restrict f, double* __restrict t,
-                             const double* __restrict r, const double* __restrict mass,
-                             const double* __restrict coef, const std::int32_t* __restrict g,
+                             const double* __restrict r, const Particles::Masses& masses,
                              const float* __restrict ref, double alpha, double dt, double maxd2) {
     double im[3 * kLeapfrogBlock], ii[3 * kLeapfrogBlock], dd[3 * kLeapfrogBlock];
     for (int p = 0; p < nb; ++p) {
         const double ri = r[i0 + p];
-        const double m = mass != nullptr ? mass[i0 + p] : coef[g[i0 + p]] * (ri * ri * ri);
+        const double m = masses.of(i0 + p, masses.grp[i0 + p], ri);
         const double a = 1.0 / m, b = 1.0 / (0.4 * m * ri * ri);
         im[3 * p] = a; im[3 * p + 1] = a; im[3 * p + 2] = a;
         ii[3 * p] = b; ii[3 * p + 1] = b; ii[3 * p + 2] = b;
@@ -70,13 +69,9 @@ inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, doub
     for (int q = 0; q < 3 * nb; ++q) {
         const std::int64_t k = k0 + q;
         const double vk = v[k], wk = w[k];
-        // damped(), spelt out (the alpha == 0 test is the caller's: Damp)
-        const double fd = Damp ? f[k] - (alpha * std::fabs(f[k])) * (static_cast<double>(vk > 0.0) -
-                                                                    static_cast<double>(vk < 0.0))
-                               : f[k];
-        const double td = Damp ? t[k] - (alpha * std::fabs(t[k])) * (static_cast<double>(wk > 0.0) -
-                                                                    static_cast<double>(wk < 0.0))
-                               : t[k];
+        // (Damp: alpha != 0, the caller's test, so that the undamped loop has no damping at all)
+        const double fd = Damp ? damped(f[k], vk, alpha) : f[k];
+        const double td = Damp ? damped(t[k], wk, alpha) : t[k];
         f[k] = 0.0;
         t[k] = 0.0;
         const double vn = vk + fd * im[q] * dt;
