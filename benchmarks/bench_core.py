@@ -4,12 +4,14 @@
 Same inputs as the LIGGGHTS decks (shared/bench/README.md): linear spring kn = 1e6 N/m,
 ks = 0.5e6 N/m, friction 0.5 (ball-ball and ball-wall), normal damping ratio 0.2155
 (restitution 0.5), no shear dashpot, density 2600 kg/m^3, gravity 9.81 m/s^2 along -z,
-dt = 1e-6 s, six box walls, skin 0.5 mm.  For each specimen: nwarm untimed steps, then
+dt = 1e-6 s, six box walls, skin 0.5 mm (`--skin auto`: seepdem's automatic skin instead,
+see Model.skin).  For each specimen: nwarm untimed steps, then
 `nsteps` timed steps (twice: windows A and B, as the LIGGGHTS decks), printing
 particle-steps per second, ball-ball contacts per particle and engine bytes per particle.
 
     python benchmarks/bench_core.py                      # all three, all cores
     python benchmarks/bench_core.py goaf_settled --threads 1 --json out.json
+    python benchmarks/bench_core.py --skin auto
 """
 from __future__ import annotations
 
@@ -50,8 +52,25 @@ def contact_model(kind: str) -> seepdem.ContactModel:
     return seepdem.ContactModel(**base)
 
 
-def build(meta, pos, rad, threads: int, sort_interval: int | None = None, kind: str = "linear") -> seepdem.Model:
-    m = seepdem.Model(threads=threads, skin=0.5e-3)
+DECK_SKIN = 0.5e-3   # the LIGGGHTS decks' neighbour skin
+
+
+def skin_arg(text: str) -> float | str:
+    """--skin: a length [m] or 'auto'."""
+    if text == "auto":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--skin {text!r}: a length in metres > 0 or 'auto'") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"--skin {text!r}: a length in metres > 0 or 'auto'")
+    return v
+
+
+def build(meta, pos, rad, threads: int, sort_interval: int | None = None, kind: str = "linear",
+          skin: float | str = DECK_SKIN) -> seepdem.Model:
+    m = seepdem.Model(threads=threads, skin=skin)
     if sort_interval is not None:
         m.sort_interval = sort_interval
     m.add_balls(pos, rad, density=2600.0)
@@ -67,11 +86,12 @@ def build(meta, pos, rad, threads: int, sort_interval: int | None = None, kind: 
     return m
 
 
-def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repeat: int, kind: str = "linear") -> dict:
+def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repeat: int, kind: str = "linear",
+        skin: float | str = DECK_SKIN) -> dict:
     meta, pos, rad = load(bench_dir, name)
     runs = []
     for _ in range(repeat):
-        m = build(meta, pos, rad, threads, kind=kind)
+        m = build(meta, pos, rad, threads, kind=kind, skin=skin)
         m.cycle(nwarm)
         for window in "AB":
             s0 = m.stats()
@@ -85,13 +105,13 @@ def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repea
                 "window": window, "seconds": wall, "pps": len(rad) * nsteps / wall,
                 "contacts_per_particle": 2.0 * bb / len(rad),
                 "pairs_per_particle": s1["pairs"] / len(rad),
-                "builds": s1["builds"] - s0["builds"],
+                "builds": s1["builds"] - s0["builds"], "skin": m.skin,
                 "build_s": s1["build"] - s0["build"], "force_s": s1["force"] - s0["force"],
                 "integrate_s": s1["integrate"] - s0["integrate"],
                 "bytes_per_particle": m.memory_bytes() / len(rad),
             })
     pps = statistics.median(r["pps"] for r in runs)
-    return {"specimen": name, "atoms": len(rad), "threads": threads, "nsteps": nsteps, "model": kind,
+    return {"specimen": name, "atoms": len(rad), "threads": threads, "nsteps": nsteps, "model": kind, "skin": skin,
             "particle_steps_per_s": pps, "runs": runs,
             "contacts_per_particle": statistics.median(r["contacts_per_particle"] for r in runs),
             "bytes_per_particle": max(r["bytes_per_particle"] for r in runs)}
@@ -106,19 +126,22 @@ def main(argv=None) -> int:
     ap.add_argument("--nsteps", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--model", default="linear", help="linear (default), rrlinear or pbond")
+    ap.add_argument("--skin", type=skin_arg, default=DECK_SKIN,
+                    help="neighbour skin [m] (default 5e-4, the decks') or 'auto'")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     results = {}
-    print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, model {a.model}")
+    print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, model {a.model}, "
+          f"skin {a.skin}")
     print(f"{'specimen':14s} {'atoms':>7s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} "
-          f"{'builds':>6s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'bytes/p':>8s}")
+          f"{'builds':>6s} {'skin':>8s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'bytes/p':>8s}")
     for name in a.specimens:
-        r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat, a.model)
+        r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat, a.model, a.skin)
         results[name] = r
         for w in r["runs"]:
             tot = w["seconds"]
             print(f"{name + ' ' + w['window']:14s} {r['atoms']:7d} {w['pps']:10.3e} "
-                  f"{w['contacts_per_particle']:10.2f} {w['pairs_per_particle']:8.2f} {w['builds']:6d} "
+                  f"{w['contacts_per_particle']:10.2f} {w['pairs_per_particle']:8.2f} {w['builds']:6d} {w['skin']:8.2e} "
                   f"{100 * w['build_s'] / tot:6.1f} {100 * w['force_s'] / tot:6.1f} "
                   f"{100 * w['integrate_s'] / tot:6.1f} {w['bytes_per_particle']:8.1f}")
         print(f"{name + ' median':14s} {r['atoms']:7d} {r['particle_steps_per_s']:10.3e}")

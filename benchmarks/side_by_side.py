@@ -4,8 +4,10 @@
 For every round and every specimen this runs, one after the other (nothing else on the cores):
   - LIGGGHTS with --ranks MPI ranks (benchmarks/liggghts_reference.py),
   - seepdem with --threads threads, once per contact model of --models
-    (benchmarks/bench_core.py: linear; rrlinear adds PFC rolling resistance),
-  - with --scaling, also LIGGGHTS with 1 rank and seepdem linear with 1 thread.
+    (benchmarks/bench_core.py: linear; rrlinear adds PFC rolling resistance) and per skin of
+    --skins: the decks' 0.5 mm ("deck", the same inputs as LIGGGHTS) and seepdem's automatic
+    skin ("auto", Model.skin; LIGGGHTS keeps the decks' skin),
+  - with --scaling, also LIGGGHTS with 1 rank and seepdem linear with 1 thread (each skin).
 Each run is its own process (windows A and B of --nsteps steps after --nwarm, as the LIGGGHTS
 decks).  Alternating the codes round by round spreads the host's drift over both.  The table
 gives per code the median particle-steps/s over every window of every round, then the ratios
@@ -53,11 +55,12 @@ def liggghts(name: str, ranks: int, a, tmp: Path) -> list[float]:
     return [r["particle_steps_per_s"] for r in json.loads(out.read_text())[name]["runs"]]
 
 
-def seepdem(name: str, threads: int, model: str, a, tmp: Path) -> tuple[list[float], dict]:
-    out = tmp / f"sd_{name}_{threads}_{model}.json"
+def seepdem(name: str, threads: int, model: str, a, tmp: Path, skin: str = "deck") -> tuple[list[float], dict]:
+    out = tmp / f"sd_{name}_{threads}_{model}_{skin}.json"
     _run([sys.executable, str(HERE / "bench_core.py"), name, "--threads", str(threads), "--model", model,
+          "--skin", "auto" if skin == "auto" else "5e-4",
           "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--bench-dir", str(a.bench_dir),
-          "--json", str(out)], f"seepdem {name} ({threads} threads, {model})")
+          "--json", str(out)], f"seepdem {name} ({threads} threads, {model}, skin {skin})")
     res = json.loads(out.read_text())[name]
     return [r["pps"] for r in res["runs"]], res
 
@@ -73,6 +76,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2, help="seepdem threads (default 2)")
     ap.add_argument("--models", default="linear,rrlinear", help="seepdem contact models, comma-separated "
                     "(linear, rrlinear, pbond; default linear,rrlinear)")
+    ap.add_argument("--skins", default="deck,auto", help="seepdem skins, comma-separated: deck (0.5 mm, as the "
+                    "LIGGGHTS decks) and auto (the automatic skin); default deck,auto")
     ap.add_argument("--scaling", action="store_true", help="also 1 LIGGGHTS rank and 1 seepdem thread (linear)")
     ap.add_argument("--nwarm", type=int, default=500)
     ap.add_argument("--nsteps", type=int, default=3000)
@@ -82,6 +87,9 @@ def main(argv=None) -> int:
     bad = [m for m in models if m not in ("linear", "rrlinear", "pbond")]
     if bad or not models:
         ap.error(f"--models {a.models!r}: a comma-separated list of linear, rrlinear, pbond")
+    skins = [k.strip() for k in a.skins.split(",") if k.strip()]
+    if not skins or any(k not in ("deck", "auto") for k in skins):
+        ap.error(f"--skins {a.skins!r}: a comma-separated list of deck, auto")
     if a.rounds < 1 or a.ranks < 1 or a.threads < 1 or a.nsteps < 1 or a.nwarm < 0:
         ap.error("need --rounds, --ranks, --threads, --nsteps >= 1 and --nwarm >= 0")
     a.bench_dir = a.bench_dir.resolve()
@@ -91,12 +99,14 @@ def main(argv=None) -> int:
 
     # what runs, per specimen: (label, callable)
     runs = [(f"LIGGGHTS {a.ranks}r", lambda n, t: liggghts(n, a.ranks, a, t))]
-    runs += [(f"seepdem {a.threads}t {m}", lambda n, t, m=m: seepdem(n, a.threads, m, a, t)[0]) for m in models]
+    tag = {"deck": "", "auto": " auto"}   # run labels: "seepdem 2t linear", "seepdem 2t linear auto"
+    runs += [(f"seepdem {a.threads}t {m}{tag[k]}", lambda n, t, m=m, k=k: seepdem(n, a.threads, m, a, t, k)[0])
+             for k in skins for m in models]
     if a.scaling:
-        runs += [("LIGGGHTS 1r", lambda n, t: liggghts(n, 1, a, t)),
-                 ("seepdem 1t linear", lambda n, t: seepdem(n, 1, "linear", a, t)[0])]
+        runs += [("LIGGGHTS 1r", lambda n, t: liggghts(n, 1, a, t))]
+        runs += [(f"seepdem 1t linear{tag[k]}", lambda n, t, k=k: seepdem(n, 1, "linear", a, t, k)[0]) for k in skins]
     pps: dict[str, dict[str, list[float]]] = {n: {lab: [] for lab, _ in runs} for n in a.specimens}
-    print(f"{'round':>5s} {'specimen':14s} {'run':22s} {'p-steps/s (A, B)':>24s}", flush=True)
+    print(f"{'round':>5s} {'specimen':14s} {'run':27s} {'p-steps/s (A, B)':>24s}", flush=True)
     with tempfile.TemporaryDirectory(prefix="side_by_side_") as td:
         tmp = Path(td)
         for k in range(a.rounds):
@@ -104,39 +114,41 @@ def main(argv=None) -> int:
                 for lab, fn in runs:
                     vals = fn(name, tmp)
                     pps[name][lab] += vals
-                    print(f"{k + 1:5d} {name:14s} {lab:22s} {', '.join(f'{v:.3e}' for v in vals):>24s}", flush=True)
+                    print(f"{k + 1:5d} {name:14s} {lab:27s} {', '.join(f'{v:.3e}' for v in vals):>24s}", flush=True)
 
     med = {n: {lab: statistics.median(v) for lab, v in d.items()} for n, d in pps.items()}
     lg = f"LIGGGHTS {a.ranks}r"
     print(f"\nmedians over {a.rounds} round(s), windows A and B ({time.strftime('%Y-%m-%d %H:%M')}, "
           f"{os.cpu_count()} CPUs)")
-    print(f"{'specimen':14s} {'run':22s} {'p-steps/s':>10s} {'/ LIGGGHTS':>10s} {'target':>7s}")
+    print(f"{'specimen':14s} {'run':27s} {'p-steps/s':>10s} {'/ LIGGGHTS':>10s} {'target':>7s}")
     summary = {}
     for name in a.specimens:
         s = {"pps": med[name], "ratio": {}}
         for lab, _ in runs:
             ratio = med[name][lab] / med[name][lg]
             tgt = ""
-            if lab.startswith("seepdem") and lab.endswith("linear") and not lab.endswith("rrlinear") \
-                    and lab.startswith(f"seepdem {a.threads}t"):
-                tgt = f">= {TARGET.get(name, 1.0):.1f}"
-                s["ratio"]["seepdem / LIGGGHTS"] = ratio
-            print(f"{name:14s} {lab:22s} {med[name][lab]:10.3e} {ratio:10.2f} {tgt:>7s}")
-        lin = f"seepdem {a.threads}t linear"
-        if lin in med[name]:
+            for k in skins:
+                if lab == f"seepdem {a.threads}t linear{tag[k]}":
+                    tgt = f">= {TARGET.get(name, 1.0):.1f}"
+                    s["ratio"][f"seepdem / LIGGGHTS{tag[k]}"] = ratio
+            print(f"{name:14s} {lab:27s} {med[name][lab]:10.3e} {ratio:10.2f} {tgt:>7s}")
+        for k in skins:
+            lin = f"seepdem {a.threads}t linear{tag[k]}"
+            if lin not in med[name]:
+                continue
             for m in models:
                 if m != "linear":
-                    slow = med[name][lin] / med[name][f"seepdem {a.threads}t {m}"]
-                    s["ratio"][f"{m} slowdown"] = slow
-                    print(f"{name:14s} {m + ' / linear time':22s} {slow:10.2f}x {'':10s} "
+                    slow = med[name][lin] / med[name][f"seepdem {a.threads}t {m}{tag[k]}"]
+                    s["ratio"][f"{m} slowdown{tag[k]}"] = slow
+                    print(f"{name:14s} {m + ' / linear time' + tag[k]:27s} {slow:10.2f}x {'':10s} "
                           f"{'<= %.2f' % ROLLING_MAX if m == 'rrlinear' else '':>7s}")
             if a.scaling:
-                sp = med[name][lin] / med[name]["seepdem 1t linear"]
+                sp = med[name][lin] / med[name][f"seepdem 1t linear{tag[k]}"]
                 lsp = med[name][lg] / med[name]["LIGGGHTS 1r"]
-                s["ratio"]["seepdem threads speed-up"] = sp
+                s["ratio"][f"seepdem threads speed-up{tag[k]}"] = sp
                 s["ratio"]["LIGGGHTS ranks speed-up"] = lsp
-                print(f"{name:14s} {'1 -> %d threads' % a.threads:22s} {sp:10.2f}x {'':10s} {'>= %.1f' % THREADS_AIM:>7s}"
-                      f"   (LIGGGHTS 1 -> {a.ranks} ranks {lsp:.2f}x)")
+                print(f"{name:14s} {'1 -> %d threads' % a.threads + tag[k]:27s} {sp:10.2f}x {'':10s} "
+                      f"{'>= %.1f' % THREADS_AIM:>7s}   (LIGGGHTS 1 -> {a.ranks} ranks {lsp:.2f}x)")
         summary[name] = s
     if a.json:
         a.json.write_text(json.dumps({"specimens": summary, "runs": pps, "rounds": a.rounds, "nsteps": a.nsteps,

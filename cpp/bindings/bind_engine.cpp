@@ -85,6 +85,16 @@ void bind_engine(nb::module_& m) {
         .def_rw("prefetch_from", &Engine::prefetch_from,
                 "balls from which the force pass prefetches its neighbours' state (beds larger than the caches)")
         .def_prop_rw("skin", &Engine::skin, &Engine::set_skin)
+        .def_rw("auto_skin", &Engine::auto_skin, "the skin follows the measured drift (Engine::auto_skin)")
+        .def_rw("skin_lo", &Engine::skin_lo)
+        .def_rw("skin_hi", &Engine::skin_hi)
+        .def_rw("skin_bonded", &Engine::skin_bonded)
+        .def_rw("skin_build_cost", &Engine::skin_build_cost)
+        .def_prop_ro("step_at_build", &Engine::step_at_build)
+        .def_prop_ro("pairs_near", [](const Engine& e) { return e.nl.pairs_near; },
+                     "entries of the last build closer than r1 + r2 + skin / 2")
+        .def("optimal_skin", &Engine::optimal_skin, nb::arg("used"), nb::arg("since"),
+             "the automatic skin for the current list, had it used `used` [m] of its skin in `since` steps")
         .def_prop_rw("gravity", [](const Engine& e) { return arr(e.gravity); },
                      [](Engine& e, std::array<double, 3> g) { e.gravity = vec(g); })
         .def_prop_ro("next_id", &Engine::next_id)

@@ -206,8 +206,22 @@ void Engine::rebuild(const std::vector<std::int64_t>* old_to_new) {
         breaks.push_back({time, balls.id[ab.first], balls.id[ab.second], 3, cp.x, cp.y, cp.z});
     }
     dirty_ = false;
+    step_at_build_ = step;
     attach_bonds();
     t_build += seconds_since(t0);
+}
+
+double Engine::optimal_skin(double used, std::int64_t since) const {
+    const double n = static_cast<double>(std::max<std::int64_t>(1, balls.size()));
+    const double q = used / static_cast<double>(std::max<std::int64_t>(1, since));
+    // entries per ball and metre of skin: the list's own slope, from the entries its build
+    // found beyond half the skin (none: the largest skin)
+    const double outer = static_cast<double>(std::max<std::int64_t>(0, nl.num_pairs() - nl.pairs_near));
+    const double e1 = std::max(outer / n, 1e-9) / (0.5 * nl.skin);
+    double s = std::sqrt(skin_build_cost * q / e1);
+    s = std::min(std::max(s, skin_lo), skin_hi);
+    if (!bonds.empty() || table.has_contact_bonds()) s = std::max(s, skin_bonded);
+    return std::max(s, 16.0 * nl.ref_error);
 }
 
 void Engine::attach_bonds() {
@@ -917,7 +931,7 @@ void Engine::cycle(std::int64_t nsteps) {
     ensure_forces();
     const int nt = std::max(1, nthreads);
     const double h = dt;
-    const double skin = nl.skin;
+    double skin = nl.skin;
     for (std::int64_t s = 0; s < nsteps; ++s) {
         auto t0 = Clock::now();
         const std::int64_t n = balls.size();   // outlets may remove balls
@@ -974,7 +988,22 @@ void Engine::cycle(std::int64_t nsteps) {
             }
         }
         const double maxd = std::sqrt(maxd2) + nl.ref_error;
-        if (2.0 * maxd > skin || maxd + maxw > skin) {
+        const double used = std::max(2.0 * maxd, maxd + maxw);
+        bool build = used > skin;
+        if (auto_skin) {
+            const std::int64_t since = step - step_at_build_;
+            if (build) {
+                nl.skin = optimal_skin(used, since);
+            } else if (since % kSkinCheck == 0) {
+                const double s = optimal_skin(used, since);
+                if (s < 0.5 * skin) {
+                    nl.skin = s;
+                    build = true;
+                }
+            }
+            skin = nl.skin;
+        }
+        if (build) {
             if (sort_interval > 0 && nl.builds % sort_interval == 0) {
                 sort_now();
             } else {

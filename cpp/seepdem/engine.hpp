@@ -90,6 +90,24 @@ public:
     int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
     int contact_batch = 1;            // plain contacts through the batched kernel (0: the scalar loop)
     std::int64_t prefetch_from = 100000;   // balls from which the force pass prefetches the neighbours' lines
+    // Automatic skin.  A list of skin s lasts s / q steps, q being the part of the skin the
+    // motion uses up per step (twice the largest ball displacement, or a ball's plus a wall's,
+    // per step since the build: measured, so a run stays deterministic); a step costs about
+    // e(s) entry evaluations per ball, growing by e1 per metre of skin (the slope of the
+    // current list: its entries beyond half the skin over half the skin), plus skin_build_cost entry evaluations per ball for each build.  The cost
+    // e1 s + skin_build_cost q / s is least at s* = sqrt(skin_build_cost q / e1): every build
+    // takes s*, clamped to [skin_lo, skin_hi] (and above the reference positions' rounding),
+    // and a list whose s* has fallen below half its skin is rebuilt at once with s*.  The
+    // rebuild test itself is unchanged, so the forces are those of any other skin.
+    // With bonds (parallel bonds, or a contact model with a contact bond) the skin stays at
+    // least skin_bonded: a contact bond whose pair drifts beyond the list's cutoff is lost (a
+    // break, mode 3) and a parallel bond leaves the batched pass, so a tiny skin would change
+    // the results.
+    bool auto_skin = false;
+    double skin_lo = 0.0, skin_hi = 0.0;   // bounds of the automatic skin [m]
+    double skin_bonded = 0.0;              // its lowest value while bonds exist [m]
+    double skin_build_cost = 20.0;         // a build per ball, in entry evaluations (measured here: 17)
+    static constexpr int kSkinCheck = 64;  // steps between the automatic skin's checks of a list
 
     Engine();
 
@@ -145,6 +163,9 @@ public:
     int load_state(const std::string& blob);
 
     std::int64_t next_id() const { return next_id_; }
+    std::int64_t step_at_build() const { return step_at_build_; }
+    // The automatic skin for a list that used `used` of its skin in `since` steps.
+    double optimal_skin(double used, std::int64_t since) const;
     std::size_t bytes() const;
     std::vector<std::pair<std::string, std::size_t>> memory() const;   // bytes by part
 
@@ -164,6 +185,7 @@ private:
     template <int Mode, bool Bonds>
     void compute_forces_impl(bool advance);
     std::int64_t next_id_ = 0;
+    std::int64_t step_at_build_ = 0;   // the step of the last neighbour build
     bool dirty_ = true;
     bool forces_valid_ = false;
     bool forces_zeroed_ = false;   // the force and moment arrays hold zeros (the law of motion zeroed them)

@@ -22,7 +22,7 @@ constexpr std::uint64_t kMagic = 0x5345455044454d31ULL;   // "SEEPDEM1"
 // 3: history records only for the entries that touch (marked by the sign bit of nbr, in
 //    entry order), 32-bit row offsets, masses from a density per group
 // 4: bit 30 of nbr flags an entry held by a parallel bond; the bonds follow the entries
-constexpr std::uint32_t kVersion = 4;
+constexpr std::uint32_t kVersion = 5;
 
 struct Writer {
     std::string out;
@@ -72,6 +72,11 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     io.pod(e.step);
     io.pod(e.local_damping);
     io.pod(e.sort_interval);
+    io.pod(e.auto_skin);
+    io.pod(e.skin_lo);
+    io.pod(e.skin_hi);
+    io.pod(e.skin_bonded);
+    io.pod(e.skin_build_cost);
     io.pod(e.outlet_interval);
     io.pod(e.t_build);
     io.pod(e.t_force);
@@ -98,6 +103,7 @@ void fields(IO& io, E& e, NL& nl, P& p, B& bonds) {
     io.vec(nl.hist_sign);
     io.pod(nl.skin);
     io.pod(nl.builds);
+    io.pod(nl.pairs_near);
     io.pod(nl.bond_slot);
     // parallel bonds
     io.vec(bonds.b1); io.vec(bonds.b2); io.vec(bonds.state);
@@ -115,7 +121,7 @@ struct Header {
     std::uint64_t magic;
     std::uint32_t version, params_size, wall_size;
     std::int32_t threads;
-    std::int64_t next_id;
+    std::int64_t next_id, step_at_build;
     std::uint8_t dirty, forces_valid, unsorted;
 };
 
@@ -128,6 +134,7 @@ std::string Engine::save_state() const {
     h.wall_size = static_cast<std::uint32_t>(sizeof(Wall));
     h.threads = static_cast<std::int32_t>(nthreads);
     h.next_id = next_id_;
+    h.step_at_build = step_at_build_;
     h.dirty = dirty_;
     h.forces_valid = forces_valid_;
     h.unsorted = unsorted_;
@@ -148,6 +155,7 @@ int Engine::load_state(const std::string& blob) {
         throw std::runtime_error("engine state: written by a different seepdem build (layout differs)");
     Engine e;   // read into a fresh engine, then swap: a failed read leaves this one as it was
     e.next_id_ = h.next_id;
+    e.step_at_build_ = h.step_at_build;
     e.dirty_ = h.dirty != 0;
     e.forces_valid_ = h.forces_valid != 0;
     e.unsorted_ = h.unsorted != 0;

@@ -303,11 +303,12 @@ class Model:
 
     Args:
         threads (int): OpenMP threads (default: ``default_threads()``).
-        skin (float): neighbour-list skin [m] (default: half the smallest radius, fixed
-            when the first balls are added).
+        skin (float or "auto"): neighbour-list skin [m], fixed; or ``"auto"`` (the default): the
+            engine picks the skin at every build from the measured drift of the balls and walls,
+            starting from half the smallest radius (see ``Model.skin``).
     """
 
-    def __init__(self, threads: int | None = None, skin: float | None = None):
+    def __init__(self, threads: int | None = None, skin: float | str | None = None):
         self._engine = _core.Engine()
         self._groups: dict[str, int] = {WALL_GROUP: 0}
         self._pair_models: dict[tuple[int, int], ContactModel] = {}
@@ -317,9 +318,9 @@ class Model:
         self._dt_checked = False
         self.allow_large_timestep = False
         self.threads = default_threads() if threads is None else threads
-        self._skin_set = skin is not None
-        if skin is not None:
-            self.skin = skin
+        self._skin_bounds_set = False
+        self._skin_nominal: float | None = None
+        self.skin = "auto" if skin is None else skin
 
     # ------------------------------------------------------------------ settings
     @property
@@ -333,13 +334,77 @@ class Model:
 
     @property
     def skin(self) -> float:
-        """Neighbour-list skin [m]: pairs closer than r1 + r2 + skin are tracked."""
+        """Neighbour-list skin [m]: pairs closer than r1 + r2 + skin are tracked.
+
+        Set a number for a fixed skin, or ``"auto"`` (the default): then every neighbour build takes the
+        skin that makes the step cheapest for the drift measured since the last build (a list
+        of skin s lasts until a ball has moved s/2; a smaller skin means fewer pairs to test
+        each step but more builds), between ``skin_bounds`` (default: 1 % of the smallest
+        radius and the smallest radius); a list whose best skin fell below half its own is
+        rebuilt at once.  While the model holds bonds (or a contact model with a contact bond)
+        the skin stays at least ``skin_nominal``, so that bonded pairs that stretch stay in the
+        list as with the fixed default.  The choice depends only on the state, so a run stays deterministic,
+        and the forces do not depend on the skin beyond the order of their sums (round-off).
+        Reading gives the skin of the current list.
+        """
         return float(self._engine.skin)
 
     @skin.setter
     def skin(self, s):
+        if isinstance(s, str):
+            if s != "auto":
+                raise ValueError(f"skin = {s!r}: must be a finite number > 0 [m] or 'auto'")
+            self._engine.auto_skin = True
+            self._skin_bounds_set = False   # the starting skin and the bounds follow the balls
+            self._skin_nominal = None
+            r = self._engine.radius
+            if len(r):
+                self._auto_skin_from(float(np.min(r)))
+            return
         self._engine.skin = positive("skin", s)
-        self._skin_set = True
+        self._engine.auto_skin = False
+
+    @property
+    def auto_skin(self) -> bool:
+        """True when the skin is chosen automatically (``skin = "auto"``)."""
+        return bool(self._engine.auto_skin)
+
+    @property
+    def skin_bounds(self) -> tuple[float, float]:
+        """(lowest, highest) skin [m] the automatic skin may take."""
+        return float(self._engine.skin_lo), float(self._engine.skin_hi)
+
+    @skin_bounds.setter
+    def skin_bounds(self, b):
+        try:
+            lo, hi = b
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"skin_bounds: expected (lowest, highest) [m], got {b!r}") from exc
+        lo, hi = positive("skin_bounds[0]", lo), positive("skin_bounds[1]", hi)
+        if lo > hi:
+            raise ValueError(f"skin_bounds = ({lo!r}, {hi!r}): the lowest must not exceed the highest")
+        self._engine.skin_lo, self._engine.skin_hi = lo, hi
+        self._skin_bounds_set = True
+
+    @property
+    def skin_nominal(self) -> float:
+        """The skin's length scale [m]: the fixed skin, or for the automatic skin its starting
+        value (half the smallest radius).  Criteria that compare a motion with the skin use it,
+        so they do not move with the automatic skin."""
+        if self._engine.auto_skin and self._skin_nominal is not None:
+            return self._skin_nominal
+        return float(self._engine.skin)
+
+    def _auto_skin_from(self, rmin: float) -> None:
+        """The automatic skin's start and bounds from the smallest radius."""
+        if self._skin_nominal is None or 0.5 * rmin < self._skin_nominal:
+            self._skin_nominal = 0.5 * rmin
+            self._engine.skin = 0.5 * rmin
+            self._engine.skin_bonded = 0.5 * rmin
+        if not self._skin_bounds_set:
+            lo, hi = self.skin_bounds
+            if hi == 0.0 or rmin < hi:
+                self._engine.skin_lo, self._engine.skin_hi = 0.01 * rmin, rmin
 
     @property
     def dt(self) -> float:
@@ -440,9 +505,8 @@ class Model:
         if group == WALL_GROUP:
             raise ValueError(f"group = {group!r}: the name is reserved for walls")
         g = self._ensure_group(group)
-        if not self._skin_set and n:
-            self._engine.skin = 0.5 * float(r.min())
-            self._skin_set = True
+        if self._engine.auto_skin and n:
+            self._auto_skin_from(float(r.min()))
         # the engine takes the mass as 4/3 pi rho r^3 (stored per ball only when a group holds
         # more than one density)
         first = self._engine.add_balls(np.ascontiguousarray(pos), np.ascontiguousarray(r),

@@ -27,7 +27,7 @@ def compact(model: Model, targets: dict[str, float], area: dict[str, float] | No
     """Load walls to target normal stresses [Pa] and cycle until equilibrium.
 
     Equilibrium: over the last ``window`` cycles the mean stress of every servo wall is within
-    ``tol`` (relative) of its target and its net travel is below 1e-3 of the skin per cycle.
+    ``tol`` (relative) of its target and its net travel is below 1e-3 of the skin per cycle (``Model.skin_nominal``).
 
     Args:
         targets: wall name -> target stress [Pa].
@@ -58,7 +58,7 @@ def compact(model: Model, targets: dict[str, float], area: dict[str, float] | No
         mean = {n: acc[n] / (window // sub) for n in targets}
         travel = max(float(np.linalg.norm(walls[n].position - start[n])) for n in targets)
         ok = all(abs(mean[n] - targets[n]) <= tol * max(abs(targets[n]), 1e-300) for n in targets)
-        if ok and travel < 1e-3 * model.skin * window:
+        if ok and travel < 1e-3 * model.skin_nominal * window:
             converged = True
             break
     if not keep_servo:

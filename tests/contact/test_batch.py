@@ -14,7 +14,7 @@ def dense_bed(batch: int, rolling: bool, seed: int = 3, bond: ParallelBond | Non
     with `rolling`, rrlinear on all but the walls' model; with `bond`, that parallel bond on the
     modulus model (pairs with a big ball), bonded where the gap is at most 0.4 mm."""
     rng = np.random.default_rng(seed)
-    m = seepdem.Model(threads=threads)
+    m = seepdem.Model(threads=threads, skin=0.001)   # fixed: some bonds stretch beyond the cutoff
     m.sort_interval = 0
     m._engine.contact_batch = batch
     n = 600

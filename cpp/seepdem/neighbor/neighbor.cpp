@@ -257,6 +257,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     std::vector<std::vector<std::int32_t>> loc_nbr(nt), loc_wcb(nt), loc_wcw(nt);
     const int nwall = static_cast<int>(walls.size());
     const double sk = skin;
+    std::vector<std::int64_t> loc_near(nt, 0);
 #pragma omp parallel num_threads(nt)
     {
         int t = 0;
@@ -266,6 +267,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         auto& my = loc_nbr[t];
         my.reserve(static_cast<std::size_t>((i1 - i0) * 8));
+        std::int64_t near = 0;
         for (std::int64_t i = i0; i < i1; ++i) {
             const double xi = x[3 * i], yi = x[3 * i + 1], zi = x[3 * i + 2], ri = r[i];
             const int li = level[i];
@@ -282,8 +284,12 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
                             const std::int32_t j = g.items[k];
                             if (l == li && j <= i) continue;
                             const double dx = xi - x[3 * j], dy = yi - x[3 * j + 1], dz = zi - x[3 * j + 2];
-                            const double cut = ri + r[j] + sk;
-                            if (dx * dx + dy * dy + dz * dz < cut * cut) my.push_back(j);
+                            const double cut = ri + r[j] + sk, d2 = dx * dx + dy * dy + dz * dz;
+                            if (d2 < cut * cut) {
+                                my.push_back(j);
+                                const double half = cut - 0.5 * sk;
+                                near += d2 < half * half ? 1 : 0;
+                            }
                         }
                     }
             }
@@ -298,7 +304,10 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
                 }
             }
         }
+        loc_near[t] = near;
     }
+    pairs_near = 0;
+    for (int t = 0; t < nt; ++t) pairs_near += loc_near[t];
     // local row ends -> global CSR offsets
     std::int64_t base = 0;
     for (int t = 0; t < nt; ++t) base += static_cast<std::int64_t>(loc_nbr[t].size());

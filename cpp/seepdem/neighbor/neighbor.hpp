@@ -56,6 +56,7 @@ public:
     std::vector<double> hist_sign;         // per history slot: -1 vector (flips), +1 scalar
     double skin = 0.0;
     std::int64_t builds = 0;
+    std::int64_t pairs_near = 0;           // entries of the last build within half the skin
     int bond_slot = 7;                     // history slot holding the bond state (1 bonded)
     // bonded pairs of the previous build that are no longer neighbours (new indices)
     std::vector<std::pair<std::int64_t, std::int64_t>> lost_bonds;

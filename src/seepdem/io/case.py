@@ -89,8 +89,9 @@ SCHEMA: dict[str, Section] = {
     "model": Section("Global model settings.", {
         "gravity": _k("vec3", [0.0, 0.0, -9.81], "gravitational acceleration", "m/s^2"),
         "local_damping": _k("float", 0.7, "PFC local damping coefficient", "-", lo=0.0, hi=1.0, hi_open=True),
-        "skin": _k("float", None, "neighbour-list skin (default: half the smallest radius)", "m", lo=0.0,
-                   lo_open=True),
+        "skin": _k("float/str", "auto", "neighbour-list skin, fixed; or \"auto\": chosen at every neighbour "
+                   "build from the measured drift, starting from half the smallest radius (`Model.skin`)", "m", lo=0.0, lo_open=True,
+                   choices=("auto",)),
         "threads": _k("int", None, "OpenMP threads (default: all cores; `--threads` overrides)", lo=1),
     }),
     "walls": Section("Walls: `kind = \"box\"` (six inward planes xmin ... zmax on [lo, hi], names prefixed "
@@ -376,6 +377,13 @@ def _check_value(path: str, k: Key, v):
     """Type and range of one value; returns it normalised (ints for int, lists for vectors)."""
     unit = f" [{k.unit}]" if k.unit and k.unit != "-" else ""
     kind = k.kind
+    if kind == "float/str":   # a number, or one of the words in choices
+        if isinstance(v, str):
+            if v not in k.choices:
+                raise CaseError(f"{path} = {_fmt(v)}: must be a number{unit} or one of "
+                                f"{', '.join(map(repr, k.choices))}")
+            return v
+        kind = "float"
     if kind == "float":
         if not _is_num(v):
             raise CaseError(f"{path} = {_fmt(v)}: expected a number{unit}")
@@ -1446,6 +1454,8 @@ def _default_text(k: Key) -> str:
 
 
 def _allowed_text(k: Key) -> str:
+    if k.kind == "float/str":
+        return " or ".join([_range_text(k).replace("must be ", "")] + [f'"{c}"' for c in k.choices])
     if k.choices:
         return ", ".join(f'"{c}"' for c in k.choices)
     if k.lo is not None or k.hi is not None:
