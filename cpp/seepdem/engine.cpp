@@ -419,13 +419,37 @@ void Engine::compute_forces_impl(bool advance) {
     }
     const double* gacc = gacc_.data();
 
+    // the threads' blocks: contiguous, with equal shares of entries + balls (a ball's own
+    // work counted as one entry), so a denser part of the bed does not leave a thread idle;
+    // a function of the list alone (deterministic)
+    block_.resize(static_cast<std::size_t>(nt) + 1);
+    block_[0] = 0;
+    block_[nt] = n;
+    const bool rows = nl.row_start.size() == static_cast<std::size_t>(n) + 1;
+    for (int q = 1; q < nt; ++q) {
+        if (!rows) {
+            block_[q] = n * q / nt;
+            continue;
+        }
+        const std::int64_t total = static_cast<std::int64_t>(rs[n]) + n;
+        const std::int64_t want = total * q / nt;
+        std::int64_t lo = block_[q - 1], hi = n;   // first i with rs[i] + i >= want
+        while (lo < hi) {
+            const std::int64_t mid = lo + (hi - lo) / 2;
+            if (static_cast<std::int64_t>(rs[mid]) + mid < want) lo = mid + 1;
+            else hi = mid;
+        }
+        block_[q] = lo;
+    }
+    const std::int64_t* blk = block_.data();
+
     // the arrays' pointers private to each thread: shared ones live in memory and are
     // reloaded after every store that could alias them (the entry loop's hot loads)
 #pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke) \
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
-        const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
+        const std::int64_t i0 = blk[t], i1 = blk[t + 1];
         const Particles::Masses m = m_all;   // (private, as the pointers above)
         auto& owed = foreign_[t];
         auto& broke = tbreaks_[t];

@@ -8,7 +8,7 @@
 // After cycle(n) the force arrays therefore belong to the current positions.
 //
 // Threads: every loop runs over a fixed, contiguous partition of the (spatially sorted)
-// particles, one block per thread.  A thread writes the force of a ball in its own block
+// particles, one block per thread (in the force pass blocks of equal entries + balls).  A thread writes the force of a ball in its own block
 // directly; what it owes a ball of another block (a pair straddling the border) it records,
 // and the owner adds those records after the loop, in thread order.  No atomics, no full
 // per-thread copies, and a run with a given thread count is bit-identical every time.
@@ -209,6 +209,7 @@ private:
     std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
     void sync_history_layout();
+    std::vector<std::int64_t> block_;   // the force pass's thread blocks (nthreads + 1 bounds)
     std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
 };
 
