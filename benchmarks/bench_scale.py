@@ -30,7 +30,7 @@ How it is built (quickly, without settling hours under gravity):
 
 The run is the benchmark contact of bench_core.py (linear spring kn = 1e6, ks = 0.5e6 N/m,
 friction 0.5, normal damping ratio 0.2155), gravity, dt = 1e-6 s, the Model's default skin
-(half the smallest radius), ``--nwarm`` untimed steps (the first neighbour build, the first
+(automatic, starting from half the smallest radius), ``--nwarm`` untimed steps (the first neighbour build, the first
 spatial sort and the first touches), then ``--nsteps`` timed steps.
 
 Every bed runs in a subprocess of its own, so that the peak resident set size (VmHWM from
