@@ -8,10 +8,11 @@
 // After cycle(n) the force arrays therefore belong to the current positions.
 //
 // Threads: every loop runs over a fixed, contiguous partition of the (spatially sorted)
-// particles, one block per thread (in the force pass blocks of equal entries + balls).  A thread writes the force of a ball in its own block
-// directly; what it owes a ball of another block (a pair straddling the border) it records,
-// and the owner adds those records after the loop, in thread order.  No atomics, no full
-// per-thread copies, and a run with a given thread count is bit-identical every time.
+// particles, one block per thread (in the force pass, blocks of equal entries + balls).  A
+// thread writes the force of a ball in its own block directly; what it owes a ball of another
+// block (a pair straddling the border) it records, and the owner adds those records after the
+// loop, in thread order.  No atomics, no full per-thread copies, and a run with a given thread
+// count is bit-identical every time.
 #pragma once
 
 #include <cstdint>
@@ -94,7 +95,8 @@ public:
     // motion uses up per step (twice the largest ball displacement, or a ball's plus a wall's,
     // per step since the build: measured, so a run stays deterministic); a step costs about
     // e(s) entry evaluations per ball, growing by e1 per metre of skin (the slope of the
-    // current list: its entries beyond half the skin over half the skin), plus skin_build_cost entry evaluations per ball for each build.  The cost
+    // current list: its entries beyond half the skin over half the skin), plus skin_build_cost
+    // entry evaluations per ball for each build.  The cost
     // e1 s + skin_build_cost q / s is least at s* = sqrt(skin_build_cost q / e1): every build
     // takes s*, clamped to [skin_lo, skin_hi] (and above the reference positions' rounding),
     // and a list whose s* has fallen below half its skin is rebuilt at once with s*.  The

@@ -336,16 +336,16 @@ class Model:
     def skin(self) -> float:
         """Neighbour-list skin [m]: pairs closer than r1 + r2 + skin are tracked.
 
-        Set a number for a fixed skin, or ``"auto"`` (the default): then every neighbour build takes the
-        skin that makes the step cheapest for the drift measured since the last build (a list
-        of skin s lasts until a ball has moved s/2; a smaller skin means fewer pairs to test
-        each step but more builds), between ``skin_bounds`` (default: 1 % of the smallest
+        Set a number for a fixed skin, or ``"auto"`` (the default): then every neighbour build
+        takes the skin that makes the step cheapest for the drift measured since the last build
+        (a list of skin s lasts until a ball has moved s/2; a smaller skin means fewer pairs to
+        test each step but more builds), between ``skin_bounds`` (default: 1 % of the smallest
         radius and the smallest radius); a list whose best skin fell below half its own is
-        rebuilt at once.  While the model holds bonds (or a contact model with a contact bond)
-        the skin stays at least ``skin_nominal``, so that bonded pairs that stretch stay in the
-        list as with the fixed default.  The choice depends only on the state, so a run stays deterministic,
-        and the forces do not depend on the skin beyond the order of their sums (round-off).
-        Reading gives the skin of the current list.
+        rebuilt at the next check (every 64 steps).  While the model holds bonds (or a contact
+        model with a contact bond) the skin stays at least ``skin_nominal``, so that bonded
+        pairs that stretch stay in the list as with the fixed default.  The choice depends only
+        on the state, so a run stays deterministic, and the forces do not depend on the skin
+        beyond the order of their sums (round-off).  Reading gives the skin of the current list.
         """
         return float(self._engine.skin)
 

@@ -27,7 +27,8 @@ def compact(model: Model, targets: dict[str, float], area: dict[str, float] | No
     """Load walls to target normal stresses [Pa] and cycle until equilibrium.
 
     Equilibrium: over the last ``window`` cycles the mean stress of every servo wall is within
-    ``tol`` (relative) of its target and its net travel is below 1e-3 of the skin per cycle (``Model.skin_nominal``).
+    ``tol`` (relative) of its target and its net travel is below 1e-3 of the skin per cycle
+    (``Model.skin_nominal``).
 
     Args:
         targets: wall name -> target stress [Pa].

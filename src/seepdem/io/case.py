@@ -90,8 +90,8 @@ SCHEMA: dict[str, Section] = {
         "gravity": _k("vec3", [0.0, 0.0, -9.81], "gravitational acceleration", "m/s^2"),
         "local_damping": _k("float", 0.7, "PFC local damping coefficient", "-", lo=0.0, hi=1.0, hi_open=True),
         "skin": _k("float/str", "auto", "neighbour-list skin, fixed; or \"auto\": chosen at every neighbour "
-                   "build from the measured drift, starting from half the smallest radius (`Model.skin`)", "m", lo=0.0, lo_open=True,
-                   choices=("auto",)),
+                   "build from the measured drift, starting from half the smallest radius (`Model.skin`)", "m",
+                   lo=0.0, lo_open=True, choices=("auto",)),
         "threads": _k("int", None, "OpenMP threads (default: all cores; `--threads` overrides)", lo=1),
     }),
     "walls": Section("Walls: `kind = \"box\"` (six inward planes xmin ... zmax on [lo, hi], names prefixed "
