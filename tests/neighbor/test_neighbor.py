@@ -46,6 +46,28 @@ def test_pairs_equal_brute_force(rng, threads):
     assert got == expect
 
 
+@pytest.mark.parametrize("skin", [1e-6, 0.0007, 0.01])
+@pytest.mark.parametrize("length", [0.12, 40.0])
+def test_pairs_equal_brute_force_for_any_skin_and_cell_size(rng, skin, length):
+    """Each ball looks only into the cells of a level within its reach (its radius + the level's
+    largest + the skin): from a sliver of the skin to more than the largest diameter, and in a
+    long sparse domain whose cells the per-level cap widens far beyond 2 r_max + skin."""
+    n = 1500
+    rad = np.exp(rng.uniform(np.log(0.0008), np.log(0.008), n))
+    pos = rng.uniform([0, 0, 0], [length, 0.08, 0.1], (n, 3))
+    if length > 1.0:   # clusters along the length, so that the sparse domain still has pairs
+        pos[:, 0] = rng.integers(0, 40, n) * (length / 40) + rng.uniform(0, 0.03, n)
+        pos[:, 1:] *= 0.5
+    m = seepdem.Model(threads=2, skin=skin)
+    m.add_balls(pos, rad)
+    m.set_contact(seepdem.LinearContact(kn=1e-9, ks=5e-10, friction=0.3))
+    m._engine.ensure_forces()
+    expect = brute_pairs(ordered_by_id(m, m.balls.position), ordered_by_id(m, m.balls.radius), m.skin)
+    got = engine_pairs(m)
+    assert len(expect) > 300
+    assert got == expect
+
+
 def test_no_duplicate_pairs(rng):
     m = build(rng)
     i, j = m._engine.neighbor_pairs()

@@ -18,6 +18,7 @@ namespace {
 struct Grid {
     double lo[3];
     double h;
+    double rmax;   // the level's largest radius
     std::int64_t n[3];
     std::vector<std::int32_t> cell_start;   // ncell + 1 (at most 8 cells a ball: 32-bit)
     std::vector<std::int32_t> items;        // particle indices, by cell
@@ -213,6 +214,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     for (int l = 0; l < nlev; ++l) {
         Grid& g = grids[l];
         if (lev_count[l] == 0) continue;
+        g.rmax = lev_rmax[l];
         g.h = 2.0 * lev_rmax[l] + skin;
         // keep the number of cells proportional to the number of particles of the level
         const double cap = 8.0 * static_cast<double>(lev_count[l]) + 64.0;
@@ -274,12 +276,20 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             for (int l = li; l < nlev; ++l) {
                 const Grid& g = grids[l];
                 if (lev_count[l] == 0) continue;
-                const std::int64_t cx = g.coord(xi, 0), cy = g.coord(yi, 1), cz = g.coord(zi, 2);
-                for (std::int64_t z = std::max<std::int64_t>(0, cz - 1); z <= std::min(g.n[2] - 1, cz + 1); ++z)
-                    for (std::int64_t y = std::max<std::int64_t>(0, cy - 1); y <= std::min(g.n[1] - 1, cy + 1); ++y) {
+                // the cells within reach of the ball: a partner j of this level lies closer
+                // than ri + rj + skin <= reach on every axis.  reach <= g.h (ri is at most
+                // the level's largest radius), so these are some of the 27 cells around the
+                // ball's own, those that can hold a partner: a small ball looks into about a
+                // third of a coarse level's 27 cells.  The same entries in the same order.
+                const double reach = ri + g.rmax + sk;
+                const std::int64_t x0 = g.coord(xi - reach, 0), x1 = g.coord(xi + reach, 0);
+                const std::int64_t y0 = g.coord(yi - reach, 1), y1 = g.coord(yi + reach, 1);
+                const std::int64_t z0 = g.coord(zi - reach, 2), z1 = g.coord(zi + reach, 2);
+                for (std::int64_t z = z0; z <= z1; ++z)
+                    for (std::int64_t y = y0; y <= y1; ++y) {
                         const std::int64_t row = (z * g.n[1] + y) * g.n[0];
-                        const std::int64_t c0 = row + std::max<std::int64_t>(0, cx - 1);
-                        const std::int64_t c1 = row + std::min(g.n[0] - 1, cx + 1);
+                        const std::int64_t c0 = row + x0;
+                        const std::int64_t c1 = row + x1;
                         for (std::int64_t k = g.cell_start[c0]; k < g.cell_start[c1 + 1]; ++k) {
                             const std::int32_t j = g.items[k];
                             if (l == li && j <= i) continue;

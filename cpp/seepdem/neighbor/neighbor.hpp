@@ -1,10 +1,12 @@
 // Verlet neighbour list over a multi-level cell grid, with contact history stored beside it.
 //
 // Particles are split into size levels (radius bands a factor 2 wide).  Level L has its own
-// grid with cells of 2 r_max(L) + skin.  A particle searches the 27 cells around it in its
-// own level's grid (keeping j > i) and in every coarser level's grid; a pair of different
-// levels is therefore found once, by its smaller member, and no particle scans the huge
-// stencil a single grid sized by the largest sphere would need.
+// grid with cells of 2 r_max(L) + skin.  A particle searches the cells around it in its
+// own level's grid (keeping j > i) and in every coarser level's grid, those of the 27 around
+// its own that lie within its reach r + r_max(L) + skin (a small particle looks into about a
+// third of a coarse level's 27); a pair of different levels is therefore found once, by its
+// smaller member, and no particle scans the huge stencil a single grid sized by the largest
+// sphere would need.
 //
 // The list is a half list in CSR form: row i holds the j with |xi - xj| < ri + rj + skin.
 // Contact history (`stride` doubles: the shear spring, ...) oriented as "on the row
