@@ -185,6 +185,7 @@ void Engine::remove_indices(const std::vector<std::int64_t>& idx) {
             order.push_back(i);
         }
     balls.permute(order);
+    std::vector<std::int64_t>().swap(order);   // (not held through the build's peak)
     rebuild(&old_to_new);
     forces_valid_ = false;
 }
@@ -325,6 +326,7 @@ void Engine::sort_now() {
     std::vector<std::int64_t> old_to_new(n);
     for (std::int64_t k = 0; k < n; ++k) old_to_new[order[k]] = k;
     balls.permute(order);
+    std::vector<std::int64_t>().swap(order);   // (not held through the build's peak)
     rebuild(&old_to_new);
     forces_valid_ = false;
     unsorted_ = false;

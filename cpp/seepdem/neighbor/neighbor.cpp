@@ -316,6 +316,10 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         }
         loc_near[t] = near;
     }
+    // the grids are done: their memory goes back before the rows are concatenated (the
+    // build's peak: old list and history, the rows twice)
+    std::vector<Grid>().swap(grids);
+    std::vector<std::int8_t>().swap(level);
     pairs_near = 0;
     for (int t = 0; t < nt; ++t) pairs_near += loc_near[t];
     // local row ends -> global CSR offsets
