@@ -58,7 +58,7 @@ def liggghts(name: str, ranks: int, a, tmp: Path) -> list[float]:
 def seepdem(name: str, threads: int, model: str, a, tmp: Path, skin: str = "deck") -> tuple[list[float], dict]:
     out = tmp / f"sd_{name}_{threads}_{model}_{skin}.json"
     _run([sys.executable, str(HERE / "bench_core.py"), name, "--threads", str(threads), "--model", model,
-          "--skin", "auto" if skin == "auto" else "5e-4",
+          *(["--skin", "auto"] if skin == "auto" else []),   # (deck: bench_core's default, the decks' skin)
           "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--bench-dir", str(a.bench_dir),
           "--json", str(out)], f"seepdem {name} ({threads} threads, {model}, skin {skin})")
     res = json.loads(out.read_text())[name]

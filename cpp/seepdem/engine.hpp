@@ -107,7 +107,7 @@ public:
     // the results.
     bool auto_skin = false;
     double skin_lo = 0.0, skin_hi = 0.0;   // bounds of the automatic skin [m]
-    double skin_bonded = 0.0;              // its lowest value while bonds exist [m]
+    double skin_bonded = 0.0;              // its lowest value while bonds exist [m] (Model: the start)
     double skin_build_cost = 20.0;         // a build per ball, in entry evaluations (measured here: 17)
     static constexpr int kSkinCheck = 64;  // steps between the automatic skin's checks of a list
 

@@ -319,7 +319,6 @@ class Model:
         self.allow_large_timestep = False
         self.threads = default_threads() if threads is None else threads
         self._skin_bounds_set = False
-        self._skin_nominal: float | None = None
         self.skin = "auto" if skin is None else skin
 
     # ------------------------------------------------------------------ settings
@@ -356,7 +355,7 @@ class Model:
                 raise ValueError(f"skin = {s!r}: must be a finite number > 0 [m] or 'auto'")
             self._engine.auto_skin = True
             self._skin_bounds_set = False   # the starting skin and the bounds follow the balls
-            self._skin_nominal = None
+            self._engine.skin_bonded = 0.0   # (no start yet: the balls give it)
             r = self._engine.radius
             if len(r):
                 self._auto_skin_from(float(np.min(r)))
@@ -391,14 +390,14 @@ class Model:
         """The skin's length scale [m]: the fixed skin, or for the automatic skin its starting
         value (half the smallest radius).  Criteria that compare a motion with the skin use it,
         so they do not move with the automatic skin."""
-        if self._engine.auto_skin and self._skin_nominal is not None:
-            return self._skin_nominal
+        if self._engine.auto_skin and self._engine.skin_bonded > 0.0:
+            return float(self._engine.skin_bonded)   # (the start, kept as the bonded floor)
         return float(self._engine.skin)
 
     def _auto_skin_from(self, rmin: float) -> None:
         """The automatic skin's start and bounds from the smallest radius."""
-        if self._skin_nominal is None or 0.5 * rmin < self._skin_nominal:
-            self._skin_nominal = 0.5 * rmin
+        start = self._engine.skin_bonded   # the start so far (0: none)
+        if start == 0.0 or 0.5 * rmin < start:
             self._engine.skin = 0.5 * rmin
             self._engine.skin_bonded = 0.5 * rmin
         if not self._skin_bounds_set:

@@ -27,7 +27,7 @@ SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w,
                                 const double* t, const double* r, double m,
                                 const std::uint8_t* fixed, const float* ref, double alpha, double dt) {
     const double inv_m = 1.0 / m;
-    const double inv_i = 1.0 / (0.4 * m * r[i] * r[i]);
+    const double inv_i = 1.0 / Particles::inertia(m, r[i]);
     const std::uint8_t fx = fixed != nullptr ? fixed[i] : 0;
     double d2 = 0.0;
     for (int c = 0; c < 3; ++c) {
@@ -61,7 +61,7 @@ inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, doub
     for (int p = 0; p < nb; ++p) {
         const double ri = r[i0 + p];
         const double m = masses.of(i0 + p, masses.grp[i0 + p], ri);
-        const double a = 1.0 / m, b = 1.0 / (0.4 * m * ri * ri);
+        const double a = 1.0 / m, b = 1.0 / Particles::inertia(m, ri);
         im[3 * p] = a; im[3 * p + 1] = a; im[3 * p + 2] = a;
         ii[3 * p] = b; ii[3 * p + 1] = b; ii[3 * p + 2] = b;
     }

@@ -74,7 +74,7 @@ struct Particles {
     }
 
     // Moment of inertia of a solid sphere.
-    static double inertia(double m, double r) { return 0.4 * m * r * r; }
+    SEEPDEM_HD static double inertia(double m, double r) { return 0.4 * m * r * r; }
 
     void reserve(std::int64_t n) {
         for (auto* v : {&pos, &vel, &omega, &force, &torque}) v->reserve(3 * n);
