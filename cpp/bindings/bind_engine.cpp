@@ -84,6 +84,10 @@ void bind_engine(nb::module_& m) {
                 "1: plain (PFC linear) contacts through the batched, vectorised kernel; 0: the scalar loop")
         .def_rw("prefetch_from", &Engine::prefetch_from,
                 "balls from which the force pass prefetches its neighbours' state (beds larger than the caches)")
+        .def_rw("premake_from", &Engine::premake_from,
+                "first touches from which an advancing pass makes their records in place beforehand "
+                "(the peak memory of a new bed's first step; the same results either way)")
+        .def_ro("records_premade", &Engine::records_premade, "records made in place so far (premake_from)")
         .def_prop_rw("skin", &Engine::skin, &Engine::set_skin)
         .def_rw("auto_skin", &Engine::auto_skin, "the skin follows the measured drift (Engine::auto_skin)")
         .def_rw("skin_lo", &Engine::skin_lo)

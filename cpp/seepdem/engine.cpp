@@ -447,7 +447,8 @@ void Engine::compute_forces_impl(bool advance) {
 
     // the arrays' pointers private to each thread: shared ones live in memory and are
     // reloaded after every store that could alias them (the entry loop's hot loads)
-#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke) \
+    std::int64_t npend = 0;   // a re-evaluation's first touches (see fresh_pending_)
+#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend) \
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
@@ -759,6 +760,7 @@ void Engine::compute_forces_impl(bool advance) {
                         if (he == nullptr) {
                             for (int q = 0; q < (Hc ? Hc : H); ++q) fresh[q] = 0.0;
                             he = fresh;
+                            npend += upd ? 0 : 1;
                         }
                         c = evaluate_contact<Mode>(models[k], g, he, h, upd);
                         if (he == fresh && upd && any_set(fresh, Hc ? Hc : H)) new_record(e, here, fresh);
@@ -928,13 +930,97 @@ void Engine::compute_forces_impl(bool advance) {
         if (f.capacity() > 4 * f.size() + 4096) std::vector<double>(f).swap(f);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
     if (nbroke > 0) bonds.compact(bkeep);   // broken parallel bonds leave the list (in order: deterministic)
+    if (!upd) fresh_pending_ = npend;
     forces_valid_ = true;
     t_force += seconds_since(t0);
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
 }
 
+void Engine::make_touch_records() {
+    const std::int64_t n = balls.size();
+    if (nl.row_start.size() != static_cast<std::size_t>(n) + 1) return;
+    const double* x = balls.pos.data();
+    const double* r = balls.radius.data();
+    const std::int32_t* rs = nl.row_start.data();
+    std::int32_t* nb = nl.nbr.data();
+    // the force pass's touch test (an entry it finds apart only drops the record again)
+    const auto touches = [&](std::int64_t i, std::int32_t raw) {
+        const std::int64_t j = NeighborList::other(raw);
+        const double rsum = r[i] + r[j];
+        return !(norm2(load3(x, i) - load3(x, j)) >= rsum * rsum);
+    };
+    std::int64_t add = 0;
+    for (std::int64_t i = 0; i < n; ++i)
+        for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e)
+            if (!NeighborList::owns_record(nb[e]) && touches(i, nb[e])) ++add;
+    if (add == 0) return;
+    records_premade += add;
+    const std::size_t S = static_cast<std::size_t>(nl.stride);
+    const std::int64_t nold = nl.num_records();
+    nl.hist.reserve((static_cast<std::size_t>(nold + add)) * S);
+    nl.hist.resize((static_cast<std::size_t>(nold + add)) * S);
+    made_.assign(static_cast<std::size_t>(rs[n]), 0);
+    // from the end: a record moves up by the records made before it (never onto one still to move)
+    double* h = nl.hist.data();
+    std::int64_t src = nold, dst = nold + add;
+    for (std::int64_t i = n - 1; i >= 0; --i)
+        for (std::int64_t e = rs[i + 1] - 1; e >= rs[i]; --e) {
+            if (NeighborList::owns_record(nb[e])) {
+                --src;
+                --dst;
+                if (dst != src) std::copy(h + src * S, h + (src + 1) * S, h + dst * S);
+            } else if (touches(i, nb[e])) {
+                --dst;
+                std::fill(h + dst * S, h + (dst + 1) * S, 0.0);
+                nb[e] |= NeighborList::kRecord;
+                made_[e] = 1;
+            }
+        }
+}
+
+void Engine::drop_unused_made_records() {
+    // a made record that the pass left at zero goes (a first touch on the fresh path makes
+    // a record only when its history is set): the list is then as without make_touch_records
+    if (made_.empty()) return;   // (none made)
+    const std::size_t S = static_cast<std::size_t>(nl.stride);
+    std::int32_t* nb = nl.nbr.data();
+    double* h = nl.hist.data();
+    std::size_t rd = 0, wr = 0;
+    for (std::size_t e = 0; e < made_.size(); ++e) {
+        if (!NeighborList::owns_record(nb[e])) continue;
+        const double* src = h + rd * S;
+        ++rd;
+        if (made_[e] != 0 && !any_set(src, static_cast<int>(S))) {
+            nb[e] &= ~NeighborList::kRecord;
+            continue;
+        }
+        if (wr != rd - 1) std::copy(src, src + S, h + wr * S);
+        ++wr;
+    }
+    nl.hist.resize(wr * S);
+    std::vector<std::uint8_t>().swap(made_);
+}
+
 void Engine::compute_forces(bool advance) {
+    // Before an advancing pass that would meet many first touches (after add_balls every
+    // contact is one), their records are made in place, at zero: the pass then writes their
+    // history into them instead of gathering it per thread (and merging it into a second
+    // history array), which on the 2,000,000-ball bed raised the peak memory by a third.
+    // The forces and the records after the pass are the same either way.
+    const bool premake = advance && fresh_pending_ >= premake_from;
+    fresh_pending_ = 0;
+    if (premake) make_touch_records();
+    try {
+        compute_forces_dispatch(advance);
+    } catch (...) {
+        if (premake) drop_unused_made_records();
+        throw;
+    }
+    if (premake) drop_unused_made_records();
+}
+
+void Engine::compute_forces_dispatch(bool advance) {
     int mode = kKernelPlain;
     for (const auto& m : table.models) mode = std::max(mode, kernel_mode(m));
     // the lean instances assume their own history stride

@@ -91,6 +91,10 @@ public:
     int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
     int contact_batch = 1;            // plain contacts through the batched kernel (0: the scalar loop)
     std::int64_t prefetch_from = 100000;   // balls from which the force pass prefetches the neighbours' lines
+    // first touches (met by the last re-evaluation) from which an advancing pass makes their
+    // records in place beforehand (compute_forces); the results are the same either way
+    std::int64_t premake_from = 65536;
+    std::int64_t records_premade = 0;   // records made so, in all (not saved: a counter of this process)
     // Automatic skin.  A list of skin s lasts s / q steps, q being the part of the skin the
     // motion uses up per step (twice the largest ball displacement, or a ball's plus a wall's,
     // per step since the build: measured, so a run stays deterministic); a step costs about
@@ -186,6 +190,13 @@ private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);
     template <int Mode, bool Bonds>
     void compute_forces_impl(bool advance);
+    void compute_forces_dispatch(bool advance);
+    // zero records for the touching entries without one (flagged in made_), and after the
+    // pass the removal of those it left at zero
+    void make_touch_records();
+    void drop_unused_made_records();
+    std::vector<std::uint8_t> made_;
+    std::int64_t fresh_pending_ = 0;   // first touches the last re-evaluation met (no record made)
     std::int64_t next_id_ = 0;
     std::int64_t step_at_build_ = 0;   // the step of the last neighbour build
     bool dirty_ = true;

@@ -117,3 +117,62 @@ def test_restart_with_records_in_flight():
     m2._engine.load_state(blob)
     m2.cycle(300)
     assert np.array_equal(by_id(m2, "position"), ref)
+
+
+def jammed_lattice(threads, normal, tangential, rolling=None, seed=2):
+    """A cubic lattice of overlapping balls (about six contacts each, every one a first touch at
+    the first step), half of them moving and half held at rest: between two resting balls
+    the shear spring stays at zero."""
+    rng = np.random.default_rng(seed)
+    k = 12
+    g = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), -1).reshape(-1, 3).astype(float)
+    pos = 0.004 + 0.0039 * g + rng.uniform(-1e-5, 1e-5, g.shape)
+    m = seepdem.Model(threads=threads, skin=2e-4)
+    ids = m.add_balls(pos, 0.002)
+    m.set_contact(seepdem.ContactModel(normal=normal, tangential=tangential, rolling=rolling))
+    rest = rng.random(len(pos)) < 0.5
+    v = rng.normal(0.0, 0.01, (len(pos), 3))
+    v[rest] = 0.0
+    m.balls.velocity = v
+    m.fix(ids[rest])
+    m.dt = 1e-7
+    m.allow_large_timestep = True
+    return m
+
+
+def history_blob(m):
+    """The engine state without its profiling timers (wall-clock seconds)."""
+    blob = bytearray(m._engine.save_state())
+    s = m.stats()
+    timers = np.array([s["build"], s["force"], s["integrate"]]).tobytes()
+    at = blob.find(timers)
+    assert at >= 0
+    blob[at:at + len(timers)] = bytes(len(timers))
+    return bytes(blob)
+
+
+def test_records_made_in_place_before_a_first_step_change_nothing():
+    """After add_balls every contact is a first touch; from Engine.premake_from of them the
+    first step makes their records in place beforehand (for the peak memory) and drops those it
+    leaves at zero: the forces, the records and the whole state are those of the usual path."""
+    models = [(seepdem.Linear(kn=1e6, ks=5e5), seepdem.LinearSpring(0.5), None),
+              (seepdem.Linear(kn=1e6, ks=5e5), seepdem.LinearSpring(0.5), seepdem.RRLinear(0.3)),
+              (seepdem.Hertz(young=1e8, poisson=0.25), seepdem.Mindlin(0.5), None)]
+    for normal, tangential, rolling in models:
+        for threads in (1, 2):
+            runs = []
+            for premake_from in (1, 10**12):
+                m = jammed_lattice(threads, normal, tangential, rolling)
+                m._engine.premake_from = premake_from
+                m.cycle(1)
+                first = (m._engine.num_history_records, history_blob(m), m.balls.force.copy())
+                m.cycle(30)
+                runs.append((m._engine.records_premade, first, history_blob(m), m.balls.torque.copy()))
+            (made, first_a, blob_a, torque_a), (none, first_b, blob_b, torque_b) = runs
+            n_contacts = int(np.sum(m.contacts()["i2"] >= 0))
+            assert made > 0.9 * n_contacts and none == 0
+            # a quarter of the contacts are between resting balls: their records went again
+            assert 0.6 * made < first_a[0] < 0.9 * made
+            assert first_a[0] == first_b[0] and np.array_equal(first_a[2], first_b[2])
+            assert first_a[1] == first_b[1]
+            assert blob_a == blob_b and np.array_equal(torque_a, torque_b)
