@@ -13,6 +13,9 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 namespace seepdem {
 
@@ -28,6 +31,19 @@ using Clock = std::chrono::steady_clock;
 // caches) nothing measurable either way.  It changes no value.  From Engine::prefetch_from balls
 // (100,000 by default).
 constexpr std::int64_t kPrefetchAhead = 16;
+
+// Give the pages of freed memory back to the OS after a step that freed about `bytes` (a
+// neighbour build, a sort).  glibc serves blocks below its mmap threshold (which rises to
+// 32 MB as large blocks are freed) from the heap and keeps them when freed: on the
+// 2,000,000-ball bed 30-50 bytes a ball of freed transients stayed resident and every later
+// build's own transients came on top.  From 16 MB; elsewhere a no-op.
+void release_heap(std::size_t bytes) {
+#if defined(__GLIBC__)
+    if (bytes >= (std::size_t{16} << 20)) malloc_trim(0);
+#else
+    (void)bytes;
+#endif
+}
 
 // the lines of ball j's state that the force pass reads and adds to
 SEEPDEM_INLINE void prefetch_ball(std::int64_t j, const double* x, const double* r, const std::int32_t* g,
@@ -209,6 +225,8 @@ void Engine::rebuild(const std::vector<std::int64_t>* old_to_new) {
     dirty_ = false;
     step_at_build_ = step;
     attach_bonds();
+    // the old list and history and the build's grids were freed (about 48 bytes a ball)
+    release_heap(static_cast<std::size_t>(balls.size()) * 48);
     t_build += seconds_since(t0);
 }
 
@@ -328,6 +346,8 @@ void Engine::sort_now() {
     balls.permute(order);
     std::vector<std::int64_t>().swap(order);   // (not held through the build's peak)
     rebuild(&old_to_new);
+    std::vector<std::int64_t>().swap(old_to_new);
+    release_heap(static_cast<std::size_t>(n) * 48);   // the sort's keys, order and copies
     forces_valid_ = false;
     unsorted_ = false;
 }
@@ -1219,6 +1239,9 @@ double Engine::critical_timestep() {
         if (kt[i] > 0.0) best = std::min(best, std::sqrt(mi / kt[i]));
         if (kr[i] > 0.0) best = std::min(best, std::sqrt(Particles::inertia(mi, ri) / kr[i]));
     }
+    std::vector<double>().swap(kt);
+    std::vector<double>().swap(kr);
+    release_heap(static_cast<std::size_t>(n) * 16);
     return best;
 }
 
