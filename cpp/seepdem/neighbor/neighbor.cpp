@@ -358,6 +358,23 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     };
     std::vector<std::int32_t> inherit;   // per new entry, -1: nothing to inherit
     std::int64_t carried = 0, rec = 0;
+    // Rows that keep their order (no sort; deletions keep it) whose records all stay in their
+    // own row are laid out anew inside the old history array, without a second one beside it:
+    // the records carried from the rows before row a are at most the old records before it,
+    // so row a's new place starts at or before its old records, and a row is read (into a
+    // small buffer) before it is written.
+    bool in_place = true;
+    if (old_to_new != nullptr) {
+        std::int64_t last = -1;
+        for (const std::int64_t k : *old_to_new) {
+            if (k < 0) continue;
+            if (k <= last) {
+                in_place = false;
+                break;
+            }
+            last = k;
+        }
+    }
     for (std::int64_t oi = 0; oi < nold; ++oi) {
         for (std::int64_t e = old_start[oi]; e < old_start[oi + 1]; ++e) {
             if (!owns_record(old_nbr[e])) continue;
@@ -377,17 +394,45 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
                 if (nbr[f] == a) {
                     inherit[f] = static_cast<std::int32_t>(2 * os + 1);
                     done = true;
+                    in_place = false;   // (its row changed)
                 }
             if (done) ++carried;
             if (!done && stride > bond_slot && h[bond_slot] == 1.0) lost_bonds.push_back({a, b});
         }
     }
     std::vector<std::int32_t>().swap(old_nbr);
-    // room for the contacts that start before the next build, without doubling
-    hist.reserve(static_cast<std::size_t>(carried + carried / 32 + 64) * stride);
-    hist.resize(static_cast<std::size_t>(carried) * stride);
     std::size_t next = 0;
-    for (std::size_t f = 0; f < inherit.size(); ++f) {
+    if (in_place) {
+        hist.swap(old_hist);
+        std::vector<double> row;   // a row's records, read before the row is written
+        for (std::int64_t i = 0; i < n && !inherit.empty(); ++i) {
+            row.clear();
+            for (std::int64_t f = row_start[i]; f < row_start[i + 1]; ++f) {
+                const std::int32_t m = inherit[f];
+                if (m < 0) continue;
+                const double* h = &hist[static_cast<std::size_t>(m >> 1) * stride];
+                row.insert(row.end(), h, h + stride);
+                nbr[f] |= kRecord;
+            }
+            std::copy(row.begin(), row.end(), hist.begin() + static_cast<std::ptrdiff_t>(next * stride));
+            next += row.size() / static_cast<std::size_t>(stride);
+        }
+        hist.resize(next * stride);
+        // (a history that shrank by more than an eighth is moved into an array of its size)
+        const std::size_t want = (next + next / 32 + 64) * static_cast<std::size_t>(stride);
+        if (hist.capacity() > want + want / 8) {
+            std::vector<double> h2;
+            h2.reserve(want);
+            h2.assign(hist.begin(), hist.end());
+            hist.swap(h2);
+        }
+    }
+    // room for the contacts that start before the next build, without doubling
+    if (!in_place) {
+        hist.reserve(static_cast<std::size_t>(carried + carried / 32 + 64) * stride);
+        hist.resize(static_cast<std::size_t>(carried) * stride);
+    }
+    for (std::size_t f = 0; f < inherit.size() && !in_place; ++f) {
         const std::int32_t m = inherit[f];
         if (m < 0) continue;
         const double* h = &old_hist[static_cast<std::size_t>(m >> 1) * stride];
