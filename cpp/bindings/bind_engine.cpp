@@ -88,6 +88,9 @@ void bind_engine(nb::module_& m) {
                 "first touches from which an advancing pass makes their records in place beforehand "
                 "(the peak memory of a new bed's first step; the same results either way)")
         .def_ro("records_premade", &Engine::records_premade, "records made in place so far (premake_from)")
+        .def_prop_rw("carry_in_place", [](const Engine& e) { return e.nl.carry_in_place; },
+                     [](Engine& e, bool on) { e.nl.carry_in_place = on; },
+                     "rebuilds carry the history in place where the balls keep their order (false: a second array)")
         .def_prop_rw("skin", &Engine::skin, &Engine::set_skin)
         .def_rw("auto_skin", &Engine::auto_skin, "the skin follows the measured drift (Engine::auto_skin)")
         .def_rw("skin_lo", &Engine::skin_lo)

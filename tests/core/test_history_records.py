@@ -176,3 +176,26 @@ def test_records_made_in_place_before_a_first_step_change_nothing():
             assert first_a[0] == first_b[0] and np.array_equal(first_a[2], first_b[2])
             assert first_a[1] == first_b[1]
             assert blob_a == blob_b and np.array_equal(torque_a, torque_b)
+
+
+def test_history_carried_in_place_equals_a_second_array():
+    """Rebuilds that keep the balls' order lay the records out anew inside the old history
+    array; sorts, deletions and rows that change owner are among the rebuilds here: the whole
+    state equals that of rebuilds that always fill a second array."""
+    blobs = []
+    for in_place in (True, False):
+        m = gas(2)
+        m.sort_interval = 4
+        m._engine.carry_in_place = in_place
+        builds, records = [], []
+        for k in range(6):
+            m.cycle(200)
+            builds.append(m._engine.builds)
+            records.append(m._engine.num_history_records)
+            if k == 2:
+                m.delete_balls(m.balls.id[::9].copy())
+            if k == 3:   # new balls (smaller than any: the size levels move, rows change owner)
+                m.add_balls([[0.02, 0.02, 0.035], [0.025, 0.02, 0.035]], 0.0006)
+        assert builds[-1] > 20 and max(records) > 20 and records[-1] > 0
+        blobs.append(history_blob(m))
+    assert blobs[0] == blobs[1]

@@ -363,8 +363,8 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     // the records carried from the rows before row a are at most the old records before it,
     // so row a's new place starts at or before its old records, and a row is read (into a
     // small buffer) before it is written.
-    bool in_place = true;
-    if (old_to_new != nullptr) {
+    bool in_place = carry_in_place;
+    if (in_place && old_to_new != nullptr) {
         std::int64_t last = -1;
         for (const std::int64_t k : *old_to_new) {
             if (k < 0) continue;
@@ -418,14 +418,6 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             next += row.size() / static_cast<std::size_t>(stride);
         }
         hist.resize(next * stride);
-        // (a history that shrank by more than an eighth is moved into an array of its size)
-        const std::size_t want = (next + next / 32 + 64) * static_cast<std::size_t>(stride);
-        if (hist.capacity() > want + want / 8) {
-            std::vector<double> h2;
-            h2.reserve(want);
-            h2.assign(hist.begin(), hist.end());
-            hist.swap(h2);
-        }
     }
     // room for the contacts that start before the next build, without doubling
     if (!in_place) {
@@ -458,6 +450,18 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
                 break;
             }
         }
+    }
+    // A history carried in place that shrank by more than an eighth moves into an array of its
+    // size, once the build's own transients are gone (their peak and this copy's do not add).
+    const std::size_t want = (next + next / 32 + 64) * static_cast<std::size_t>(stride);
+    if (in_place && hist.capacity() > want + want / 8) {
+        std::vector<std::int32_t>().swap(inherit);
+        std::vector<std::int32_t>().swap(old_start);
+        std::vector<double>().swap(old_wc_hist);
+        std::vector<double> h2;
+        h2.reserve(want);
+        h2.assign(hist.begin(), hist.end());
+        hist.swap(h2);
     }
 }
 

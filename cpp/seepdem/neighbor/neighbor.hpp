@@ -60,6 +60,7 @@ public:
     std::int64_t builds = 0;
     std::int64_t pairs_near = 0;           // entries of the last build within half the skin
     int bond_slot = 7;                     // history slot holding the bond state (1 bonded)
+    bool carry_in_place = true;            // build(): carry the history in place where it can (false: always a second array)
     // bonded pairs of the previous build that are no longer neighbours (new indices)
     std::vector<std::pair<std::int64_t, std::int64_t>> lost_bonds;
 
