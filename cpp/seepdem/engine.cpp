@@ -447,7 +447,9 @@ void Engine::compute_forces_impl(bool advance) {
     fresh_at_.resize(nc);
     fresh_hist_.resize(nc);
     rec_count_.assign(static_cast<std::size_t>(nc), 0);
+    rec_off_.assign(static_cast<std::size_t>(nc), 0);
     bond_count_.assign(static_cast<std::size_t>(nc), 0);
+    bond_off_.assign(static_cast<std::size_t>(nc), 0);
     wbuf_.assign(static_cast<std::size_t>(nc) * nw * 9, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
@@ -514,6 +516,16 @@ void Engine::compute_forces_impl(bool advance) {
             rec_count_[q] = c;
             bond_count_[q] = cb;
         }
+#pragma omp single
+        {
+            std::int64_t c = 0, cb = 0;
+            for (int q = 0; q < nc; ++q) {
+                rec_off_[q] = c;
+                bond_off_[q] = cb;
+                c += rec_count_[q];
+                cb += bond_count_[q];
+            }
+        }
         // the chunks, to whichever thread is free (the numbers do not depend on which)
 #pragma omp for schedule(dynamic, 1)
         for (int ck = 0; ck < nc; ++ck) {
@@ -528,11 +540,7 @@ void Engine::compute_forces_impl(bool advance) {
         gone.clear();
         fresh_at.clear();
         fresh_h.clear();
-        std::int64_t rec = 0, bq = 0;   // (the counts of the chunks before it)
-        for (int q = 0; q < ck; ++q) {
-            rec += rec_count_[q];
-            bq += bond_count_[q];
-        }
+        std::int64_t rec = rec_off_[ck], bq = bond_off_[ck];
         if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + bond_count_[ck], std::uint8_t{1});
         // entry e of a row of ball (xi, ri): its raw value, j, the offset xi - xj, ri + rj, the
         // squared distance, the records before it and its record (nullptr: none; counted)

@@ -225,6 +225,7 @@ private:
     void sync_history_layout();
     std::vector<std::int64_t> block_;   // the force pass's thread blocks (nthreads + 1 bounds)
     std::vector<std::int64_t> chunk_;   // ... and its chunks of rows (see compute_forces_impl)
+    std::vector<std::int64_t> rec_off_, bond_off_;   // each chunk's first record and attached bond
     static constexpr int kChunks = 32;             // chunks of a force pass (at least 4 a thread)
     static constexpr std::int64_t kChunkMin = 2048;   // ... of at least this many entries + balls
     std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
