@@ -407,50 +407,17 @@ void Engine::compute_forces_impl(bool advance) {
     std::int32_t* fcell = fl ? fluid.ball_cell.data() : nullptr;
     const FluidField& ff = fluid;
 
-    // The force pass's chunks: contiguous runs of rows with equal shares of entries + balls (a
-    // ball's own work counted as one entry), a function of the list alone.  The threads take
-    // them as they come free (a core slowed by the host does not hold the others at the
-    // barrier); a chunk adds directly only to its own balls and lists what it owes the others,
-    // added after the loop in chunk order, so the numbers do not depend on which thread ran a
-    // chunk, nor on the thread count (up to kChunks / 4 threads).
-    const bool rows = nl.row_start.size() == static_cast<std::size_t>(n) + 1;
-    const std::int64_t work = rows ? static_cast<std::int64_t>(rs[n]) + n : n;
-    const int nc = static_cast<int>(std::max<std::int64_t>(
-        1, std::min<std::int64_t>(std::max(kChunks, 4 * nt), (work + kChunkMin - 1) / kChunkMin)));
-    const auto bounds = [&](std::vector<std::int64_t>& out, int parts) {
-        out.resize(static_cast<std::size_t>(parts) + 1);
-        out[0] = 0;
-        out[parts] = n;
-        for (int q = 1; q < parts; ++q) {
-            const std::int64_t want = work * q / parts;
-            if (!rows) {
-                out[q] = want;
-                continue;
-            }
-            std::int64_t lo = out[q - 1], hi = n;   // first i with rs[i] + i >= want
-            while (lo < hi) {
-                const std::int64_t mid = lo + (hi - lo) / 2;
-                if (static_cast<std::int64_t>(rs[mid]) + mid < want) lo = mid + 1;
-                else hi = mid;
-            }
-            out[q] = lo;
-        }
-    };
-    bounds(chunk_, nc);
-    const std::int64_t* chk = chunk_.data();
-    foreign_.resize(nc);
+    foreign_.resize(nt);
     if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 &&
         static_cast<int>(cbatch_.size()) < nt)
         cbatch_.resize(static_cast<std::size_t>(nt));
-    tbreaks_.resize(nc);
-    gone_.resize(nc);
-    fresh_at_.resize(nc);
-    fresh_hist_.resize(nc);
-    rec_count_.assign(static_cast<std::size_t>(nc), 0);
-    rec_off_.assign(static_cast<std::size_t>(nc), 0);
-    bond_count_.assign(static_cast<std::size_t>(nc), 0);
-    bond_off_.assign(static_cast<std::size_t>(nc), 0);
-    wbuf_.assign(static_cast<std::size_t>(nc) * nw * 9, 0.0);
+    tbreaks_.resize(nt);
+    gone_.resize(nt);
+    fresh_at_.resize(nt);
+    fresh_hist_.resize(nt);
+    rec_count_.assign(static_cast<std::size_t>(nt), 0);
+    bond_count_.assign(static_cast<std::size_t>(nt), 0);
+    wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
     const std::int64_t nbonds = bonds.size();
@@ -474,9 +441,28 @@ void Engine::compute_forces_impl(bool advance) {
     }
     const double* gacc = gacc_.data();
 
-    // the threads' own balls (zeroing, the fluid cells, what the chunks owe, gravity): blocks
-    // of equal entries + balls
-    bounds(block_, nt);
+    // the threads' blocks: contiguous, with equal shares of entries + balls (a ball's own
+    // work counted as one entry), so a denser part of the bed does not leave a thread idle;
+    // a function of the list alone (deterministic)
+    block_.resize(static_cast<std::size_t>(nt) + 1);
+    block_[0] = 0;
+    block_[nt] = n;
+    const bool rows = nl.row_start.size() == static_cast<std::size_t>(n) + 1;
+    for (int q = 1; q < nt; ++q) {
+        if (!rows) {
+            block_[q] = n * q / nt;
+            continue;
+        }
+        const std::int64_t total = static_cast<std::int64_t>(rs[n]) + n;
+        const std::int64_t want = total * q / nt;
+        std::int64_t lo = block_[q - 1], hi = n;   // first i with rs[i] + i >= want
+        while (lo < hi) {
+            const std::int64_t mid = lo + (hi - lo) / 2;
+            if (static_cast<std::int64_t>(rs[mid]) + mid < want) lo = mid + 1;
+            else hi = mid;
+        }
+        block_[q] = lo;
+    }
     const std::int64_t* blk = block_.data();
 
     // the arrays' pointers private to each thread: shared ones live in memory and are
@@ -486,62 +472,51 @@ void Engine::compute_forces_impl(bool advance) {
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
-        const std::int64_t s0 = blk[t], s1 = blk[t + 1];   // this thread's own balls (static)
+        const std::int64_t i0 = blk[t], i1 = blk[t + 1];
         const Particles::Masses m = m_all;   // (private, as the pointers above)
-        if (!prezeroed) {
-            std::fill(F + 3 * s0, F + 3 * s1, 0.0);
-            std::fill(T + 3 * s0, T + 3 * s1, 0.0);
-        }
-        if (fl) {
-            double* vp = fpart ? fluid.vpart.data() + static_cast<std::size_t>(t) * nfc : nullptr;
-            for (std::int64_t i = s0; i < s1; ++i) {
-                const std::int64_t c = fluid_cell(ff.lo, ff.h, ff.n, load3(x, i));
-                fcell[i] = static_cast<std::int32_t>(c);
-                if (vp != nullptr && c >= 0) vp[c] += sphere_volume(r[i]);
-            }
-        }
-        // each chunk's first record (and attached bond): the marked entries of the chunks before it
-#pragma omp for schedule(static)
-        for (int q = 0; q < nc; ++q) {
-            std::int64_t c = 0, cb = 0;
-            const std::int64_t e0 = rs[chk[q]], e1 = rs[chk[q + 1]];
-            if (anyb) {
-                for (std::int64_t e = e0; e < e1; ++e) {
-                    c += NeighborList::owns_record(nb[e]) ? 1 : 0;
-                    cb += NeighborList::has_bond(nb[e]) ? 1 : 0;
-                }
-            } else {
-                for (std::int64_t e = e0; e < e1; ++e) c += NeighborList::owns_record(nb[e]) ? 1 : 0;
-            }
-            rec_count_[q] = c;
-            bond_count_[q] = cb;
-        }
-#pragma omp single
-        {
-            std::int64_t c = 0, cb = 0;
-            for (int q = 0; q < nc; ++q) {
-                rec_off_[q] = c;
-                bond_off_[q] = cb;
-                c += rec_count_[q];
-                cb += bond_count_[q];
-            }
-        }
-        // the chunks, to whichever thread is free (the numbers do not depend on which)
-#pragma omp for schedule(dynamic, 1)
-        for (int ck = 0; ck < nc; ++ck) {
-        const std::int64_t i0 = chk[ck], i1 = chk[ck + 1];
-        auto& owed = foreign_[ck];
-        auto& broke = tbreaks_[ck];
-        auto& gone = gone_[ck];
-        auto& fresh_at = fresh_at_[ck];
-        auto& fresh_h = fresh_hist_[ck];
+        auto& owed = foreign_[t];
+        auto& broke = tbreaks_[t];
+        auto& gone = gone_[t];
+        auto& fresh_at = fresh_at_[t];
+        auto& fresh_h = fresh_hist_[t];
         owed.clear();
         broke.clear();
         gone.clear();
         fresh_at.clear();
         fresh_h.clear();
-        std::int64_t rec = rec_off_[ck], bq = bond_off_[ck];
-        if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + bond_count_[ck], std::uint8_t{1});
+        // this block's first record (and attached bond): the marked entries of the blocks before it
+        {
+            std::int64_t c = 0, cb = 0;
+            if (anyb) {
+                for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) {
+                    c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+                    cb += NeighborList::has_bond(nb[e]) ? 1 : 0;
+                }
+            } else {
+                for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+            }
+            rec_count_[t] = c;
+            bond_count_[t] = cb;
+        }
+#pragma omp barrier
+        std::int64_t rec = 0, bq = 0;
+        for (int q = 0; q < t; ++q) {
+            rec += rec_count_[q];
+            bq += bond_count_[q];
+        }
+        if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + bond_count_[t], std::uint8_t{1});
+        if (!prezeroed) {
+            std::fill(F + 3 * i0, F + 3 * i1, 0.0);
+            std::fill(T + 3 * i0, T + 3 * i1, 0.0);
+        }
+        if (fl) {
+            double* vp = fpart ? fluid.vpart.data() + static_cast<std::size_t>(t) * nfc : nullptr;
+            for (std::int64_t i = i0; i < i1; ++i) {
+                const std::int64_t c = fluid_cell(ff.lo, ff.h, ff.n, load3(x, i));
+                fcell[i] = static_cast<std::int32_t>(c);
+                if (vp != nullptr && c >= 0) vp[c] += sphere_volume(r[i]);
+            }
+        }
         // entry e of a row of ball (xi, ri): its raw value, j, the offset xi - xj, ri + rj, the
         // squared distance, the records before it and its record (nullptr: none; counted)
         struct EntryHead {
@@ -881,7 +856,7 @@ void Engine::compute_forces_impl(bool advance) {
             }
         }
         // ball-wall candidates of the balls of this block (the list is sorted by ball)
-        double* wb = wbuf_.data() + static_cast<std::size_t>(ck) * nw * 9;
+        double* wb = wbuf_.data() + static_cast<std::size_t>(t) * nw * 9;
         const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
         const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
         for (std::int64_t e = e0; e < e1; ++e) {
@@ -913,7 +888,7 @@ void Engine::compute_forces_impl(bool advance) {
             a[6] += c.kn; a[7] += 1.0;
             a[8] += c.fn_el * dot(g.n, wl.normal);
         }
-        }   // (the chunks; the loop ends in a barrier)
+#pragma omp barrier
         if (fmom) {
             if (fpart) {
                 for (std::int64_t c = nfc * t / nt; c < nfc * (t + 1) / nt; ++c) {
@@ -927,17 +902,17 @@ void Engine::compute_forces_impl(bool advance) {
             }
 #pragma omp barrier
         }
-        // what the other chunks owe this thread's balls, in chunk order; then applied, gravity,
+        // what the other threads owe this block, in thread order; then applied, gravity,
         // body and fluid forces
-        for (int q = 0; q < nc; ++q)
+        for (int q = 0; q < nt; ++q)
             for (const Foreign& o : foreign_[q])
-                if (o.k >= s0 && o.k < s1) {
+                if (o.k >= i0 && o.k < i1) {
                     for (int c = 0; c < 3; ++c) {
                         F[3 * o.k + c] += o.f[c];
                         T[3 * o.k + c] += o.t[c];
                     }
                 }
-        for (std::int64_t i = s0; i < s1; ++i) {
+        for (std::int64_t i = i0; i < i1; ++i) {
             // locals: F might alias the accelerations, which would be reloaded after each store
             const double* a = gacc + 3 * grp[i];
             const double ax = a[0], ay = a[1], az = a[2];
@@ -950,13 +925,13 @@ void Engine::compute_forces_impl(bool advance) {
         }
         // the fluid force last, in its own pass (coupling/fluid_kernel.hpp: batched and vectorised
         // for the drag laws): per ball the same sum, in the same order, as when added in the loop above
-        if (fl) add_fluid_forces(ff, s0, s1, fcell, x, v, r, F);
+        if (fl) add_fluid_forces(ff, i0, i1, fcell, x, v, r, F);
     }
     for (int iw = 0; iw < nw; ++iw) {
         Wall& wl = walls[iw];
         double a[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-        for (int q = 0; q < nc; ++q)
-            for (int c = 0; c < 9; ++c) a[c] += wbuf_[(static_cast<std::size_t>(q) * nw + iw) * 9 + c];
+        for (int t = 0; t < nt; ++t)
+            for (int c = 0; c < 9; ++c) a[c] += wbuf_[(static_cast<std::size_t>(t) * nw + iw) * 9 + c];
         wl.force = {a[0], a[1], a[2]};
         wl.moment = {a[3], a[4], a[5]};
         wl.kn_sum = a[6];
@@ -964,7 +939,7 @@ void Engine::compute_forces_impl(bool advance) {
         wl.fn_elastic = a[8];
     }
     // the records of this step's separations go, its first touches get theirs (in entry order)
-    if (upd) nl.merge_records(gone_.data(), fresh_at_.data(), fresh_hist_.data(), nc);
+    if (upd) nl.merge_records(gone_.data(), fresh_at_.data(), fresh_hist_.data(), nt);
     // keep the per-thread buffers' memory in proportion to their use
     for (auto& f : foreign_)
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);

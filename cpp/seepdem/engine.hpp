@@ -7,13 +7,12 @@
 // forces at the new positions (contact kernels, then applied force, gravity and body forces).
 // After cycle(n) the force arrays therefore belong to the current positions.
 //
-// Threads: the loops over balls run over a fixed, contiguous partition of the (spatially
-// sorted) particles, one block per thread.  The force pass's contact loop runs over chunks of
-// rows (equal entries + balls, a function of the list alone) that the threads take as they
-// come free: a chunk writes the force of a ball of its own directly; what it owes a ball of
-// another chunk (a pair straddling a bound) it records, and after the loop each thread adds
-// the records for its block's balls in chunk order.  No atomics, no full per-thread copies,
-// and the numbers depend neither on the timing nor on the thread count.
+// Threads: every loop runs over a fixed, contiguous partition of the (spatially sorted)
+// particles, one block per thread (in the force pass, blocks of equal entries + balls).  A
+// thread writes the force of a ball in its own block directly; what it owes a ball of another
+// block (a pair straddling the border) it records, and the owner adds those records after the
+// loop, in thread order.  No atomics, no full per-thread copies, and a run with a given thread
+// count is bit-identical every time.
 #pragma once
 
 #include <cstdint>
@@ -217,17 +216,13 @@ private:
     // the list after the pass (NeighborList::merge_records)
     std::vector<std::vector<std::int64_t>> gone_, fresh_at_;
     std::vector<std::vector<double>> fresh_hist_;
-    std::vector<std::int64_t> rec_count_;   // records per chunk
-    std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per chunk
+    std::vector<std::int64_t> rec_count_;   // records per thread block
+    std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per thread block
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
     void sync_history_layout();
     std::vector<std::int64_t> block_;   // the force pass's thread blocks (nthreads + 1 bounds)
-    std::vector<std::int64_t> chunk_;   // ... and its chunks of rows (see compute_forces_impl)
-    std::vector<std::int64_t> rec_off_, bond_off_;   // each chunk's first record and attached bond
-    static constexpr int kChunks = 32;             // chunks of a force pass (at least 4 a thread)
-    static constexpr std::int64_t kChunkMin = 2048;   // ... of at least this many entries + balls
     std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
 };
 

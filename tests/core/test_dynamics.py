@@ -228,38 +228,3 @@ def test_timestep_above_critical_is_refused():
         m.cycle(1)
     m.allow_large_timestep = True
     m.cycle(1)
-
-
-def test_the_thread_count_does_not_change_a_bit():
-    """The force pass's chunks are a function of the neighbour list alone, and every force
-    array sees the additions of a chunk, and of the chunks in order, whichever thread ran it:
-    1, 2 and 3 threads give the same numbers, bit for bit (with parallel bonds, rolling
-    resistance, walls, sorts and rebuilds)."""
-    from seepdem import ContactModel, Linear, LinearSpring, ParallelBond, RRLinear, Viscous
-    rng = np.random.default_rng(4)
-    n = 3000
-    pos = rng.uniform(0.002, 0.078, (n, 3))
-    rad = rng.uniform(0.001, 0.0025, n)
-    vel = rng.normal(0.0, 0.2, (n, 3))
-    states = []
-    for threads in (1, 2, 3):
-        m = seepdem.Model(threads=threads, skin=2e-4)
-        m.sort_interval = 3
-        m.add_balls(pos, rad, velocity=vel)
-        m.add_box_walls((0, 0, 0), (0.08, 0.08, 0.08))
-        m.set_contact(ContactModel(normal=Linear(kn=2e4, ks=1e4), damping=Viscous(0.3, 0.0),
-                                   tangential=LinearSpring(0.5), rolling=RRLinear(0.2),
-                                   bond=ParallelBond(kn=1e8, ks=5e7, tensile_strength=1e3, cohesion=1e3)))
-        m.gravity = (0.0, 0.0, -9.81)
-        m.dt = 1e-5
-        m.allow_large_timestep = True
-        m.cycle(300)
-        assert m.bond(gap=1e-4) > 100
-        m.cycle(700)
-        o = np.argsort(m.balls.id)
-        states.append((m.balls.position[o].copy(), m.balls.force[o].copy(), m.balls.torque[o].copy(),
-                       m.bonds_intact, len(m.bond_breaks()["id1"]), m._engine.builds))
-    assert states[0][5] > 10 and states[0][4] > 0
-    for s in states[1:]:
-        for a, b in zip(states[0], s):
-            assert np.array_equal(a, b)
