@@ -1003,23 +1003,21 @@ void Engine::drop_unused_made_records() {
     // a made record that the pass left at zero goes (a first touch on the fresh path makes
     // a record only when its history is set): the list is then as without make_touch_records
     if (made_.empty()) return;   // (none made)
-    const std::size_t S = static_cast<std::size_t>(nl.stride);
+    const int S = nl.stride;
     std::int32_t* nb = nl.nbr.data();
-    double* h = nl.hist.data();
-    std::size_t rd = 0, wr = 0;
+    const double* h = nl.hist.data();
+    std::vector<std::int64_t> gone;
+    std::int64_t rec = 0;
     for (std::size_t e = 0; e < made_.size(); ++e) {
         if (!NeighborList::owns_record(nb[e])) continue;
-        const double* src = h + rd * S;
-        ++rd;
-        if (made_[e] != 0 && !any_set(src, static_cast<int>(S))) {
+        if (made_[e] != 0 && !any_set(h + rec * S, S)) {
             nb[e] &= ~NeighborList::kRecord;
-            continue;
+            gone.push_back(rec);
         }
-        if (wr != rd - 1) std::copy(src, src + S, h + wr * S);
-        ++wr;
+        ++rec;
     }
-    nl.hist.resize(wr * S);
     std::vector<std::uint8_t>().swap(made_);
+    nl.merge_records(gone, {}, {});
 }
 
 void Engine::compute_forces(bool advance) {

@@ -418,24 +418,23 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             next += row.size() / static_cast<std::size_t>(stride);
         }
         hist.resize(next * stride);
-    }
-    // room for the contacts that start before the next build, without doubling
-    if (!in_place) {
+    } else {
+        // room for the contacts that start before the next build, without doubling
         hist.reserve(static_cast<std::size_t>(carried + carried / 32 + 64) * stride);
         hist.resize(static_cast<std::size_t>(carried) * stride);
-    }
-    for (std::size_t f = 0; f < inherit.size() && !in_place; ++f) {
-        const std::int32_t m = inherit[f];
-        if (m < 0) continue;
-        const double* h = &old_hist[static_cast<std::size_t>(m >> 1) * stride];
-        double* out = &hist[next * stride];
-        if (m & 1) {
-            for (int s = 0; s < stride; ++s) out[s] = hist_sign[s] * h[s];
-        } else {
-            std::copy(h, h + stride, out);
+        for (std::size_t f = 0; f < inherit.size(); ++f) {
+            const std::int32_t m = inherit[f];
+            if (m < 0) continue;
+            const double* h = &old_hist[static_cast<std::size_t>(m >> 1) * stride];
+            double* out = &hist[next * stride];
+            if (m & 1) {
+                for (int s = 0; s < stride; ++s) out[s] = hist_sign[s] * h[s];
+            } else {
+                std::copy(h, h + stride, out);
+            }
+            nbr[f] |= kRecord;
+            ++next;
         }
-        nbr[f] |= kRecord;
-        ++next;
     }
     for (std::size_t e = 0; e < old_wc_ball.size(); ++e) {
         const double* h = &old_wc_hist[e * stride];
