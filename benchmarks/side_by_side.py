@@ -13,7 +13,11 @@ decks).  Alternating the codes round by round spreads the host's drift over both
 gives per code the median particle-steps/s over every window of every round, then the ratios
 against the targets of the performance issue: seepdem / LIGGGHTS (dense beds >= 3x, the loose
 goaf >= 1.5x), rrlinear against linear (at most 25 % slower) and the 1 -> 2 thread speed-up
-(aim >= 1.8x).
+(aim >= 1.8x).  Beside the medians it gives the best window of each code and their ratio: on a
+shared virtual machine the host slows the vCPUs at times, for whole windows, and a run whose
+threads or ranks meet at every step loses all of such a window (a plain OpenMP loop over the
+arrays, no seepdem in it, has been measured here at 1.7x on 2 threads in one minute and below
+1x in the next); the best window is each code on the machine when nothing else holds it.
 
     python benchmarks/side_by_side.py                          # three specimens, 2 rounds
     python benchmarks/side_by_side.py goaf_settled --rounds 3 --scaling --json sitting.json
@@ -117,21 +121,26 @@ def main(argv=None) -> int:
                     print(f"{k + 1:5d} {name:14s} {lab:27s} {', '.join(f'{v:.3e}' for v in vals):>24s}", flush=True)
 
     med = {n: {lab: statistics.median(v) for lab, v in d.items()} for n, d in pps.items()}
+    best = {n: {lab: max(v) for lab, v in d.items()} for n, d in pps.items()}
     lg = f"LIGGGHTS {a.ranks}r"
     print(f"\nmedians over {a.rounds} round(s), windows A and B ({time.strftime('%Y-%m-%d %H:%M')}, "
           f"{os.cpu_count()} CPUs)")
-    print(f"{'specimen':14s} {'run':27s} {'p-steps/s':>10s} {'/ LIGGGHTS':>10s} {'target':>7s}")
+    print(f"{'specimen':14s} {'run':27s} {'p-steps/s':>10s} {'/ LIGGGHTS':>10s} {'target':>7s}"
+          f" {'best':>10s} {'/ LIGGGHTS':>10s}")
     summary = {}
     for name in a.specimens:
-        s = {"pps": med[name], "ratio": {}}
+        s = {"pps": med[name], "best": best[name], "ratio": {}, "ratio_best": {}}
         for lab, _ in runs:
             ratio = med[name][lab] / med[name][lg]
+            rbest = best[name][lab] / best[name][lg]
             tgt = ""
             for k in skins:
                 if lab == f"seepdem {a.threads}t linear{tag[k]}":
                     tgt = f">= {TARGET.get(name, 1.0):.1f}"
                     s["ratio"][f"seepdem / LIGGGHTS{tag[k]}"] = ratio
-            print(f"{name:14s} {lab:27s} {med[name][lab]:10.3e} {ratio:10.2f} {tgt:>7s}")
+                    s["ratio_best"][f"seepdem / LIGGGHTS{tag[k]}"] = rbest
+            print(f"{name:14s} {lab:27s} {med[name][lab]:10.3e} {ratio:10.2f} {tgt:>7s}"
+                  f" {best[name][lab]:10.3e} {rbest:10.2f}")
         for k in skins:
             lin = f"seepdem {a.threads}t linear{tag[k]}"
             if lin not in med[name]:
@@ -145,10 +154,15 @@ def main(argv=None) -> int:
             if a.scaling:
                 sp = med[name][lin] / med[name][f"seepdem 1t linear{tag[k]}"]
                 lsp = med[name][lg] / med[name]["LIGGGHTS 1r"]
+                bsp = best[name][lin] / best[name][f"seepdem 1t linear{tag[k]}"]
+                blsp = best[name][lg] / best[name]["LIGGGHTS 1r"]
                 s["ratio"][f"seepdem threads speed-up{tag[k]}"] = sp
                 s["ratio"]["LIGGGHTS ranks speed-up"] = lsp
+                s["ratio_best"][f"seepdem threads speed-up{tag[k]}"] = bsp
+                s["ratio_best"]["LIGGGHTS ranks speed-up"] = blsp
                 print(f"{name:14s} {'1 -> %d threads' % a.threads + tag[k]:27s} {sp:10.2f}x {'':10s} "
-                      f"{'>= %.1f' % THREADS_AIM:>7s}   (LIGGGHTS 1 -> {a.ranks} ranks {lsp:.2f}x)")
+                      f"{'>= %.1f' % THREADS_AIM:>7s}   (LIGGGHTS 1 -> {a.ranks} ranks {lsp:.2f}x; "
+                      f"best windows {bsp:.2f}x, LIGGGHTS {blsp:.2f}x)")
         summary[name] = s
     if a.json:
         a.json.write_text(json.dumps({"specimens": summary, "runs": pps, "rounds": a.rounds, "nsteps": a.nsteps,
