@@ -25,11 +25,14 @@ inline bool limit_lane(double& x, double& y, double& z, double limit) {
 }
 
 // Roll: the model has rrlinear rolling resistance; Bond: a parallel bond on the lanes with
-// hasb (each a loop of its own, so that all vectorise without conditional stores).
-template <bool Roll, bool Bond>
+// hasb (each a loop of its own, so that all vectorise without conditional stores).  Mod: the
+// stiffnesses come from the modulus (from_modulus); Dash: the dashpots there are (0: none, 1:
+// the normal one, 2: any).  The loop is compiled once per case, as the compiler would not
+// unswitch them: it computed both sides and selected one, two divisions and a square root a
+// lane (of five and five) spent on a stiffness and a dashpot that the model does not have.
+template <bool Roll, bool Bond, bool Mod, int Dash>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
     // the model's constants (linear_stiffness and the dashpots of evaluate_contact)
-    const bool from_modulus = pm.from_modulus != 0;
     const double pkn = pm.kn, pks = pm.ks, emod = pm.emod, kratio = pm.kratio;
     const bool visc = pm.damping == kDampViscous;
     const double beta_n = visc ? pm.beta_n : 0.0, beta_s = visc ? pm.beta_s : 0.0;
@@ -57,15 +60,15 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
         const double vn = vrx * nx + vry * ny + vrz * nz;
         const double vtx = vrx - vn * nx, vty = vry - vn * ny, vtz = vrz - vn * nz;
         double kn = pkn, ks = pks;
-        if (from_modulus) {   // (uniform over the loop: unswitched)
+        if constexpr (Mod) {
             const double r1 = b.r1[p], r2 = b.r2[p];
             const double rmin = r1 < r2 ? r1 : r2;
             kn = kPi * rmin * rmin * emod / (r1 + r2);
             ks = kn / kratio;
         }
         const double fn_el = kn * ov;
-        const double cn = beta_n > 0.0 ? 2.0 * beta_n * std::sqrt(mc * kn) : 0.0;
-        const double cs = beta_s > 0.0 ? 2.0 * beta_s * std::sqrt(mc * ks) : 0.0;
+        const double cn = Dash >= 1 && beta_n > 0.0 ? 2.0 * beta_n * std::sqrt(mc * kn) : 0.0;
+        const double cs = Dash >= 2 && beta_s > 0.0 ? 2.0 * beta_s * std::sqrt(mc * ks) : 0.0;
         double fn = fn_el - cn * vn;
         fn = (notens && fn < 0.0) ? 0.0 : fn;
         // --- shear spring: turned into the contact plane (magnitude kept), incremented, slip ---
@@ -205,16 +208,32 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
 
 }  // namespace
 
+// the instance of batch_loop for the model's stiffness and dashpots (see there)
+template <bool Roll, bool Bond>
+void batch_for(ContactBatch& b, int n, const ContactParams& pm, double dt) {
+    const bool visc = pm.damping == kDampViscous;
+    const int dash = !visc ? 0 : (pm.beta_s > 0.0 ? 2 : (pm.beta_n > 0.0 ? 1 : 0));
+    if (pm.from_modulus != 0) {
+        if (dash == 0) batch_loop<Roll, Bond, true, 0>(b, n, pm, dt);
+        else if (dash == 1) batch_loop<Roll, Bond, true, 1>(b, n, pm, dt);
+        else batch_loop<Roll, Bond, true, 2>(b, n, pm, dt);
+    } else {
+        if (dash == 0) batch_loop<Roll, Bond, false, 0>(b, n, pm, dt);
+        else if (dash == 1) batch_loop<Roll, Bond, false, 1>(b, n, pm, dt);
+        else batch_loop<Roll, Bond, false, 2>(b, n, pm, dt);
+    }
+}
+
 template <bool Rolling>
 void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    if (Rolling && pm.rolling == kRollRRLinear) batch_loop<true, false>(b, n, pm, dt);
-    else batch_loop<false, false>(b, n, pm, dt);
+    if (Rolling && pm.rolling == kRollRRLinear) batch_for<true, false>(b, n, pm, dt);
+    else batch_for<false, false>(b, n, pm, dt);
 }
 
 template <bool Rolling>
 void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    if (Rolling && pm.rolling == kRollRRLinear) batch_loop<true, true>(b, n, pm, dt);
-    else batch_loop<false, true>(b, n, pm, dt);
+    if (Rolling && pm.rolling == kRollRRLinear) batch_for<true, true>(b, n, pm, dt);
+    else batch_for<false, true>(b, n, pm, dt);
 }
 
 template void plain_contact_batch<false>(ContactBatch&, int, const ContactParams&, double);
