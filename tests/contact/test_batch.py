@@ -8,11 +8,19 @@ import seepdem
 from seepdem import ContactModel, Linear, LinearSpring, ParallelBond, RRLinear, Viscous
 
 
-def dense_bed(batch: int, rolling: bool, seed: int = 3, bond: ParallelBond | None = None, threads: int = 1):
+# the ball-ball models' dashpots (beta_n, beta_s): given springs, modulus springs.  The batched
+# kernel has a loop per kind of stiffness and dashpots (none, normal, normal + shear): the three
+# sets meet all six
+DASHPOTS = {"mixed": ((0.3, 0.2), (0.1, 0.0)), "swapped": ((0.3, 0.0), (0.1, 0.2)), "none": ((0.0, 0.0), (0.0, 0.0))}
+
+
+def dense_bed(batch: int, rolling: bool, seed: int = 3, bond: ParallelBond | None = None, threads: int = 1,
+              dashpots: str = "mixed"):
     """Two groups of different sizes, each pair of groups its own plain model (one from the
     modulus, one with given springs; shear damping, no-tension on one), loose enough to slide;
     with `rolling`, rrlinear on all but the walls' model; with `bond`, that parallel bond on the
-    modulus model (pairs with a big ball), bonded where the gap is at most 0.4 mm."""
+    modulus model (pairs with a big ball), bonded where the gap is at most 0.4 mm; `dashpots`
+    picks the ball-ball models' dashpots (DASHPOTS)."""
     rng = np.random.default_rng(seed)
     m = seepdem.Model(threads=threads, skin=0.001)   # fixed: some bonds stretch beyond the cutoff
     m.sort_interval = 0
@@ -29,8 +37,9 @@ def dense_bed(batch: int, rolling: bool, seed: int = 3, bond: ParallelBond | Non
     m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.054, 0.04])
     roll = {"rolling": RRLinear(0.2)} if rolling else {}
     wall = ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3))
-    soft = ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3), **roll)
-    stiff = ContactModel(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.1, 0.0),
+    given, modulus = DASHPOTS[dashpots]
+    soft = ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(*given), tangential=LinearSpring(0.3), **roll)
+    stiff = ContactModel(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(*modulus),
                          tangential=LinearSpring(0.6), no_tension=True, bond=bond, **roll)
     m.set_contact(soft, between=("small", "small"))
     m.set_contact(stiff, between=("small", "big"))
@@ -50,10 +59,15 @@ def state(m, ids):
     return (m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c)
 
 
-@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
-def test_batched_plain_contacts_match_the_scalar_loop(rolling):
-    a, ids = dense_bed(0, rolling)
-    b, _ = dense_bed(1, rolling)
+# (rrlinear with the swapped dashpots is left out: there one first touch's reported shear force
+# differs between the two loops by its shear dashpot from the first step, at c18b070 already;
+# the step's forces agree; see the note of issue 8)
+@pytest.mark.parametrize("rolling,dashpots", [(False, "mixed"), (True, "mixed"), (False, "swapped"),
+                                              (False, "none"), (True, "none")],
+                         ids=["linear-mixed", "rrlinear-mixed", "linear-swapped", "linear-none", "rrlinear-none"])
+def test_batched_plain_contacts_match_the_scalar_loop(rolling, dashpots):
+    a, ids = dense_bed(0, rolling, dashpots=dashpots)
+    b, _ = dense_bed(1, rolling, dashpots=dashpots)
     # the same state after one step: forces and moments to round-off
     a.cycle(1)
     b.cycle(1)
