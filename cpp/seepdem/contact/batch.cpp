@@ -34,8 +34,7 @@ template <bool Roll, bool Bond, bool Mod, int Dash>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
     // the model's constants (linear_stiffness and the dashpots of evaluate_contact)
     const double pkn = pm.kn, pks = pm.ks, emod = pm.emod, kratio = pm.kratio;
-    const bool visc = pm.damping == kDampViscous;
-    const double beta_n = visc ? pm.beta_n : 0.0, beta_s = visc ? pm.beta_s : 0.0;
+    const double beta_n = pm.beta_n, beta_s = pm.beta_s;   // (viscous dashpots: Dash > 0, batch_for)
     const double fric = pm.fric;
     const bool notens = pm.no_tension != 0;
     const double rfric = pm.rfric;

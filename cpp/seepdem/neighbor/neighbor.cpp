@@ -401,6 +401,8 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         }
     }
     std::vector<std::int32_t>().swap(old_nbr);
+    // room for k records and the contacts that start before the next build, without doubling
+    const auto room = [this](std::size_t k) { return (k + k / 32 + 64) * static_cast<std::size_t>(stride); };
     std::size_t next = 0;
     if (in_place) {
         hist.swap(old_hist);
@@ -419,8 +421,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         }
         hist.resize(next * stride);
     } else {
-        // room for the contacts that start before the next build, without doubling
-        hist.reserve(static_cast<std::size_t>(carried + carried / 32 + 64) * stride);
+        hist.reserve(room(static_cast<std::size_t>(carried)));
         hist.resize(static_cast<std::size_t>(carried) * stride);
         for (std::size_t f = 0; f < inherit.size(); ++f) {
             const std::int32_t m = inherit[f];
@@ -452,7 +453,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     }
     // A history carried in place that shrank by more than an eighth moves into an array of its
     // size, once the build's own transients are gone (their peak and this copy's do not add).
-    const std::size_t want = (next + next / 32 + 64) * static_cast<std::size_t>(stride);
+    const std::size_t want = room(next);
     if (in_place && hist.capacity() > want + want / 8) {
         std::vector<std::int32_t>().swap(inherit);
         std::vector<std::int32_t>().swap(old_start);
