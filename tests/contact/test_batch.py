@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import seepdem
-from seepdem import ContactModel, Linear, LinearSpring, ParallelBond, RRLinear, Viscous
+from seepdem import EPSD, ContactModel, Hertz, Linear, LinearSpring, Mindlin, ParallelBond, RRLinear, Tsuji, Viscous
 
 
 # the ball-ball models' dashpots (beta_n, beta_s): given springs, modulus springs.  The batched
@@ -59,12 +59,8 @@ def state(m, ids):
     return (m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c)
 
 
-# (rrlinear with the swapped dashpots is left out: there one first touch's reported shear force
-# differs between the two loops by its shear dashpot from the first step, at c18b070 already;
-# the step's forces agree; see the note of issue 8)
-@pytest.mark.parametrize("rolling,dashpots", [(False, "mixed"), (True, "mixed"), (False, "swapped"),
-                                              (False, "none"), (True, "none")],
-                         ids=["linear-mixed", "rrlinear-mixed", "linear-swapped", "linear-none", "rrlinear-none"])
+@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
+@pytest.mark.parametrize("dashpots", list(DASHPOTS))
 def test_batched_plain_contacts_match_the_scalar_loop(rolling, dashpots):
     a, ids = dense_bed(0, rolling, dashpots=dashpots)
     b, _ = dense_bed(1, rolling, dashpots=dashpots)
@@ -89,6 +85,37 @@ def test_batched_plain_contacts_match_the_scalar_loop(rolling, dashpots):
     assert sa.keys() == sb.keys()
     scale = max(np.abs(np.asarray(list(sa.values()))).max(), 1e-30)
     assert max(np.abs(np.subtract(sa[k], sb[k])).max() for k in sa) <= 1e-9 * scale
+
+
+@pytest.mark.parametrize("kind", ["linear", "rrlinear", "hertz"])
+@pytest.mark.parametrize("batch", [0, 1], ids=["scalar", "batched"])
+def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
+    """contacts() re-evaluates each contact and must find the step's slip state: a spring that
+    slipped sits at its limit, whose round-off grows as the overlap shrinks (a first touch), and
+    only a spring that did not slip gets its shear dashpot.  Then the reported forces of every
+    ball's contacts add up to its force less gravity, also right after many first touches."""
+    m, ids = dense_bed(batch, kind == "rrlinear", dashpots="swapped")
+    if kind == "hertz":
+        hm = ContactModel(normal=Hertz(young=1e5, poisson=0.3), damping=Tsuji(0.5), tangential=Mindlin(0.5),
+                          rolling=EPSD(0.1, damping=0.3))
+        for pair in (("small", "small"), ("small", "big"), ("big", "big")):
+            m.set_contact(hm, between=pair)
+        m.dt = 0.2 * m.critical_timestep()
+    gravity = m.balls.mass[:, None] * np.asarray(m.gravity)
+    worst, first = 0.0, 0
+    for _ in range(40):
+        m.cycle(5)
+        c = m.contacts()
+        total = np.zeros((len(m.balls), 3))
+        f = c["fn"] + c["fs"]
+        np.add.at(total, c["i1"], f)
+        pair = c["id2"] >= 0
+        np.add.at(total, c["i2"][pair], -f[pair])
+        force = m.balls.force - gravity
+        worst = max(worst, np.abs(total - force).max() / np.abs(force).max())
+        first += int(np.sum(np.abs(c["overlap"]) < 1e-3 * 0.002))   # contacts a step or so old
+    assert first > 50
+    assert worst < 1e-12
 
 
 def test_batched_kernel_slips_at_the_coulomb_limit():

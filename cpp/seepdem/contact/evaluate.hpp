@@ -106,6 +106,22 @@ SEEPDEM_HD Vec3 rotate_into_plane(Vec3 h, Vec3 n) {
     return q2 > 0.0 ? std::sqrt(h2 / q2) * q : q;
 }
 
+// Whether a stored spring of squared length h2 sits at its Coulomb limit, for a re-evaluation
+// (update 0) that cannot know whether the step slipped: the step scaled a slipping spring to
+// the limit, so it is at the limit to within the round-off of the limit itself.  The limit
+// (mu fn_el, fn_el of the overlap) has the overlap's relative round-off, and the overlap of a
+// ball pair is a difference, r1 + r2 - |d|: a few ulp of r1 + r2 in |d|, which another code
+// path (FMA or not, the batched kernel) may round otherwise, is a relative error of
+// eps (r1 + r2) / overlap, 1e-12 at an overlap of 2e-4 of the radii.  The test allows 16 of those
+// (Hertz: the limit goes as the overlap^1.5) and 1e-12 more; at most half the limit.
+SEEPDEM_HD bool at_limit(double h2, double limit, const ContactGeom& g) {
+    if (!(limit > 0.0)) return false;
+    const double scale = g.r1 + (g.r2 > 0.0 ? g.r2 : 0.0);
+    const double rel = 1e-12 + 16.0 * 2.220446049250313e-16 * scale / g.overlap;   // overlap > 0 here
+    const double lo = limit * (1.0 - (rel < 0.5 ? rel : 0.5));
+    return h2 >= lo * lo;
+}
+
 SEEPDEM_HD double limit_vector(Vec3& h, double limit, bool& slipped) {
     const double h2 = norm2(h);
     slipped = h2 > limit * limit;
@@ -234,7 +250,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
             }
             hist[kHistShear] = hs.x; hist[kHistShear + 1] = hs.y; hist[kHistShear + 2] = hs.z;
         } else {
-            slip = !(bonded && p.bond == kBondContact) && norm2(hs) >= limit * limit * (1.0 - 1e-12) && limit > 0.0;
+            slip = !(bonded && p.bond == kBondContact) && touching && at_limit(norm2(hs), limit, g);
         }
         out.fs = hs;
         if (cs > 0.0 && !slip) out.fs = out.fs - cs * vt;
@@ -267,7 +283,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
             limit_vector(mr, limit, rslip);
             hist[kHistRoll] = mr.x; hist[kHistRoll + 1] = mr.y; hist[kHistRoll + 2] = mr.z;
         } else {
-            rslip = limit > 0.0 && norm2(mr) >= limit * limit * (1.0 - 1e-12);
+            rslip = at_limit(norm2(mr), limit, g);
         }
         Vec3 mtot = mr;
         if (General && p.rolling == kRollEPSD && !rslip && p.rdamp > 0.0) {
