@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import seepdem
-from seepdem import EPSD, ContactModel, Hertz, Linear, LinearSpring, Mindlin, ParallelBond, RRLinear, Tsuji, Viscous
+from seepdem import (EPSD, ContactModel, Hertz, Linear, LinearSpring, Mindlin, ParallelBond, RRLinear, Tsuji,
+                     Viscous)
 
 
 # the ball-ball models' dashpots (beta_n, beta_s): given springs, modulus springs.  The batched

@@ -409,7 +409,7 @@ def test_flow_matrix_is_the_seven_point_laplacian(seed):
     scipy.sparse.diags gives from the same diagonals."""
     import scipy.sparse as sp
 
-    from seepdem.fluid.darcy import _laplacian
+    from seepdem.fluid.darcy import _laplacian, _laplacian_dense
     rng = np.random.default_rng(seed)
     for _ in range(40):
         shape = tuple(int(v) for v in rng.integers(1, 6, 3))
@@ -443,3 +443,26 @@ def test_flow_matrix_is_the_seven_point_laplacian(seed):
         assert np.array_equal(got.data, ref.data)
         assert not np.any(got.data == 0.0)
         assert np.allclose(got.toarray(), got.toarray().T)
+        assert np.array_equal(_laplacian_dense(shape, cond, de), ref.toarray())   # the small grids' form
+
+
+@pytest.mark.parametrize("regime", ["darcy", "forchheimer"])
+def test_small_grids_dense_solve_matches_the_sparse_one(regime, monkeypatch):
+    """A direct solve on a grid of at most DENSE_MAX_CELLS cells is a dense LU (LAPACK): the same
+    flow as the sparse LU (SuperLU) to round-off, on a heterogeneous medium with an inlet, two
+    pressure faces and fast flow (Forchheimer)."""
+    import seepdem.fluid.darcy as darcy
+    rng = np.random.default_rng(5)
+    g = make_grid([0, 0, 0], [0.1, 0.05, 0.05], shape=(4, 2, 3))
+    assert g.n_cells <= darcy.DENSE_MAX_CELLS
+    med = make_medium(rng.uniform(0.3, 0.6, g.shape), 0.004)
+    bc = {"zmin": Velocity(0.05), "zmax": Pressure(0.0), "xmin": Pressure(20.0)}
+    dense = solve_flow(g, med, bc, fluid=WATER, regime=regime, linear_solver="direct", warn=False)
+    monkeypatch.setattr(darcy, "DENSE_MAX_CELLS", 0)
+    sparse = solve_flow(g, med, bc, fluid=WATER, regime=regime, linear_solver="direct", warn=False)
+    assert dense.regime == sparse.regime == regime
+    scale = np.abs(sparse.pressure).max()
+    assert scale > 0
+    np.testing.assert_allclose(dense.pressure, sparse.pressure, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(dense.flux, sparse.flux, rtol=0, atol=1e-9 * np.abs(sparse.flux).max())
+    assert dense.residual <= 1e-8 and sparse.residual <= 1e-8

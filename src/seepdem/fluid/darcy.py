@@ -64,6 +64,10 @@ METHODS = ("newton", "picard")
 LINEAR_SOLVERS = ("auto", "direct", "amg", "cg")
 DARCY_RE_LIMIT = 10.0
 DIRECT_MAX_CELLS = 2_000
+# Direct solves up to this many cells are dense (LAPACK), beyond it sparse (SuperLU).  A solve of
+# 64 cells took 260 us dense, 610 sparse here; of 128, 470 and 840, but OpenBLAS ran that LU on
+# two threads, which then spin beside the DEM's own.
+DENSE_MAX_CELLS = 64
 
 
 # ----------------------------------------------------------------------------------------
@@ -193,13 +197,8 @@ def _stencil(shape):
     return rows[order], cols[order], src[order], indptr
 
 
-def _laplacian(shape, cond, diag_extra):
-    """Sparse SPD matrix of the 7-point graph Laplacian with face conductances ``cond[d]``
-    (interior faces, shape with n_d − 1 along d) plus ``diag_extra`` (cells) on the diagonal.
-    Zero entries are left out.  Built straight in CSR form from a cached stencil (the same
-    matrix as ``scipy.sparse.diags`` gives, at a fraction of the cost on small grids)."""
-    shape = tuple(int(s) for s in shape)
-    n = int(np.prod(shape))
+def _laplacian_values(shape, cond, diag_extra):
+    """The values of the 7-point matrix's entries (``_stencil`` order, zeros kept)."""
     diag = np.array(diag_extra, dtype=float).reshape(shape)
     vals = [None]
     for d in range(3):
@@ -210,8 +209,28 @@ def _laplacian(shape, cond, diag_extra):
         diag[_slab(d, slice(1, None))] += c
         vals.append(-np.broadcast_to(c, diag[_slab(d, slice(0, -1))].shape).ravel())
     vals[0] = diag.ravel()
+    return np.concatenate(vals)[_stencil(shape)[2]]
+
+
+def _laplacian_dense(shape, cond, diag_extra):
+    """The same matrix as ``_laplacian``, dense (for the small grids of ``DENSE_MAX_CELLS``)."""
+    shape = tuple(int(s) for s in shape)
+    n = int(np.prod(shape))
+    rows, cols, _, _ = _stencil(shape)
+    a = np.zeros((n, n))
+    a[rows, cols] = _laplacian_values(shape, cond, diag_extra)
+    return a
+
+
+def _laplacian(shape, cond, diag_extra):
+    """Sparse SPD matrix of the 7-point graph Laplacian with face conductances ``cond[d]``
+    (interior faces, shape with n_d − 1 along d) plus ``diag_extra`` (cells) on the diagonal.
+    Zero entries are left out.  Built straight in CSR form from a cached stencil (the same
+    matrix as ``scipy.sparse.diags`` gives, at a fraction of the cost on small grids)."""
+    shape = tuple(int(s) for s in shape)
+    n = int(np.prod(shape))
     rows, cols, src, indptr = _stencil(shape)
-    data = np.concatenate(vals)[src]
+    data = _laplacian_values(shape, cond, diag_extra)
     keep = data != 0.0
     if not keep.all():
         cols, data = cols[keep], data[keep]
@@ -253,6 +272,9 @@ class _Conductances:
 
     def matrix(self):
         return _laplacian(self.shape, self.cond, self.diagonal_extra())
+
+    def dense(self):
+        return _laplacian_dense(self.shape, self.cond, self.diagonal_extra())
 
     def coarsen(self):
         """Coarse problem on 2×2×2 aggregates (2 along every axis with more than one cell) and the
@@ -336,13 +358,25 @@ class _GridMultigrid:
 
 def _solve_linear(cond: _Conductances, b, kind, rtol, maxiter=500):
     """Solve the SPD flow system. Returns (x, Krylov iterations)."""
-    a = cond.matrix()
-    n = a.shape[0]
+    n = int(np.prod(cond.shape))
     bnorm = float(np.linalg.norm(b))
     if bnorm == 0.0:
         return np.zeros(n), 0
     if kind == "auto":
         kind = "direct" if n <= DIRECT_MAX_CELLS else "amg"
+    if kind == "direct" and n <= DENSE_MAX_CELLS:
+        # a small grid: LAPACK's dense LU (a sparse solve's set-up costs several times as much)
+        a = cond.dense()
+        try:
+            x = np.linalg.solve(a, b)
+        except np.linalg.LinAlgError:
+            x = np.full(n, np.nan)
+        res = float(np.linalg.norm(b - a @ x)) / bnorm
+        if not np.all(np.isfinite(x)) or res > max(rtol, 1e-8) * 10:
+            raise ConvergenceError("direct dense solve of the flow system failed", iterations=1,
+                                   residual=res, tolerance=rtol)
+        return x, 0
+    a = cond.matrix()
     if kind == "direct":
         x = spla.spsolve(a.tocsc(), b)
         res = float(np.linalg.norm(b - a @ x)) / bnorm
@@ -634,7 +668,8 @@ def solve_flow(grid: Grid, medium: Medium, boundary: dict, *, fluid: Fluid = WAT
         method: "newton" or "picard" for the Forchheimer iteration.
         rtol: tolerance on the cell mass imbalance relative to the largest face flow.
         max_iter: non-linear iteration limit; ``ConvergenceError`` beyond it.
-        linear_solver: "auto" (a direct LU up to 2,000 cells, multigrid-preconditioned CG beyond),
+        linear_solver: "auto" (a direct LU up to 2,000 cells, dense up to 64; multigrid-preconditioned
+            CG beyond),
             "direct", "amg" (multigrid CG) or "cg" (Jacobi-preconditioned CG, slow; for checks).
         linear_rtol: relative tolerance of each linear solve (default min(1e-9, rtol/10)).
         relaxation: Picard under-relaxation of the face speeds, in (0, 1].
