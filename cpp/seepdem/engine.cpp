@@ -876,7 +876,9 @@ void Engine::compute_forces_impl(bool advance) {
                 missing_model = true;
                 continue;
             }
-            const ContactGeom g = ball_wall_geom(nrm, ov, ri, m(i), load3(v, i), load3(w, i), wl.vel);
+            // (the length scale is for a re-evaluation's slip test only, at_limit)
+            const ContactGeom g = ball_wall_geom(nrm, ov, ri, m(i), load3(v, i), load3(w, i), wl.vel,
+                                                 upd ? 0.0 : wall_length_scale(wl, load3(x, i)));
             const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
             add3(F, i, c.f);
             add3(T, i, c.t1);
@@ -1340,7 +1342,7 @@ ContactRecords Engine::contacts() {
         const int k = table.index(balls.group[i], 0);
         if (k < 0 || !wall_contact(walls[iw], load3(x, i), balls.radius[i], 0.0, nrm, ov)) continue;
         const ContactGeom g = ball_wall_geom(nrm, ov, balls.radius[i], balls.mass_of(i), load3(v, i), load3(w, i),
-                                             walls[iw].vel);
+                                             walls[iw].vel, wall_length_scale(walls[iw], load3(x, i)));
         const ContactResult c = evaluate_contact(table.models[k], g, &nl.wc_hist[e * nl.stride], dt, 0);
         record(i, -1 - iw, -1 - iw, c, g, false);
     }

@@ -88,8 +88,9 @@ def test_batched_plain_contacts_match_the_scalar_loop(rolling, dashpots):
     assert max(np.abs(np.subtract(sa[k], sb[k])).max() for k in sa) <= 1e-9 * scale
 
 
-@pytest.mark.parametrize("kind", ["linear", "rrlinear", "hertz"])
-@pytest.mark.parametrize("batch", [0, 1], ids=["scalar", "batched"])
+# (Hertz-Mindlin runs the general kernel, never batched)
+@pytest.mark.parametrize("batch,kind", [(0, "linear"), (1, "linear"), (0, "rrlinear"), (1, "rrlinear"), (0, "hertz")],
+                         ids=["scalar-linear", "batched-linear", "scalar-rrlinear", "batched-rrlinear", "hertz"])
 def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
     """contacts() re-evaluates each contact and must find the step's slip state: a spring that
     slipped sits at its limit, whose round-off grows as the overlap shrinks (a first touch), and
@@ -114,8 +115,43 @@ def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
         np.add.at(total, c["i2"][pair], -f[pair])
         force = m.balls.force - gravity
         worst = max(worst, np.abs(total - force).max() / np.abs(force).max())
-        first += int(np.sum(np.abs(c["overlap"]) < 1e-3 * 0.002))   # contacts a step or so old
+        first += int(np.sum(np.abs(c["overlap"]) < 1e-3 * m.balls.radius.min()))   # a step or so old
     assert first > 50
+    assert worst < 1e-12
+
+
+def test_reported_forces_add_up_also_against_tilted_and_cylinder_walls():
+    """The same sums, with the walls' share: balls sliding in an off-origin cylinder onto a
+    tilted floor (a wall's overlap is a difference of the ball's offset from the wall's point,
+    here metres, and of the cylinder's radius)."""
+    rng = np.random.default_rng(0)
+    m = seepdem.Model(threads=1)
+    n = 700
+    c0 = np.array([3.1, -2.7, 5.3])
+    ang, rad = rng.uniform(0, 2 * np.pi, n), 0.016 * np.sqrt(rng.random(n))
+    pos = c0 + np.stack([rad * np.cos(ang), rad * np.sin(ang), rng.uniform(0.002, 0.06, n)], -1)
+    m.add_balls(pos, rng.uniform(0.0015, 0.0025, n), velocity=rng.normal(0, 0.05, (n, 3)))
+    m.balls.angular_velocity = rng.normal(0, 20.0, (n, 3))
+    m.add_cylinder_wall("cylinder", c0, 0.02)
+    m.add_wall("floor", c0 - [0.3, 0.2, 0.0], [0.05, 0.03, 1.0])
+    m.set_contact(ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2),
+                               tangential=LinearSpring(0.3), rolling=RRLinear(0.2)))
+    m.gravity = (0, 0, -9.81)
+    m.dt = 0.2 * m.critical_timestep()
+    worst, walls = 0.0, set()
+    for _ in range(40):
+        m.cycle(20)
+        gravity = m.balls.mass[:, None] * np.asarray(m.gravity)   # (in the current order: sorts)
+        c = m.contacts()
+        total = np.zeros((len(m.balls), 3))
+        f = c["fn"] + c["fs"]
+        np.add.at(total, c["i1"], f)
+        pair = c["id2"] >= 0
+        np.add.at(total, c["i2"][pair], -f[pair])
+        walls |= set(int(w) for w in c["id2"][~pair])
+        force = m.balls.force - gravity
+        worst = max(worst, np.abs(total - force).max() / np.abs(force).max())
+    assert walls == {-1, -2}   # both walls carried balls
     assert worst < 1e-12
 
 

@@ -457,12 +457,28 @@ def test_small_grids_dense_solve_matches_the_sparse_one(regime, monkeypatch):
     assert g.n_cells <= darcy.DENSE_MAX_CELLS
     med = make_medium(rng.uniform(0.3, 0.6, g.shape), 0.004)
     bc = {"zmin": Velocity(0.05), "zmax": Pressure(0.0), "xmin": Pressure(20.0)}
+    dense_calls = []
+    dense_form = darcy._Conductances.dense
+    monkeypatch.setattr(darcy._Conductances, "dense", lambda c: dense_calls.append(1) or dense_form(c))
     dense = solve_flow(g, med, bc, fluid=WATER, regime=regime, linear_solver="direct", warn=False)
+    used = len(dense_calls)
     monkeypatch.setattr(darcy, "DENSE_MAX_CELLS", 0)
     sparse = solve_flow(g, med, bc, fluid=WATER, regime=regime, linear_solver="direct", warn=False)
+    assert used > 0 and len(dense_calls) == used   # the dense LU, then only the sparse one
     assert dense.regime == sparse.regime == regime
     scale = np.abs(sparse.pressure).max()
     assert scale > 0
     np.testing.assert_allclose(dense.pressure, sparse.pressure, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(dense.flux, sparse.flux, rtol=0, atol=1e-9 * np.abs(sparse.flux).max())
     assert dense.residual <= 1e-8 and sparse.residual <= 1e-8
+
+
+def test_a_singular_small_system_is_a_convergence_error():
+    """The dense LU of a small grid meets an exactly singular matrix (no conductance anywhere)
+    as the sparse one does: a ConvergenceError that says which solve failed, not a LinAlgError."""
+    import seepdem.fluid.darcy as darcy
+    from seepdem.fluid.errors import ConvergenceError
+    shape = (2, 2, 2)
+    cond = darcy._Conductances(shape, [np.zeros((1, 2, 2)), np.zeros((2, 1, 2)), np.zeros((2, 2, 1))], {}, 0.0)
+    with pytest.raises(ConvergenceError, match="direct dense solve"):
+        darcy._solve_linear(cond, np.ones(8), "direct", 1e-9)

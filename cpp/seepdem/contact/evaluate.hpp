@@ -9,6 +9,7 @@
 // Equations: METHOD.md and the notes below.
 #pragma once
 
+#include <cfloat>
 #include <cmath>
 
 #include "../common.hpp"
@@ -24,6 +25,7 @@ struct ContactGeom {
     double cr1, cr2; // lever arms from the centres to the contact point [m]
     Vec3 vrel;       // velocity of ball 1's contact point relative to body 2's [m/s]
     Vec3 wrel;       // angular velocity of ball 1 minus body 2's [rad/s]
+    double lscale;   // the length the overlap is a difference of (its round-off's scale, at_limit) [m]
 };
 
 // Geometry of a ball-ball pair from the centre offset d = x1 - x2 (|d| = dist).
@@ -37,11 +39,15 @@ SEEPDEM_HD ContactGeom ball_pair_geom(Vec3 d, double dist, double r1, double r2,
     g.cr2 = r2 - 0.5 * g.overlap;
     g.vrel = v1 - v2 - cross(g.cr1 * w1 + g.cr2 * w2, g.n);
     g.wrel = w1 - w2;
+    g.lscale = r1 + r2;   // overlap = r1 + r2 - |d|
     return g;
 }
 
-// Geometry of a ball-wall contact, given the normal and overlap from wall_contact.
-SEEPDEM_HD ContactGeom ball_wall_geom(Vec3 n, double overlap, double r1, double m1, Vec3 v1, Vec3 w1, Vec3 vwall) {
+// Geometry of a ball-wall contact, given the normal and overlap from wall_contact; lscale:
+// the lengths the overlap came from (wall_contact's distance is one of offsets from the
+// wall's point, |x - wall.pos|, or of a cylinder's radius).
+SEEPDEM_HD ContactGeom ball_wall_geom(Vec3 n, double overlap, double r1, double m1, Vec3 v1, Vec3 w1, Vec3 vwall,
+                                      double lscale) {
     ContactGeom g;
     g.n = n;
     g.overlap = overlap;
@@ -50,6 +56,7 @@ SEEPDEM_HD ContactGeom ball_wall_geom(Vec3 n, double overlap, double r1, double 
     g.cr2 = 0.0;
     g.vrel = v1 - g.cr1 * cross(w1, n) - vwall;
     g.wrel = w1;
+    g.lscale = r1 + lscale;
     return g;
 }
 
@@ -109,15 +116,15 @@ SEEPDEM_HD Vec3 rotate_into_plane(Vec3 h, Vec3 n) {
 // Whether a stored spring of squared length h2 sits at its Coulomb limit, for a re-evaluation
 // (update 0) that cannot know whether the step slipped: the step scaled a slipping spring to
 // the limit, so it is at the limit to within the round-off of the limit itself.  The limit
-// (mu fn_el, fn_el of the overlap) has the overlap's relative round-off, and the overlap of a
-// ball pair is a difference, r1 + r2 - |d|: a few ulp of r1 + r2 in |d|, which another code
-// path (FMA or not, the batched kernel) may round otherwise, is a relative error of
-// eps (r1 + r2) / overlap, 1e-12 at an overlap of 2e-4 of the radii.  The test allows 16 of those
-// (Hertz: the limit goes as the overlap^1.5) and 1e-12 more; at most half the limit.
+// (mu fn_el, fn_el of the overlap) has the overlap's relative round-off, and the overlap is a
+// difference: of a ball pair r1 + r2 - |d|, where a few ulp of r1 + r2 in |d|, which another
+// code path (FMA or not, the batched kernel) may round otherwise, are a relative error of
+// eps (r1 + r2) / overlap, 1e-12 at an overlap of 2e-4 (r1 + r2); of a wall likewise with the
+// lengths of its distance (g.lscale).  The test allows 16 of those (Hertz: the limit goes as
+// the overlap^1.5) and 1e-12 more; at most half the limit.
 SEEPDEM_HD bool at_limit(double h2, double limit, const ContactGeom& g) {
-    if (!(limit > 0.0)) return false;
-    const double scale = g.r1 + (g.r2 > 0.0 ? g.r2 : 0.0);
-    const double rel = 1e-12 + 16.0 * 2.220446049250313e-16 * scale / g.overlap;   // overlap > 0 here
+    if (!(limit > 0.0) || !(g.overlap > 0.0)) return false;
+    const double rel = 1e-12 + 16.0 * DBL_EPSILON * g.lscale / g.overlap;
     const double lo = limit * (1.0 - (rel < 0.5 ? rel : 0.5));
     return h2 >= lo * lo;
 }
@@ -250,7 +257,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
             }
             hist[kHistShear] = hs.x; hist[kHistShear + 1] = hs.y; hist[kHistShear + 2] = hs.z;
         } else {
-            slip = !(bonded && p.bond == kBondContact) && touching && at_limit(norm2(hs), limit, g);
+            slip = !(bonded && p.bond == kBondContact) && at_limit(norm2(hs), limit, g);
         }
         out.fs = hs;
         if (cs > 0.0 && !slip) out.fs = out.fs - cs * vt;

@@ -124,6 +124,12 @@ SEEPDEM_HD bool cylinder_contact(const Wall& w, Vec3 x, double r, double reach, 
     return contact_from_point(x - rim, r, reach, -e, n, overlap);
 }
 
+// The lengths wall_contact's distance is computed from, for a ball centre x (the scale of its
+// round-off: the offset from the wall's point, and a cylinder's radius) [m].
+SEEPDEM_HD double wall_length_scale(const Wall& w, Vec3 x) {
+    return std::sqrt(norm2(x - w.pos)) + (w.kind == WallKind::Cylinder ? w.radius : 0.0);
+}
+
 SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
     if (r < w.screen) return false;   // passes the screen's mesh
     if (w.kind == WallKind::Cylinder) return cylinder_contact(w, x, r, reach, n, overlap);

@@ -197,8 +197,9 @@ def _stencil(shape):
     return rows[order], cols[order], src[order], indptr
 
 
-def _laplacian_values(shape, cond, diag_extra):
-    """The values of the 7-point matrix's entries (``_stencil`` order, zeros kept)."""
+def _laplacian_values(shape, cond, diag_extra, src):
+    """The values of the 7-point matrix's entries in ``_stencil(shape)`` order (``src`` its
+    sources), zeros kept."""
     diag = np.array(diag_extra, dtype=float).reshape(shape)
     vals = [None]
     for d in range(3):
@@ -209,16 +210,16 @@ def _laplacian_values(shape, cond, diag_extra):
         diag[_slab(d, slice(1, None))] += c
         vals.append(-np.broadcast_to(c, diag[_slab(d, slice(0, -1))].shape).ravel())
     vals[0] = diag.ravel()
-    return np.concatenate(vals)[_stencil(shape)[2]]
+    return np.concatenate(vals)[src]
 
 
 def _laplacian_dense(shape, cond, diag_extra):
     """The same matrix as ``_laplacian``, dense (for the small grids of ``DENSE_MAX_CELLS``)."""
     shape = tuple(int(s) for s in shape)
     n = int(np.prod(shape))
-    rows, cols, _, _ = _stencil(shape)
+    rows, cols, src, _ = _stencil(shape)
     a = np.zeros((n, n))
-    a[rows, cols] = _laplacian_values(shape, cond, diag_extra)
+    a[rows, cols] = _laplacian_values(shape, cond, diag_extra, src)
     return a
 
 
@@ -230,7 +231,7 @@ def _laplacian(shape, cond, diag_extra):
     shape = tuple(int(s) for s in shape)
     n = int(np.prod(shape))
     rows, cols, src, indptr = _stencil(shape)
-    data = _laplacian_values(shape, cond, diag_extra)
+    data = _laplacian_values(shape, cond, diag_extra, src)
     keep = data != 0.0
     if not keep.all():
         cols, data = cols[keep], data[keep]
@@ -364,26 +365,23 @@ def _solve_linear(cond: _Conductances, b, kind, rtol, maxiter=500):
         return np.zeros(n), 0
     if kind == "auto":
         kind = "direct" if n <= DIRECT_MAX_CELLS else "amg"
-    if kind == "direct" and n <= DENSE_MAX_CELLS:
-        # a small grid: LAPACK's dense LU (a sparse solve's set-up costs several times as much)
-        a = cond.dense()
-        try:
-            x = np.linalg.solve(a, b)
-        except np.linalg.LinAlgError:
-            x = np.full(n, np.nan)
+    if kind == "direct":
+        if n <= DENSE_MAX_CELLS:
+            # a small grid: LAPACK's dense LU (a sparse solve's set-up costs several times as much)
+            what, a = "dense", cond.dense()
+            try:
+                x = np.linalg.solve(a, b)
+            except np.linalg.LinAlgError:   # exactly singular
+                x = np.full(n, np.nan)
+        else:
+            what, a = "sparse", cond.matrix()
+            x = spla.spsolve(a.tocsc(), b)
         res = float(np.linalg.norm(b - a @ x)) / bnorm
         if not np.all(np.isfinite(x)) or res > max(rtol, 1e-8) * 10:
-            raise ConvergenceError("direct dense solve of the flow system failed", iterations=1,
+            raise ConvergenceError(f"direct {what} solve of the flow system failed", iterations=1,
                                    residual=res, tolerance=rtol)
         return x, 0
     a = cond.matrix()
-    if kind == "direct":
-        x = spla.spsolve(a.tocsc(), b)
-        res = float(np.linalg.norm(b - a @ x)) / bnorm
-        if not np.all(np.isfinite(x)) or res > max(rtol, 1e-8) * 10:
-            raise ConvergenceError("direct sparse solve of the flow system failed", iterations=1,
-                                   residual=res, tolerance=rtol)
-        return x, 0
     if kind == "amg":
         m = _GridMultigrid(cond).operator()
     else:
@@ -668,9 +666,9 @@ def solve_flow(grid: Grid, medium: Medium, boundary: dict, *, fluid: Fluid = WAT
         method: "newton" or "picard" for the Forchheimer iteration.
         rtol: tolerance on the cell mass imbalance relative to the largest face flow.
         max_iter: non-linear iteration limit; ``ConvergenceError`` beyond it.
-        linear_solver: "auto" (a direct LU up to 2,000 cells, dense up to 64; multigrid-preconditioned
-            CG beyond),
-            "direct", "amg" (multigrid CG) or "cg" (Jacobi-preconditioned CG, slow; for checks).
+        linear_solver: "auto" ("direct" up to 2,000 cells, "amg" beyond), "direct" (a dense LAPACK
+            LU up to 64 cells, a sparse SuperLU one beyond), "amg" (multigrid-preconditioned CG) or
+            "cg" (Jacobi-preconditioned CG, slow; for checks).
         linear_rtol: relative tolerance of each linear solve (default min(1e-9, rtol/10)).
         relaxation: Picard under-relaxation of the face speeds, in (0, 1].
         initial_pressure: optional starting (dynamic) pressure per cell [Pa] (e.g. the previous
