@@ -88,6 +88,19 @@ def test_batched_plain_contacts_match_the_scalar_loop(rolling, dashpots):
     assert max(np.abs(np.subtract(sa[k], sb[k])).max() for k in sa) <= 1e-9 * scale
 
 
+def reported_force_error(m, c):
+    """The largest difference between a ball's force less gravity and the sum of its reported
+    contact forces (contacts() `c`; ball 2 of a pair gets minus ball 1's), relative to the
+    largest ball force."""
+    total = np.zeros((len(m.balls), 3))
+    f = c["fn"] + c["fs"]
+    np.add.at(total, c["i1"], f)
+    pair = c["id2"] >= 0
+    np.add.at(total, c["i2"][pair], -f[pair])
+    force = m.balls.force - m.balls.mass[:, None] * np.asarray(m.gravity)   # (the current order)
+    return float(np.abs(total - force).max() / np.abs(force).max())
+
+
 # (Hertz-Mindlin runs the general kernel, never batched)
 @pytest.mark.parametrize("batch,kind", [(0, "linear"), (1, "linear"), (0, "rrlinear"), (1, "rrlinear"), (0, "hertz")],
                          ids=["scalar-linear", "batched-linear", "scalar-rrlinear", "batched-rrlinear", "hertz"])
@@ -103,18 +116,11 @@ def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
         for pair in (("small", "small"), ("small", "big"), ("big", "big")):
             m.set_contact(hm, between=pair)
         m.dt = 0.2 * m.critical_timestep()
-    gravity = m.balls.mass[:, None] * np.asarray(m.gravity)
     worst, first = 0.0, 0
     for _ in range(40):
         m.cycle(5)
         c = m.contacts()
-        total = np.zeros((len(m.balls), 3))
-        f = c["fn"] + c["fs"]
-        np.add.at(total, c["i1"], f)
-        pair = c["id2"] >= 0
-        np.add.at(total, c["i2"][pair], -f[pair])
-        force = m.balls.force - gravity
-        worst = max(worst, np.abs(total - force).max() / np.abs(force).max())
+        worst = max(worst, reported_force_error(m, c))
         first += int(np.sum(np.abs(c["overlap"]) < 1e-3 * m.balls.radius.min()))   # a step or so old
     assert first > 50
     assert worst < 1e-12
@@ -141,16 +147,9 @@ def test_reported_forces_add_up_also_against_tilted_and_cylinder_walls():
     worst, walls = 0.0, set()
     for _ in range(40):
         m.cycle(20)
-        gravity = m.balls.mass[:, None] * np.asarray(m.gravity)   # (in the current order: sorts)
         c = m.contacts()
-        total = np.zeros((len(m.balls), 3))
-        f = c["fn"] + c["fs"]
-        np.add.at(total, c["i1"], f)
-        pair = c["id2"] >= 0
-        np.add.at(total, c["i2"][pair], -f[pair])
-        walls |= set(int(w) for w in c["id2"][~pair])
-        force = m.balls.force - gravity
-        worst = max(worst, np.abs(total - force).max() / np.abs(force).max())
+        worst = max(worst, reported_force_error(m, c))
+        walls |= set(int(w) for w in c["id2"][c["id2"] < 0])
     assert walls == {-1, -2}   # both walls carried balls
     assert worst < 1e-12
 
