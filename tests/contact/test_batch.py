@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import seepdem
-from seepdem import (EPSD, ContactModel, Hertz, Linear, LinearSpring, Mindlin, ParallelBond, RRLinear, Tsuji,
-                     Viscous)
+from seepdem import (EPSD, ContactBond, ContactModel, Hertz, Linear, LinearSpring, Mindlin, ParallelBond,
+                     RRLinear, Tsuji, Viscous)
 
 
 # the ball-ball models' dashpots (beta_n, beta_s): given springs, modulus springs.  The batched
@@ -101,9 +101,11 @@ def reported_force_error(m, c):
     return float(np.abs(total - force).max() / np.abs(force).max())
 
 
-# (Hertz-Mindlin runs the general kernel, never batched)
-@pytest.mark.parametrize("batch,kind", [(0, "linear"), (1, "linear"), (0, "rrlinear"), (1, "rrlinear"), (0, "hertz")],
-                         ids=["scalar-linear", "batched-linear", "scalar-rrlinear", "batched-rrlinear", "hertz"])
+# (Hertz-Mindlin and contact bonds run the general kernel, never batched)
+@pytest.mark.parametrize("batch,kind", [(0, "linear"), (1, "linear"), (0, "rrlinear"), (1, "rrlinear"),
+                                        (0, "hertz"), (0, "cbond")],
+                         ids=["scalar-linear", "batched-linear", "scalar-rrlinear", "batched-rrlinear",
+                              "hertz", "contact-bonds"])
 def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
     """contacts() re-evaluates each contact and must find the step's slip state: a spring that
     slipped sits at its limit, whose round-off grows as the overlap shrinks (a first touch), and
@@ -116,6 +118,14 @@ def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
         for pair in (("small", "small"), ("small", "big"), ("big", "big")):
             m.set_contact(hm, between=pair)
         m.dt = 0.2 * m.critical_timestep()
+    if kind == "cbond":   # bonds that break in shear across their gaps, and in tension
+        cb = ContactModel(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.1, 0.2),
+                          tangential=LinearSpring(0.6),
+                          bond=ContactBond(tensile_strength=2e-3, shear_strength=2e-3))
+        for pair in (("small", "big"), ("big", "big")):
+            m.set_contact(cb, between=pair)
+        assert m.bond(gap=2e-4) > 1000
+        m.dt = 0.2 * m.critical_timestep()
     worst, first = 0.0, 0
     for _ in range(40):
         m.cycle(5)
@@ -124,6 +134,9 @@ def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
         first += int(np.sum(np.abs(c["overlap"]) < 1e-3 * m.balls.radius.min()))   # a step or so old
     assert first > 50
     assert worst < 1e-12
+    if kind == "cbond":
+        modes = set(m.bond_breaks()["mode"].tolist())
+        assert {1, 2} <= modes
 
 
 def test_reported_forces_add_up_also_against_tilted_and_cylinder_walls():

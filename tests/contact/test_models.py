@@ -285,6 +285,24 @@ def test_contact_bond_breaks_in_shear():
     assert m.bond_breaks()["mode"].tolist() == [2]
 
 
+def test_contact_bond_breaking_in_shear_across_a_gap_lets_go():
+    """Pulled apart obliquely, the bond carries tension kn gap and a shear force ks u until the
+    shear reaches its strength (the tension stays below its own).  Broken across a gap, the
+    pair has no contact left: no force at the step of the break either (the bond's tension goes
+    with it, as when it breaks in tension), and contacts() reports none."""
+    fs = 0.05
+    m, ids = bonded_pair(ContactBond(tensile_strength=10.0, shear_strength=fs), direction=(1, 1, 0))
+    tension = 0.0
+    while m.bonds_intact:
+        tension = float(m.balls.force[m.index_of(ids[0])[0], 0])   # the bond pulls ball 1 towards +x
+        m.cycle(1)
+        assert m.step < 10**5
+    assert m.bond_breaks()["mode"].tolist() == [2]
+    assert tension > 0.5 * fs                                        # it broke while in tension
+    assert np.abs(m.balls.force).max() == 0.0
+    assert len(m.contacts()["id1"]) == 0
+
+
 def test_parallel_bond_tensile_strength_times_area():
     r, lam, sigma = 0.005, 0.8, 2e4
     bond = ParallelBond(kn=1e9, ks=1e9, tensile_strength=sigma, cohesion=1e9, radius_multiplier=lam)

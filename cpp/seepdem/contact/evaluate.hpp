@@ -250,6 +250,13 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
                     bonded = false;
                     out.broke = 2;
                     hist[kHistBond] = 0.0;
+                    if (!touching) {
+                        // a bonded gap: the contact is gone with the bond (its tension too, as
+                        // when the bond breaks in tension; a re-evaluation sees no contact)
+                        for (int s = 0; s < kHistBond; ++s) hist[s] = 0.0;
+                        return out;
+                    }
+                    if (p.no_tension && fn < 0.0) fn = 0.0;   // a plain contact from here on
                     limit_vector(hs, limit, slip);
                 }
             } else {
