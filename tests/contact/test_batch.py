@@ -118,9 +118,11 @@ def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
         for pair in (("small", "small"), ("small", "big"), ("big", "big")):
             m.set_contact(hm, between=pair)
         m.dt = 0.2 * m.critical_timestep()
-    if kind == "cbond":   # bonds that break in shear across their gaps, and in tension
-        cb = ContactModel(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.1, 0.2),
-                          tangential=LinearSpring(0.6),
+    if kind == "cbond":
+        # bonds that break in tension, and in shear both across their gaps and touching (where
+        # no_tension holds from then on, against the normal dashpot's pull)
+        cb = ContactModel(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.5, 0.2),
+                          tangential=LinearSpring(0.6), no_tension=True,
                           bond=ContactBond(tensile_strength=2e-3, shear_strength=2e-3))
         for pair in (("small", "big"), ("big", "big")):
             m.set_contact(cb, between=pair)
