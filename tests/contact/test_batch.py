@@ -91,14 +91,21 @@ def test_batched_plain_contacts_match_the_scalar_loop(rolling, dashpots):
 def reported_force_error(m, c):
     """The largest difference between a ball's force less gravity and the sum of its reported
     contact forces (contacts() `c`; ball 2 of a pair gets minus ball 1's), relative to the
-    largest ball force."""
-    total = np.zeros((len(m.balls), 3))
+    largest ball force; and likewise of the moment, on the balls that are ball 1 of all their
+    contacts (the report gives ball 1's moment only)."""
+    n = len(m.balls)
+    total, moment = np.zeros((n, 3)), np.zeros((n, 3))
     f = c["fn"] + c["fs"]
     np.add.at(total, c["i1"], f)
+    np.add.at(moment, c["i1"], c["torque1"])
     pair = c["id2"] >= 0
     np.add.at(total, c["i2"][pair], -f[pair])
     force = m.balls.force - m.balls.mass[:, None] * np.asarray(m.gravity)   # (the current order)
-    return float(np.abs(total - force).max() / np.abs(force).max())
+    first = np.ones(n, bool)
+    first[c["i2"][pair]] = False
+    torque = m.balls.torque
+    return max(float(np.abs(total - force).max() / np.abs(force).max()),
+               float(np.abs(moment - torque)[first].max() / np.abs(torque).max()))
 
 
 # (Hertz-Mindlin and contact bonds run the general kernel, never batched)
