@@ -311,7 +311,8 @@ class ContactBond:
     """PFC ``linearcbond``: while bonded, the linear spring also carries tension and the shear
     spring does not slip; the bond breaks irreversibly when the tensile force exceeds
     ``tensile_strength`` or the shear force exceeds ``shear_strength``, after which the contact
-    behaves as ``linear``.  Bonds are made with ``Model.bond``.
+    behaves as ``linear`` (a pair apart when its bond breaks has no contact from that step on;
+    ``no_tension`` holds for a touching one).  Bonds are made with ``Model.bond``.
 
     Args:
         tensile_strength (float): [N], >= 0.

@@ -1,6 +1,8 @@
 """The batched, vectorised plain contact kernel (contact/batch.hpp) against the scalar loop:
 the same forces, moments and shear springs to round-off, on a dense, sliding, mixed bed; and
-with parallel bonds (bonded contacts, bonded gaps, breaks) the same bond states and breaks."""
+with parallel bonds (bonded contacts, bonded gaps, breaks) the same bond states and breaks.
+And what contacts() reports against the step, for both loops and the general kernel: the
+reported contact forces and moments add up to the balls' own."""
 import numpy as np
 import pytest
 
@@ -136,8 +138,8 @@ def test_reported_contact_forces_add_up_to_the_balls_forces(batch, kind):
         assert m.bond(gap=2e-4) > 1000
         m.dt = 0.2 * m.critical_timestep()
     worst, first = 0.0, 0
-    for _ in range(40):
-        m.cycle(5)
+    for _ in range(200):   # every step (a bond's break shows in its own step only)
+        m.cycle(1)
         c = m.contacts()
         worst = max(worst, reported_force_error(m, c))
         first += int(np.sum(np.abs(c["overlap"]) < 1e-3 * m.balls.radius.min()))   # a step or so old

@@ -256,7 +256,9 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
                         for (int s = 0; s < kHistBond; ++s) hist[s] = 0.0;
                         return out;
                     }
-                    if (p.no_tension && fn < 0.0) fn = 0.0;   // a plain contact from here on
+                    // a plain contact from here on (after the cohesion term, which a contact
+                    // bond never has: the Python model rejects the pair of slots)
+                    if (p.no_tension && fn < 0.0) fn = 0.0;
                     limit_vector(hs, limit, slip);
                 }
             } else {
