@@ -136,6 +136,12 @@ SEEPDEM_HD double limit_vector(Vec3& h, double limit, bool& slipped) {
     return h2;
 }
 
+// A contact bond that broke while its pair is apart leaves no contact: its history (every
+// slot below the bond flag, which the break has cleared) goes back to zero.
+SEEPDEM_HD void clear_broken_gap(double* hist) {
+    for (int s = 0; s < kHistBond; ++s) hist[s] = 0.0;
+}
+
 // Instances of evaluate_contact: the engine runs the leanest one that covers every model of
 // its table, with the unused slots compiled out.
 enum KernelMode : int {
@@ -200,8 +206,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
         if (update) hist[kHistBond] = 0.0;
         fn_el = touching ? fn_el : 0.0;
         if (!touching) {
-            if (update)
-                for (int s = 0; s < kHistBond; ++s) hist[s] = 0.0;
+            if (update) clear_broken_gap(hist);
             return out;
         }
     }
@@ -253,7 +258,7 @@ SEEPDEM_INLINE ContactResult evaluate_contact(const ContactParams& p, const Cont
                     if (!touching) {
                         // a bonded gap: the contact is gone with the bond (its tension too, as
                         // when the bond breaks in tension; a re-evaluation sees no contact)
-                        for (int s = 0; s < kHistBond; ++s) hist[s] = 0.0;
+                        clear_broken_gap(hist);
                         return out;
                     }
                     // a plain contact from here on (after the cohesion term, which a contact

@@ -197,9 +197,10 @@ def _stencil(shape):
     return rows[order], cols[order], src[order], indptr
 
 
-def _laplacian_values(shape, cond, diag_extra, src):
-    """The values of the 7-point matrix's entries in ``_stencil(shape)`` order (``src`` its
-    sources), zeros kept."""
+def _laplacian_entries(shape, cond, diag_extra):
+    """The 7-point matrix's entries on a grid of ``shape``: (n, rows, cols, values, indptr) in
+    the cached ``_stencil`` order, zero values kept."""
+    shape = tuple(int(s) for s in shape)
     diag = np.array(diag_extra, dtype=float).reshape(shape)
     vals = [None]
     for d in range(3):
@@ -210,16 +211,15 @@ def _laplacian_values(shape, cond, diag_extra, src):
         diag[_slab(d, slice(1, None))] += c
         vals.append(-np.broadcast_to(c, diag[_slab(d, slice(0, -1))].shape).ravel())
     vals[0] = diag.ravel()
-    return np.concatenate(vals)[src]
+    rows, cols, src, indptr = _stencil(shape)
+    return int(np.prod(shape)), rows, cols, np.concatenate(vals)[src], indptr
 
 
 def _laplacian_dense(shape, cond, diag_extra):
     """The same matrix as ``_laplacian``, dense (for the small grids of ``DENSE_MAX_CELLS``)."""
-    shape = tuple(int(s) for s in shape)
-    n = int(np.prod(shape))
-    rows, cols, src, _ = _stencil(shape)
+    n, rows, cols, data, _ = _laplacian_entries(shape, cond, diag_extra)
     a = np.zeros((n, n))
-    a[rows, cols] = _laplacian_values(shape, cond, diag_extra, src)
+    a[rows, cols] = data
     return a
 
 
@@ -228,10 +228,7 @@ def _laplacian(shape, cond, diag_extra):
     (interior faces, shape with n_d − 1 along d) plus ``diag_extra`` (cells) on the diagonal.
     Zero entries are left out.  Built straight in CSR form from a cached stencil (the same
     matrix as ``scipy.sparse.diags`` gives, at a fraction of the cost on small grids)."""
-    shape = tuple(int(s) for s in shape)
-    n = int(np.prod(shape))
-    rows, cols, src, indptr = _stencil(shape)
-    data = _laplacian_values(shape, cond, diag_extra, src)
+    n, rows, cols, data, indptr = _laplacian_entries(shape, cond, diag_extra)
     keep = data != 0.0
     if not keep.all():
         cols, data = cols[keep], data[keep]
