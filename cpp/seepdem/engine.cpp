@@ -358,6 +358,166 @@ void Engine::ensure_forces() {
     if (!forces_valid_) compute_forces(false);
 }
 
+#if defined(__GNUC__)
+#define SEEPDEM_NOINLINE __attribute__((noinline))
+#else
+#define SEEPDEM_NOINLINE
+#endif
+
+// The gather of the batched force pass (compute_forces_impl): the touching (or bonded) pairs
+// of a block's rows into the lanes of a batch, from row g.i, entry g.e on.  A function of its
+// own, whose loop keeps its pointers and counters in registers: inline in the parallel region
+// they were reloaded from the stack at every entry (3-7 % of the pass).  Returns kGatherFull
+// (the batch is full), kGatherSwitch (lane g.wq waits to open a batch of model g.nk: the batch
+// so far runs first), kGatherRoom (row g.i needs room in gbuf for its separations) or
+// kGatherDone (the block's rows are done); the run resumes at g.i, g.e.
+struct GatherRun {
+    // in
+    const double* x, * v, * w, * r;
+    const std::int32_t* grp, * rs, * pair;
+    std::int32_t* nb;
+    double* hist;
+    const ContactParams* models;
+    const double* bstate;
+    const double* F, * T;   // (prefetched)
+    Particles::Masses m;
+    int ng;
+    std::int64_t i1, e_end;
+    std::int64_t* gbuf;     // the separations' records (room: gcap)
+    std::int64_t gcap;
+    // in and out: where the run is, the records and bonds before it, the batch's lanes and model
+    std::int64_t i, e, rec, bq, ngone;
+    int nlane, bk;
+    bool bbond, missing_model;
+    // out (kGatherSwitch): the waiting lane and its model
+    int wq, nk;
+    bool nkb;
+};
+constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3;
+
+template <int Hc, bool Bonds, bool Prefetch>
+SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
+    const double* const x = g.x, * const v = g.v, * const w = g.w, * const r = g.r;
+    const std::int32_t* const grp = g.grp, * const rs = g.rs, * const pair = g.pair;
+    std::int32_t* const nb = g.nb;
+    double* const hist = g.hist;
+    const ContactParams* const models = g.models;
+    const double* const bstate = g.bstate;
+    const Particles::Masses m = g.m;
+    const int ng = g.ng;
+    const std::int64_t i1 = g.i1, e_end = g.e_end, gcap = g.gcap;
+    std::int64_t* const gbuf = g.gbuf;
+    std::int64_t i = g.i, e = g.e, rec = g.rec, bq = g.bq, ngone = g.ngone;
+    int nlane = g.nlane, bk = g.bk;
+    bool bbond = g.bbond, missing_model = g.missing_model;
+    int status = kGatherDone;
+    for (; i < i1; ++i) {
+        const std::int64_t ee = rs[i + 1];
+        if (ngone + (ee - e) > gcap) {   // (each entry drops at most one record)
+            status = kGatherRoom;
+            break;
+        }
+        const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
+        const double ri = r[i], mi = m(i);
+        const int gi = grp[i];
+        for (; e < ee; ++e) {
+            if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
+                prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, g.F, g.T);
+            const std::int32_t raw = nb[e];
+            const std::int32_t j = NeighborList::other(raw);
+            const Vec3 d = xi - load3(x, j);
+            const double rj = r[j];
+            const double rsum = ri + rj;
+            const double d2 = norm2(d);
+            const std::int64_t here = rec;   // the records before the entry, and its own
+            double* const he = NeighborList::owns_record(raw) ? hist + static_cast<std::size_t>(rec++) * Hc : nullptr;
+            // the parallel bond of the pair, if any (attached bonds run in entry order)
+            const std::int64_t qb = (Bonds && NeighborList::has_bond(raw)) ? bq++ : -1;
+            const bool apart = d2 >= rsum * rsum;
+            if (apart) {
+                if (he != nullptr) {   // a pair that separated: its record goes after the pass
+                    nb[e] = raw & ~NeighborList::kRecord;
+                    gbuf[ngone++] = here;
+                }
+                if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
+            }
+            const int gj = grp[j];
+            const int k = pair[gi * ng + gj];
+            if (k < 0) {
+                missing_model = missing_model || !apart;   // a bond without a model is inert
+                continue;
+            }
+            const bool kb = Bonds && models[k].bond == kBondParallel;
+            if (apart && !kb) continue;   // an inert bond across a gap: nothing
+            // the pair's loads before the batch's stores (which could alias them)
+            const double mj = m.of(j, gj, rj);
+            const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
+            int q;
+            if (k != bk) {   // one model per batch
+                if (nlane > 0) {
+                    // the batch so far runs first; this lane waits at index nlane (< the batch's
+                    // capacity) and becomes lane 0 of the next
+                    q = g.wq = nlane;
+                    g.nk = k;
+                    g.nkb = kb;
+                    status = kGatherSwitch;
+                } else {
+                    bk = k;
+                    bbond = kb;
+                    q = nlane++;
+                }
+            } else {
+                q = nlane++;
+            }
+            if (Bonds) {
+                B.touch[q] = apart ? 0.0 : 1.0;
+                B.hasb[q] = qb >= 0 ? 1.0 : 0.0;
+                B.bond[q] = qb;
+                if (kb) {
+                    const double* s = qb >= 0 ? bstate + qb * kPBState : nullptr;
+                    for (int c = 0; c < kPBState; ++c) B.bs[c][q] = s ? s[c] : 0.0;
+                }
+            }
+            B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
+            B.r1[q] = ri; B.r2[q] = rj;
+            B.m1[q] = mi; B.m2[q] = mj;
+            B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
+            B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
+            B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
+            if (he != nullptr) {
+                B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
+                if (Hc == 6) {
+                    B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
+                }
+            } else {   // a first touch runs on zeros
+                B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
+                B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
+            }
+            B.i[q] = static_cast<std::int32_t>(i);
+            B.j[q] = j;
+            B.entry[q] = e;
+            B.here[q] = here;
+            B.rec[q] = he;
+            if (status == kGatherSwitch || nlane == kContactBatch) {
+                if (status == kGatherDone) status = kGatherFull;
+                ++e;
+                goto out;
+            }
+        }
+    }
+out:
+    g.i = i;
+    g.e = e;
+    g.rec = rec;
+    g.bq = bq;
+    g.ngone = ngone;
+    g.nlane = nlane;
+    g.bk = bk;
+    g.bbond = bbond;
+    g.missing_model = missing_model;
+    return status;
+}
+
 template <int Mode, bool Bonds>
 void Engine::compute_forces_impl(bool advance) {
     constexpr bool General = Mode == kKernelGeneral;
@@ -633,114 +793,47 @@ void Engine::compute_forces_impl(bool advance) {
                 ti = tr;
                 nlane = 0;
             };
-            // The rows are gathered in runs that stop where a batch must be evaluated (full, or
-            // the next pair has another model); the batch runs between them and the run resumes
-            // at the entry after, reloading the row.  So no call lies inside the entry loop
-            // (every vector register is clobbered by a call, and the row's values, live across
-            // it, sat on the stack), and the separations go into `gone` by index, its room made
-            // per row (each entry drops at most one record).
+            // The rows are gathered (gather_rows) in runs that stop where a batch must be
+            // evaluated (full, or the next pair has another model); the batch runs between them
+            // and the run resumes at the entry after, reloading the row.  So no call lies inside
+            // the entry loop (every vector register is clobbered by a call, and the row's values,
+            // live across it, sat on the stack), and the separations go into `gone` by index, its
+            // room made per row (each entry drops at most one record).
             std::int64_t ngone = static_cast<std::int64_t>(gone.size());
-            std::int64_t i = i0, e = rs[i0];
-            while (i < i1) {
-                const std::int64_t ee = rs[i + 1];
-                if (static_cast<std::int64_t>(gone.size()) < ngone + (ee - e))
-                    gone.resize(std::max<std::size_t>(2 * gone.size(), static_cast<std::size_t>(ngone + (ee - e) + 64)));
-                std::int64_t* const gbuf = gone.data();
-                const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
-                const double ri = r[i], mi = m(i);
-                const int gi = grp[i];
-                int stop = 0;        // 1: the batch is full, 2: lane wq waits to open a batch of model nk
-                int nk = -1, wq = 0;
-                bool nkb = false;
-                for (; e < ee; ++e) {
-                    if (prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
-                        prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, F, T);
-                    const auto [raw, j, d, rj, rsum, d2, here, he] = entry_head(e, xi, ri);
-                    // the parallel bond of the pair, if any (attached bonds run in entry order)
-                    const std::int64_t qb = (Bonds && NeighborList::has_bond(raw)) ? bq++ : -1;
-                    const bool apart = d2 >= rsum * rsum;
-                    if (apart) {
-                        if (he != nullptr) {   // drop_record, without the call of a push_back
-                            nb[e] = raw & ~NeighborList::kRecord;
-                            gbuf[ngone++] = here;
-                        }
-                        if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
-                    }
-                    const int gj = grp[j];
-                    const int k = pair[gi * ng + gj];
-                    if (k < 0) {
-                        missing_model = missing_model || !apart;   // a bond without a model is inert
-                        continue;
-                    }
-                    const bool kb = Bonds && models[k].bond == kBondParallel;
-                    if (apart && !kb) continue;   // an inert bond across a gap: nothing
-                    // the pair's loads before the batch's stores (which could alias them)
-                    const double mj = m.of(j, gj, rj);
-                    const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
-                    int q;
-                    if (k != bk) {   // one model per batch
-                        if (nlane > 0) {
-                            // the batch so far runs first; this lane waits at index nlane (< the batch's
-                            // capacity) and becomes lane 0 of the next
-                            q = wq = nlane;
-                            stop = 2;
-                            nk = k;
-                            nkb = kb;
-                        } else {
-                            bk = k;
-                            bbond = kb;
-                            q = nlane++;
-                        }
-                    } else {
-                        q = nlane++;
-                    }
-                    if (Bonds) {
-                        B.touch[q] = apart ? 0.0 : 1.0;
-                        B.hasb[q] = qb >= 0 ? 1.0 : 0.0;
-                        B.bond[q] = qb;
-                        if (kb) {
-                            const double* s = qb >= 0 ? bstate + qb * kPBState : nullptr;
-                            for (int c = 0; c < kPBState; ++c) B.bs[c][q] = s ? s[c] : 0.0;
-                        }
-                    }
-                    B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
-                    B.r1[q] = ri; B.r2[q] = rj;
-                    B.m1[q] = mi; B.m2[q] = mj;
-                    B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
-                    B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
-                    B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
-                    if (he != nullptr) {
-                        B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
-                        if (Hc == 6) {
-                            B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
-                        }
-                    } else {
-                        B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
-                        B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
-                    }
-                    B.i[q] = static_cast<std::int32_t>(i);
-                    B.j[q] = j;
-                    B.entry[q] = e;
-                    B.here[q] = here;
-                    B.rec[q] = he;
-                    if (stop != 0 || nlane == kContactBatch) {
-                        if (stop == 0) stop = 1;
-                        ++e;
-                        break;
-                    }
-                }
-                if (stop == 0) {   // the row is done (e == ee == rs[i + 1])
-                    ++i;
+            GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, ng, i1, e_end,
+                        gone.data(), static_cast<std::int64_t>(gone.size()),
+                        i0, rs[i0], rec, bq, ngone, 0, -1, false, false, 0, -1, false};
+            for (;;) {
+                const int st = prefetch ? gather_rows<Hc, Bonds, true>(g, B) : gather_rows<Hc, Bonds, false>(g, B);
+                if (st == kGatherDone) break;
+                if (st == kGatherRoom) {
+                    const std::int64_t need = g.ngone + (rs[g.i + 1] - g.e) + 64;
+                    gone.resize(std::max<std::size_t>(2 * gone.size(), static_cast<std::size_t>(need)));
+                    g.gbuf = gone.data();
+                    g.gcap = static_cast<std::int64_t>(gone.size());
                     continue;
                 }
+                nlane = g.nlane;
+                bk = g.bk;
+                bbond = g.bbond;
                 run_batch();
-                if (stop == 2) {   // the waiting lane opens the next batch
-                    B.copy_lane(wq, 0);
+                if (st == kGatherSwitch) {   // the waiting lane opens the next batch
+                    B.copy_lane(g.wq, 0);
                     nlane = 1;
-                    bk = nk;
-                    bbond = nkb;
+                    bk = g.nk;
+                    bbond = g.nkb;
                 }
+                g.nlane = nlane;
+                g.bk = bk;
+                g.bbond = bbond;
             }
+            nlane = g.nlane;
+            bk = g.bk;
+            bbond = g.bbond;
+            rec = g.rec;
+            bq = g.bq;
+            ngone = g.ngone;
+            missing_model = missing_model || g.missing_model;
             gone.resize(static_cast<std::size_t>(ngone));
             if (nlane > 0) run_batch();
             if (cur >= 0) {
