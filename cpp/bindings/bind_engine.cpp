@@ -87,6 +87,9 @@ void bind_engine(nb::module_& m) {
         .def_rw("premake_from", &Engine::premake_from,
                 "first touches from which an advancing pass makes their records in place beforehand "
                 "(the peak memory of a new bed's first step; the same results either way)")
+        .def_rw("uniform_gather", &Engine::uniform_gather,
+                "the batched gather's instance for one contact model and one density (False: the general one; "
+                "the same numbers)")
         .def_ro("records_premade", &Engine::records_premade, "records made in place so far (premake_from)")
         .def_prop_rw("carry_in_place", [](const Engine& e) { return e.nl.carry_in_place; },
                      [](Engine& e, bool on) { e.nl.carry_in_place = on; },

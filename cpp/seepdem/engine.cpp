@@ -381,6 +381,8 @@ struct GatherRun {
     const double* bstate;
     const double* F, * T;   // (prefetched)
     Particles::Masses m;
+    double mcoef;   // Uniform: the masses' coefficient (m = mcoef r^3)
+    int uniform;    // Uniform: the contact model of every pair
     int ng;
     std::int64_t i1, e_end;
     std::int64_t* gbuf;     // the separations' records (room: gcap)
@@ -395,7 +397,7 @@ struct GatherRun {
 };
 constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3;
 
-template <int Hc, bool Bonds, bool Prefetch>
+template <int Hc, bool Bonds, bool Prefetch, bool Uniform>
 SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const double* const x = g.x, * const v = g.v, * const w = g.w, * const r = g.r;
     const std::int32_t* const grp = g.grp, * const rs = g.rs, * const pair = g.pair;
@@ -404,6 +406,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const ContactParams* const models = g.models;
     const double* const bstate = g.bstate;
     const Particles::Masses m = g.m;
+    const double mcoef = g.mcoef;
     const int ng = g.ng;
     const std::int64_t i1 = g.i1, e_end = g.e_end, gcap = g.gcap;
     std::int64_t* const gbuf = g.gbuf;
@@ -418,8 +421,8 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             break;
         }
         const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
-        const double ri = r[i], mi = m(i);
-        const int gi = grp[i];
+        const double ri = r[i], mi = Uniform ? mcoef * (ri * ri * ri) : m(i);
+        const int gi = Uniform ? 0 : grp[i];
         for (; e < ee; ++e) {
             if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
                 prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, g.F, g.T);
@@ -441,8 +444,8 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
                 }
                 if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
             }
-            const int gj = grp[j];
-            const int k = pair[gi * ng + gj];
+            const int gj = Uniform ? 0 : grp[j];
+            const int k = Uniform ? g.uniform : pair[gi * ng + gj];
             if (k < 0) {
                 missing_model = missing_model || !apart;   // a bond without a model is inert
                 continue;
@@ -450,7 +453,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             const bool kb = Bonds && models[k].bond == kBondParallel;
             if (apart && !kb) continue;   // an inert bond across a gap: nothing
             // the pair's loads before the batch's stores (which could alias them)
-            const double mj = m.of(j, gj, rj);
+            const double mj = Uniform ? mcoef * (rj * rj * rj) : m.of(j, gj, rj);
             const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
             int q;
             if (k != bk) {   // one model per batch
@@ -625,6 +628,24 @@ void Engine::compute_forces_impl(bool advance) {
     }
     const std::int64_t* blk = block_.data();
 
+    // one contact model for every pair of ball groups (uni >= 0), no bonds, and the masses of
+    // one density (mcoef r^3): the batched gather's Uniform instance, without the per-pair
+    // lookups of group, model and mass coefficient (the groups of balls are 1 .. ng - 1,
+    // group 0 being the walls', unless a ball is in it)
+    int uni = -1;
+    double mcoef = 0.0;
+    if constexpr ((Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds) {
+        if (upd && contact_batch != 0 && uniform_gather && n > 0 && m_all.m == nullptr) {
+            const int g0 = ng > 1 && std::find(grp, grp + n, 0) == grp + n ? 1 : 0;
+            uni = pair[g0 * ng + g0];
+            for (int a = g0; a < ng && uni >= 0; ++a)
+                for (int b = g0; b < ng; ++b)
+                    if (pair[a * ng + b] != uni) uni = -1;
+            mcoef = m_all.coef[g0];
+            for (int a = g0 + 1; a < ng && uni >= 0; ++a)
+                if (!(m_all.coef[a] == mcoef)) uni = -1;
+        }
+    }
     // the arrays' pointers private to each thread: shared ones live in memory and are
     // reloaded after every store that could alias them (the entry loop's hot loads)
     std::int64_t npend = 0;   // a re-evaluation's first touches (see fresh_pending_)
@@ -800,11 +821,14 @@ void Engine::compute_forces_impl(bool advance) {
             // live across it, sat on the stack), and the separations go into `gone` by index, its
             // room made per row (each entry drops at most one record).
             std::int64_t ngone = static_cast<std::int64_t>(gone.size());
-            GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, ng, i1, e_end,
+            GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, mcoef, uni, ng, i1, e_end,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
                         i0, rs[i0], rec, bq, ngone, 0, -1, false, false, 0, -1, false};
             for (;;) {
-                const int st = prefetch ? gather_rows<Hc, Bonds, true>(g, B) : gather_rows<Hc, Bonds, false>(g, B);
+                const int st = uni >= 0 ? (prefetch ? gather_rows<Hc, false, true, true>(g, B)
+                                                    : gather_rows<Hc, false, false, true>(g, B))
+                                        : (prefetch ? gather_rows<Hc, Bonds, true, false>(g, B)
+                                                    : gather_rows<Hc, Bonds, false, false>(g, B));
                 if (st == kGatherDone) break;
                 if (st == kGatherRoom) {
                     const std::int64_t need = g.ngone + (rs[g.i + 1] - g.e) + 64;

@@ -91,6 +91,9 @@ public:
     int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
     int contact_batch = 1;            // plain contacts through the batched kernel (0: the scalar loop)
     std::int64_t prefetch_from = 100000;   // balls from which the force pass prefetches the neighbours' lines
+    // the batched gather's instance for one model and one density (no per-pair lookups of
+    // group, model and mass); false: the general instance (the same numbers)
+    bool uniform_gather = true;
     // first touches (met by the last re-evaluation) from which an advancing pass makes their
     // records in place beforehand (compute_forces); the results are the same either way
     std::int64_t premake_from = 65536;

@@ -322,3 +322,54 @@ def test_prefetching_the_neighbours_changes_no_value(batch):
         assert len(c["id1"]) > 500
     for a, b in zip(*runs):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
+def test_the_single_model_gather_gives_the_general_gathers_numbers(rolling):
+    """A bed whose pairs of ball groups all have one contact model, and whose balls one density,
+    is gathered by the batched pass's Uniform instance (no per-pair lookup of group, model and
+    mass: Engine::uniform_gather); the general instance must give the same bits, over a run
+    with touches, separations and slip, on two threads.  With a second density the pass takes
+    the general instance (the masses differ per group) whether or not the Uniform one is
+    allowed: the same bits again."""
+    rng = np.random.default_rng(11)
+    n = 500
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(10), np.arange(5), indexing="ij"), -1).reshape(-1, 3)
+    pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
+    r = np.where(rng.random(n) < 0.5, 0.0021, 0.0028)
+    vel = rng.normal(0, 0.05, (n, 3))
+    roll = {"rolling": RRLinear(0.2)} if rolling else {}
+    model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4),
+                         **roll)
+
+    def run(uniform: bool, big_density: float = 2600.0):
+        m = seepdem.Model(threads=2)
+        m._engine.uniform_gather = uniform
+        small = r < 0.0025
+        ids = np.empty(n, dtype=np.int64)
+        ids[small] = m.add_balls(pos[small], r[small], group="small", velocity=vel[small])
+        ids[~small] = m.add_balls(pos[~small], r[~small], group="big", velocity=vel[~small], density=big_density)
+        m.balls.angular_velocity = rng.normal(0, 20.0, (n, 3))
+        m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.054, 0.035])
+        m.set_contact(model)
+        m.gravity = (0, 0, -9.81)
+        m.dt = 0.2 * m.critical_timestep()
+        m.cycle(300)
+        k = m.index_of(ids)
+        c = m.contacts()
+        assert len(c["id1"]) > 400
+        return [m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c["fs"]]
+
+    state = rng.bit_generator.state
+    fast = run(True)
+    rng.bit_generator.state = state
+    general = run(False)
+    for a, b in zip(fast, general):
+        np.testing.assert_array_equal(a, b)
+    rng.bit_generator.state = state
+    heavy = run(True, big_density=5200.0)
+    rng.bit_generator.state = state
+    heavy_general = run(False, big_density=5200.0)
+    for a, b in zip(heavy, heavy_general):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(heavy[0], fast[0])
