@@ -407,6 +407,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const double* const bstate = g.bstate;
     const Particles::Masses m = g.m;
     const double mcoef = g.mcoef;
+    const int uniform = g.uniform;   // (Uniform: the batch's model from the start, g.bk)
     const int ng = g.ng;
     const std::int64_t i1 = g.i1, e_end = g.e_end, gcap = g.gcap;
     std::int64_t* const gbuf = g.gbuf;
@@ -445,8 +446,8 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
                 if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
             }
             const int gj = Uniform ? 0 : grp[j];
-            const int k = Uniform ? g.uniform : pair[gi * ng + gj];
-            if (k < 0) {
+            const int k = Uniform ? uniform : pair[gi * ng + gj];
+            if (!Uniform && k < 0) {
                 missing_model = missing_model || !apart;   // a bond without a model is inert
                 continue;
             }
@@ -456,7 +457,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             const double mj = Uniform ? mcoef * (rj * rj * rj) : m.of(j, gj, rj);
             const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
             int q;
-            if (k != bk) {   // one model per batch
+            if (!Uniform && k != bk) {   // one model per batch
                 if (nlane > 0) {
                     // the batch so far runs first; this lane waits at index nlane (< the batch's
                     // capacity) and becomes lane 0 of the next
@@ -501,7 +502,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             B.entry[q] = e;
             B.here[q] = here;
             B.rec[q] = he;
-            if (status == kGatherSwitch || nlane == kContactBatch) {
+            if ((!Uniform && status == kGatherSwitch) || nlane == kContactBatch) {
                 if (status == kGatherDone) status = kGatherFull;
                 ++e;
                 goto out;
@@ -823,7 +824,7 @@ void Engine::compute_forces_impl(bool advance) {
             std::int64_t ngone = static_cast<std::int64_t>(gone.size());
             GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, mcoef, uni, ng, i1, e_end,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
-                        i0, rs[i0], rec, bq, ngone, 0, -1, false, false, 0, -1, false};
+                        i0, rs[i0], rec, bq, ngone, 0, uni, false, false, 0, -1, false};
             for (;;) {
                 const int st = uni >= 0 ? (prefetch ? gather_rows<Hc, false, true, true>(g, B)
                                                     : gather_rows<Hc, false, false, true>(g, B))
