@@ -1,5 +1,9 @@
 #include "engine.hpp"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -46,6 +50,18 @@ void release_heap(std::size_t bytes) {
 }
 
 // the lines of ball j's state that the force pass reads and adds to
+// a[3 i .. 3 i + 2] += (x, y, z), the first two in one SSE2 addition (the same IEEE sums as
+// add3; the force pass's scatter, where GCC kept three scalar loads, adds and stores)
+SEEPDEM_INLINE void add3_packed(double* a, std::int64_t i, double x, double y, double z) {
+#if defined(__SSE2__)
+    double* const q = a + 3 * i;
+    _mm_storeu_pd(q, _mm_add_pd(_mm_loadu_pd(q), _mm_set_pd(y, x)));
+    q[2] += z;
+#else
+    add3(a, i, Vec3{x, y, z});
+#endif
+}
+
 SEEPDEM_INLINE void prefetch_ball(std::int64_t j, const double* x, const double* r, const std::int32_t* g,
                                   const double* v, const double* w, const double* f, const double* t) {
 #if defined(__GNUC__)
@@ -766,8 +782,8 @@ void Engine::compute_forces_impl(bool advance) {
                     const std::int64_t i = B.i[p], j = B.j[p];
                     if (i != row) {
                         if (row >= 0) {
-                            add3(Fb, row, fr);
-                            add3(Tb, row, tr);
+                            add3_packed(Fb, row, fr.x, fr.y, fr.z);
+                            add3_packed(Tb, row, tr.x, tr.y, tr.z);
                         }
                         row = i;
                         fr = {0, 0, 0};
@@ -804,8 +820,8 @@ void Engine::compute_forces_impl(bool advance) {
                     fr = fr + f;
                     tr = tr + Vec3{B.t1x[p], B.t1y[p], B.t1z[p]};
                     if (j >= lo && j < hi) {
-                        add3(Fb, j, -f);
-                        add3(Tb, j, Vec3{B.t2x[p], B.t2y[p], B.t2z[p]});
+                        add3_packed(Fb, j, -f.x, -f.y, -f.z);
+                        add3_packed(Tb, j, B.t2x[p], B.t2y[p], B.t2z[p]);
                     } else {
                         owed.push_back({j, {-f.x, -f.y, -f.z}, {B.t2x[p], B.t2y[p], B.t2z[p]}});
                     }
