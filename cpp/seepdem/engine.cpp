@@ -653,7 +653,10 @@ void Engine::compute_forces_impl(bool advance) {
     double mcoef = 0.0;
     if constexpr ((Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds) {
         if (upd && contact_batch != 0 && uniform_gather && n > 0 && m_all.m == nullptr) {
-            const int g0 = ng > 1 && std::find(grp, grp + n, 0) == grp + n ? 1 : 0;
+            int in0 = 0;   // a ball in group 0 (a flag per ball, or-ed: the loop vectorises)
+            if (ng > 1)
+                for (std::int64_t i = 0; i < n; ++i) in0 |= grp[i] == 0 ? 1 : 0;
+            const int g0 = ng > 1 && in0 == 0 ? 1 : 0;
             uni = pair[g0 * ng + g0];
             for (int a = g0; a < ng && uni >= 0; ++a)
                 for (int b = g0; b < ng; ++b)
@@ -1001,7 +1004,17 @@ void Engine::compute_forces_impl(bool advance) {
             const double ri = r[i];
             Vec3 nrm;
             double ov;
-            if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
+            bool touch;
+            if (wl.kind == WallKind::Plane && wl.hole == HoleKind::None && !(ri < wl.screen)) {
+                // an infinite plane without a hole (box walls): wall_contact's test, inline
+                const double dn = dot(load3(x, i) - wl.pos, wl.normal);
+                touch = !(dn >= ri || dn <= -ri);
+                nrm = wl.normal;
+                ov = ri - dn;
+            } else {
+                touch = wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov);
+            }
+            if (!touch) {
                 if (upd) clear_history(he, Hc ? Hc : H);
                 continue;
             }
