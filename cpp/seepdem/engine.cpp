@@ -509,14 +509,15 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
                 if (Hc == 6) {
                     B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
                 }
-            } else {   // a first touch runs on zeros
+            } else {   // a first touch runs on zeros; its entry and place are for its new record
                 B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
                 B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
+                if (!Bonds) B.entry[q] = e;
+                B.here[q] = here;
             }
             B.i[q] = static_cast<std::int32_t>(i);
             B.j[q] = j;
-            B.entry[q] = e;
-            B.here[q] = here;
+            if (Bonds) B.entry[q] = e;   // (and for a bond's break)
             B.rec[q] = he;
             if ((!Uniform && status == kGatherSwitch) || nlane == kContactBatch) {
                 if (status == kGatherDone) status = kGatherFull;

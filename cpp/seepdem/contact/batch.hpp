@@ -48,6 +48,8 @@ struct ContactBatch {
     double t2x[kContactBatch], t2y[kContactBatch], t2z[kContactBatch];
     // book-keeping of the engine (not read by the kernel)
     std::int32_t i[kContactBatch], j[kContactBatch];
+    // the lane's entry and records before it: set for a first touch (rec nullptr), whose new
+    // record they place, and the entry for every lane of a bonded batch (a break clears its flag)
     std::int64_t entry[kContactBatch], here[kContactBatch];
     double* rec[kContactBatch];   // the pair's history record, nullptr: a first touch
     std::int64_t bond[kContactBatch];   // the lane's bond in the bond list (Bond kernels)
