@@ -90,6 +90,16 @@ int thread_id() {
 #endif
 }
 
+// The force pass's estimate of the work of a run of balls, in units of a neighbour entry whose
+// pair is apart: a ball's own work about one and a half, a touching pair's (a record: its
+// gather, kernel and scatter) about ten more, a wall candidate's about eight (cachegrind,
+// goaf_settled); weights for the threads' blocks (Engine::compute_forces_impl), not results.
+constexpr int kSegmentsPerThread = 64;
+inline std::int64_t segment_work(std::int64_t balls, std::int64_t entries, std::int64_t records,
+                                 std::int64_t wall_candidates) {
+    return (3 * balls) / 2 + entries + 5 * records + 4 * wall_candidates;
+}
+
 inline bool any_set(const double* he, int n) {
     for (int s = 0; s < n; ++s)
         if (he[s] != 0.0) return true;
@@ -622,29 +632,17 @@ void Engine::compute_forces_impl(bool advance) {
     }
     const double* gacc = gacc_.data();
 
-    // the threads' blocks: contiguous, with equal shares of entries + balls (a ball's own
-    // work counted as one entry), so a denser part of the bed does not leave a thread idle;
-    // a function of the list alone (deterministic)
-    block_.resize(static_cast<std::size_t>(nt) + 1);
-    block_[0] = 0;
-    block_[nt] = n;
+    // the threads' blocks (several threads): contiguous runs of segments (kSegmentsPerThread
+    // a thread, of equal ball counts) with equal shares of the work, estimated per segment
+    // from its balls, entries, records (touching pairs) and wall candidates (segment_work),
+    // so that a denser part of the bed does not leave a thread idle at the barrier; a function
+    // of the list alone (deterministic).  One thread: one block, nothing counted.
     const bool rows = nl.row_start.size() == static_cast<std::size_t>(n) + 1;
-    for (int q = 1; q < nt; ++q) {
-        if (!rows) {
-            block_[q] = n * q / nt;
-            continue;
-        }
-        const std::int64_t total = static_cast<std::int64_t>(rs[n]) + n;
-        const std::int64_t want = total * q / nt;
-        std::int64_t lo = block_[q - 1], hi = n;   // first i with rs[i] + i >= want
-        while (lo < hi) {
-            const std::int64_t mid = lo + (hi - lo) / 2;
-            if (static_cast<std::int64_t>(rs[mid]) + mid < want) lo = mid + 1;
-            else hi = mid;
-        }
-        block_[q] = lo;
-    }
-    const std::int64_t* blk = block_.data();
+    const int nseg = nt > 1 && rows && n > 0 ? static_cast<int>(std::min<std::int64_t>(kSegmentsPerThread * nt, n)) : 0;
+    rec_count_.assign(static_cast<std::size_t>(nseg), 0);
+    bond_count_.assign(static_cast<std::size_t>(nseg), 0);
+    seg_work_.assign(static_cast<std::size_t>(nseg), 0);
+    const std::uint8_t* made = made_.empty() ? nullptr : made_.data();
 
     // one contact model for every pair of ball groups (uni >= 0), no bonds, and the masses of
     // one density (mcoef r^3): the batched gather's Uniform instance, without the per-pair
@@ -674,7 +672,6 @@ void Engine::compute_forces_impl(bool advance) {
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
-        const std::int64_t i0 = blk[t], i1 = blk[t + 1];
         const Particles::Masses m = m_all;   // (private, as the pointers above)
         auto& owed = foreign_[t];
         auto& broke = tbreaks_[t];
@@ -686,27 +683,52 @@ void Engine::compute_forces_impl(bool advance) {
         gone.clear();
         fresh_at.clear();
         fresh_h.clear();
-        // this block's first record (and attached bond): the marked entries of the blocks before it
-        {
-            std::int64_t c = 0, cb = 0;
-            if (anyb) {
-                for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) {
-                    c += NeighborList::owns_record(nb[e]) ? 1 : 0;
-                    cb += NeighborList::has_bond(nb[e]) ? 1 : 0;
+        // the block, its first record and attached bond (the marked entries before it), and its bonds
+        std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt, rec = 0, bq = 0, nbq = nt == 1 ? nattached : 0;
+        if (nseg > 0) {
+#pragma omp for schedule(static)
+            for (int q = 0; q < nseg; ++q) {
+                const std::int64_t a = n * q / nseg, b = n * (q + 1) / nseg;
+                std::int64_t c = 0, cb = 0, cm = 0;
+                if (anyb) {
+                    for (std::int64_t e = rs[a]; e < rs[b]; ++e) {
+                        c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+                        cb += NeighborList::has_bond(nb[e]) ? 1 : 0;
+                    }
+                } else {
+                    for (std::int64_t e = rs[a]; e < rs[b]; ++e) c += NeighborList::owns_record(nb[e]) ? 1 : 0;
                 }
-            } else {
-                for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) c += NeighborList::owns_record(nb[e]) ? 1 : 0;
+                // (the records made in place for this pass count not in the work: the blocks,
+                // and so the sums, are those of the pass without them, compute_forces)
+                if (made != nullptr)
+                    for (std::int64_t e = rs[a]; e < rs[b]; ++e) cm += made[e];
+                rec_count_[q] = c;
+                bond_count_[q] = cb;
+                const std::int64_t nwq = (std::lower_bound(wcb, wcb + nwc, b) - std::lower_bound(wcb, wcb + nwc, a));
+                seg_work_[q] = segment_work(b - a, static_cast<std::int64_t>(rs[b]) - rs[a], c - cm, nwq);
+            }   // (the barrier of the loop: every segment is counted)
+            // the blocks' bounds: the first segment with at least W q / nt of the work before it
+            // (every thread finds the same)
+            std::int64_t W = 0;
+            for (int q = 0; q < nseg; ++q) W += seg_work_[q];
+            auto bound = [&](int q) {
+                if (q >= nt) return nseg;
+                const std::int64_t want = W / nt * q + W % nt * q / nt;   // W q / nt, without overflow
+                std::int64_t acc = 0;
+                int sq = 0;
+                while (sq < nseg && acc < want) acc += seg_work_[sq++];
+                return sq;
+            };
+            const int s0 = bound(t), s1 = bound(t + 1);
+            i0 = n * s0 / nseg;
+            i1 = n * s1 / nseg;
+            for (int q = 0; q < s0; ++q) {
+                rec += rec_count_[q];
+                bq += bond_count_[q];
             }
-            rec_count_[t] = c;
-            bond_count_[t] = cb;
+            for (int q = s0; q < s1; ++q) nbq += bond_count_[q];
         }
-#pragma omp barrier
-        std::int64_t rec = 0, bq = 0;
-        for (int q = 0; q < t; ++q) {
-            rec += rec_count_[q];
-            bq += bond_count_[q];
-        }
-        if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + bond_count_[t], std::uint8_t{1});
+        if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + nbq, std::uint8_t{1});
         if (!prezeroed) {
             std::fill(F + 3 * i0, F + 3 * i1, 0.0);
             std::fill(T + 3 * i0, T + 3 * i1, 0.0);
@@ -1573,7 +1595,7 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto& f : gone_) foreign += cap(f);
     for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);
-    foreign += cap(rec_count_) + cap(bond_count_) + cap(cbatch_) + cap(gacc_);
+    foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(gacc_);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
                       cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.mass_coef) + cap(balls.id) +

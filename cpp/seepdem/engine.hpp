@@ -219,13 +219,13 @@ private:
     // the list after the pass (NeighborList::merge_records)
     std::vector<std::vector<std::int64_t>> gone_, fresh_at_;
     std::vector<std::vector<double>> fresh_hist_;
-    std::vector<std::int64_t> rec_count_;   // records per thread block
-    std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per thread block
+    std::vector<std::int64_t> rec_count_;   // records per segment of the balls (several threads)
+    std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per segment
+    std::vector<std::int64_t> seg_work_;    // the work estimate of each segment (segment_work)
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
     void sync_history_layout();
-    std::vector<std::int64_t> block_;   // the force pass's thread blocks (nthreads + 1 bounds)
     std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
 };
 
