@@ -92,8 +92,9 @@ int thread_id() {
 
 // The force pass's estimate of the work of a run of balls, in units of a neighbour entry whose
 // pair is apart: a ball's own work about one and a half, a touching pair's (a record: its
-// gather, kernel and scatter) about ten more, a wall candidate's about eight (cachegrind,
-// goaf_settled); weights for the threads' blocks (Engine::compute_forces_impl), not results.
+// gather, kernel and scatter) five more, a wall candidate's four (fitted so that the threads'
+// parts of the pass take alike on goaf_settled and mono_settled: per-thread instructions within
+// 2.5 %); weights for the threads' blocks (Engine::compute_forces_impl), not results.
 constexpr int kSegmentsPerThread = 64;
 inline std::int64_t segment_work(std::int64_t balls, std::int64_t entries, std::int64_t records,
                                  std::int64_t wall_candidates) {
