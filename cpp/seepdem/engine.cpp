@@ -661,8 +661,11 @@ void Engine::compute_forces_impl(bool advance) {
             for (int a = g0; a < ng && uni >= 0; ++a)
                 for (int b = g0; b < ng; ++b)
                     if (pair[a * ng + b] != uni) uni = -1;
-            mcoef = m_all.coef[g0];
-            for (int a = g0 + 1; a < ng && uni >= 0; ++a)
+            // (the groups past the coefficients were made after the last add_balls: no ball in them)
+            const int ncoef = static_cast<int>(std::min<std::size_t>(static_cast<std::size_t>(ng), balls.mass_coef.size()));
+            if (g0 >= ncoef) uni = -1;
+            else mcoef = m_all.coef[g0];
+            for (int a = g0 + 1; a < ncoef && uni >= 0; ++a)
                 if (!(m_all.coef[a] == mcoef)) uni = -1;
         }
     }

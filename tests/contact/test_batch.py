@@ -373,3 +373,36 @@ def test_the_single_model_gather_gives_the_general_gathers_numbers(rolling):
     for a, b in zip(heavy, heavy_general):
         np.testing.assert_array_equal(a, b)
     assert not np.array_equal(heavy[0], fast[0])
+
+
+def test_the_single_model_gather_with_a_group_named_after_the_balls():
+    """A group named after the last add_balls (here by a contact between an existing group and
+    a new one, the same model) has no density yet: the Uniform instance's test of the groups'
+    mass coefficients covers only the groups that have one (a bed of one density still takes it),
+    and its numbers are those of the general instance."""
+    rng = np.random.default_rng(5)
+    n = 300
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(6), np.arange(5), indexing="ij"), -1).reshape(-1, 3)
+    pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
+    r = np.where(rng.random(n) < 0.5, 0.0021, 0.0028)
+    vel = rng.normal(0, 0.05, (n, 3))
+    model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4))
+
+    def run(uniform: bool):
+        m = seepdem.Model(threads=2)
+        m._engine.uniform_gather = uniform
+        ids = m.add_balls(pos, r, group="sand", velocity=vel)
+        m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.034, 0.035])
+        m.set_contact(model)
+        m.set_contact(model, between=("sand", "fines"))   # a third group (walls, sand, fines), no balls
+        m.gravity = (0, 0, -9.81)
+        m.dt = 0.2 * m.critical_timestep()
+        m.cycle(200)
+        k = m.index_of(ids)
+        c = m.contacts()
+        assert len(c["id1"]) > 100
+        return [m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c["fs"]]
+
+    fast, general = run(True), run(False)
+    for a, b in zip(fast, general):
+        np.testing.assert_array_equal(a, b)
