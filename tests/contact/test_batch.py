@@ -324,6 +324,30 @@ def test_prefetching_the_neighbours_changes_no_value(batch):
         assert np.array_equal(a, b)
 
 
+def _jittered_bed(seed, ny):
+    """A 10 x ny x 5 lattice of balls 5 mm apart, jittered, of radii 2.1 and 2.8 mm, moving at
+    random: the generator, the count, positions, radii and velocities."""
+    rng = np.random.default_rng(seed)
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(ny), np.arange(5), indexing="ij"), -1).reshape(-1, 3)
+    n = len(grid)
+    pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
+    r = np.where(rng.random(n) < 0.5, 0.0021, 0.0028)
+    vel = rng.normal(0, 0.05, (n, 3))
+    return rng, n, pos, r, vel
+
+
+def _settle_and_state(m, ids, steps, min_contacts):
+    """Cycle a bed under gravity at a fifth of its critical step; its state (by ball id) and shear
+    forces, with more than min_contacts contacts."""
+    m.gravity = (0, 0, -9.81)
+    m.dt = 0.2 * m.critical_timestep()
+    m.cycle(steps)
+    k = m.index_of(ids)
+    c = m.contacts()
+    assert len(c["id1"]) > min_contacts
+    return [m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c["fs"]]
+
+
 @pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
 def test_the_single_model_gather_gives_the_general_gathers_numbers(rolling):
     """A bed whose pairs of ball groups all have one contact model, and whose balls one density,
@@ -332,12 +356,7 @@ def test_the_single_model_gather_gives_the_general_gathers_numbers(rolling):
     with touches, separations and slip, on two threads.  With a second density the pass takes
     the general instance (the masses differ per group) whether or not the Uniform one is
     allowed: the same bits again."""
-    rng = np.random.default_rng(11)
-    n = 500
-    grid = np.stack(np.meshgrid(np.arange(10), np.arange(10), np.arange(5), indexing="ij"), -1).reshape(-1, 3)
-    pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
-    r = np.where(rng.random(n) < 0.5, 0.0021, 0.0028)
-    vel = rng.normal(0, 0.05, (n, 3))
+    rng, n, pos, r, vel = _jittered_bed(11, 10)
     roll = {"rolling": RRLinear(0.2)} if rolling else {}
     model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4),
                          **roll)
@@ -352,13 +371,7 @@ def test_the_single_model_gather_gives_the_general_gathers_numbers(rolling):
         m.balls.angular_velocity = rng.normal(0, 20.0, (n, 3))
         m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.054, 0.035])
         m.set_contact(model)
-        m.gravity = (0, 0, -9.81)
-        m.dt = 0.2 * m.critical_timestep()
-        m.cycle(300)
-        k = m.index_of(ids)
-        c = m.contacts()
-        assert len(c["id1"]) > 400
-        return [m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c["fs"]]
+        return _settle_and_state(m, ids, 300, 400)
 
     state = rng.bit_generator.state
     fast = run(True)
@@ -380,12 +393,7 @@ def test_the_single_model_gather_with_a_group_named_after_the_balls():
     a new one, the same model) has no density yet: the Uniform instance's test of the groups'
     mass coefficients covers only the groups that have one (a bed of one density still takes it),
     and its numbers are those of the general instance."""
-    rng = np.random.default_rng(5)
-    n = 300
-    grid = np.stack(np.meshgrid(np.arange(10), np.arange(6), np.arange(5), indexing="ij"), -1).reshape(-1, 3)
-    pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
-    r = np.where(rng.random(n) < 0.5, 0.0021, 0.0028)
-    vel = rng.normal(0, 0.05, (n, 3))
+    _, n, pos, r, vel = _jittered_bed(5, 6)
     model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4))
 
     def run(uniform: bool):
@@ -395,13 +403,7 @@ def test_the_single_model_gather_with_a_group_named_after_the_balls():
         m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.034, 0.035])
         m.set_contact(model)
         m.set_contact(model, between=("sand", "fines"))   # a third group (walls, sand, fines), no balls
-        m.gravity = (0, 0, -9.81)
-        m.dt = 0.2 * m.critical_timestep()
-        m.cycle(200)
-        k = m.index_of(ids)
-        c = m.contacts()
-        assert len(c["id1"]) > 100
-        return [m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k], c["fs"]]
+        return _settle_and_state(m, ids, 200, 100)
 
     fast, general = run(True), run(False)
     for a, b in zip(fast, general):
