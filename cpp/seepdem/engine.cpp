@@ -454,6 +454,9 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
         for (; e < ee; ++e) {
             if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
                 prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, g.F, g.T);
+            // (the scalar loop's entry_head, written out: through one shared inline helper,
+            // returning the entry's values as a struct, the gather ran 3.5 instructions a
+            // ball-step more, cachegrind goaf_settled)
             const std::int32_t raw = nb[e];
             const std::int32_t j = NeighborList::other(raw);
             const Vec3 d = xi - load3(x, j);
@@ -792,14 +795,12 @@ void Engine::compute_forces_impl(bool advance) {
             // vectorised plain kernel (contact/batch.hpp), then scattered back in entry order:
             // every force array sees the same additions in the same order as in the loop below.
             ContactBatch& B = cbatch_[t];
-            int nlane = 0;
-            int bk = -1;             // the batch's contact model
-            bool bbond = false;      // ... and whether it has the parallel bond
             std::int64_t cur = -1;   // the row whose sums fi, ti are open
             Vec3 fi{0, 0, 0}, ti{0, 0, 0};
-            auto run_batch = [&]() {
-                if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
-                else plain_contact_batch<Mode == kKernelRolling>(B, nlane, models[bk], h);
+            // the batch's nlanes lanes, of contact model bk (bbond: with the parallel bond)
+            auto run_batch = [&](const int nlanes, const int bk, const bool bbond) {
+                if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h);
+                else plain_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h);
                 // the open row, its sums, the lane count, the block and the arrays in locals:
                 // the captured ones have escaped, and every store to a force array would
                 // write them back or reload them
@@ -807,7 +808,6 @@ void Engine::compute_forces_impl(bool advance) {
                 Vec3 fr = fi, tr = ti;
                 double* const Fb = F, * const Tb = T;
                 const std::int64_t lo = i0, hi = i1;
-                const int nlanes = nlane;
                 for (int p = 0; p < nlanes; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
                     if (i != row) {
@@ -859,7 +859,6 @@ void Engine::compute_forces_impl(bool advance) {
                 cur = row;
                 fi = fr;
                 ti = tr;
-                nlane = 0;
             };
             // The rows are gathered (gather_rows) in runs that stop where a batch must be
             // evaluated (full, or the next pair has another model); the batch runs between them
@@ -867,10 +866,9 @@ void Engine::compute_forces_impl(bool advance) {
             // the entry loop (every vector register is clobbered by a call, and the row's values,
             // live across it, sat on the stack), and the separations go into `gone` by index, its
             // room made per row (each entry drops at most one record).
-            std::int64_t ngone = static_cast<std::int64_t>(gone.size());
             GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, mcoef, uni, ng, i1, e_end,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
-                        i0, rs[i0], rec, bq, ngone, 0, uni, false, false, 0, -1, false};
+                        i0, rs[i0], rec, bq, static_cast<std::int64_t>(gone.size()), 0, uni, false, false, 0, -1, false};
             for (;;) {
                 const int st = uni >= 0 ? (prefetch ? gather_rows<Hc, false, true, true>(g, B)
                                                     : gather_rows<Hc, false, false, true>(g, B))
@@ -884,29 +882,18 @@ void Engine::compute_forces_impl(bool advance) {
                     g.gcap = static_cast<std::int64_t>(gone.size());
                     continue;
                 }
-                nlane = g.nlane;
-                bk = g.bk;
-                bbond = g.bbond;
-                run_batch();
+                run_batch(g.nlane, g.bk, g.bbond);
+                g.nlane = 0;
                 if (st == kGatherSwitch) {   // the waiting lane opens the next batch
                     B.copy_lane(g.wq, 0);
-                    nlane = 1;
-                    bk = g.nk;
-                    bbond = g.nkb;
+                    g.nlane = 1;
+                    g.bk = g.nk;
+                    g.bbond = g.nkb;
                 }
-                g.nlane = nlane;
-                g.bk = bk;
-                g.bbond = bbond;
             }
-            nlane = g.nlane;
-            bk = g.bk;
-            bbond = g.bbond;
-            rec = g.rec;
-            bq = g.bq;
-            ngone = g.ngone;
             missing_model = missing_model || g.missing_model;
-            gone.resize(static_cast<std::size_t>(ngone));
-            if (nlane > 0) run_batch();
+            gone.resize(static_cast<std::size_t>(g.ngone));
+            if (g.nlane > 0) run_batch(g.nlane, g.bk, g.bbond);
             if (cur >= 0) {
                 add3(F, cur, fi);
                 add3(T, cur, ti);
@@ -1031,17 +1018,7 @@ void Engine::compute_forces_impl(bool advance) {
             const double ri = r[i];
             Vec3 nrm;
             double ov;
-            bool touch;
-            if (wl.kind == WallKind::Plane && wl.hole == HoleKind::None && !(ri < wl.screen)) {
-                // an infinite plane without a hole (box walls): wall_contact's test, inline
-                const double dn = dot(load3(x, i) - wl.pos, wl.normal);
-                touch = !(dn >= ri || dn <= -ri);
-                nrm = wl.normal;
-                ov = ri - dn;
-            } else {
-                touch = wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov);
-            }
-            if (!touch) {
+            if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
                 if (upd) clear_history(he, Hc ? Hc : H);
                 continue;
             }

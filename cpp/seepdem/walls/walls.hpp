@@ -130,7 +130,7 @@ SEEPDEM_HD double wall_length_scale(const Wall& w, Vec3 x) {
     return std::sqrt(norm2(x - w.pos)) + (w.kind == WallKind::Cylinder ? w.radius : 0.0);
 }
 
-SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
+SEEPDEM_HD bool wall_contact_any(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
     if (r < w.screen) return false;   // passes the screen's mesh
     if (w.kind == WallKind::Cylinder) return cylinder_contact(w, x, r, reach, n, overlap);
     const Vec3 d = x - w.pos;
@@ -176,6 +176,21 @@ SEEPDEM_HD bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3
     const double cu = du < -w.half_u ? -w.half_u : (du > w.half_u ? w.half_u : du);
     const double cv = dv < -w.half_v ? -w.half_v : (dv > w.half_v ? w.half_v : dv);
     return contact_from_point((du - cu) * w.u + (dv - cv) * w.v + dn * w.normal, r, reach, w.normal, n, overlap);
+}
+
+// The contact of a ball (centre x, radius r) with wall w within `reach`: the unit normal n from
+// the wall to the ball and the overlap.  An infinite plane without a hole that the ball does
+// not pass (box walls, most candidates) inline, with wall_contact_any's own arithmetic; any
+// other wall through it.
+SEEPDEM_INLINE bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
+    if (w.kind == WallKind::Plane && w.hole == HoleKind::None && !(r < w.screen)) {
+        const double dn = dot(x - w.pos, w.normal);
+        if (dn >= r + reach || dn <= -r) return false;
+        n = w.normal;
+        overlap = r - dn;
+        return true;
+    }
+    return wall_contact_any(w, x, r, reach, n, overlap);
 }
 
 }  // namespace seepdem
