@@ -6,6 +6,10 @@
 
 #include <cmath>
 
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
+
 #include "../common.hpp"
 #include "params.hpp"
 
@@ -13,196 +17,360 @@ namespace seepdem {
 
 namespace {
 
+// The lane arithmetic is written once (lanes<V>, below) over a lane type V: double, one pair
+// per call (the loop over pairs the compiler vectorises, as before), or, where the CPU has AVX,
+// Wide<K>: 4 K pairs per call in K vectors of four, every operation issued for the K vectors
+// side by side.  The kernel is a chain of six divisions and square roots a pair (the
+// distance, its inverse, the spring's turn, its Coulomb limit), and one vector of four pairs
+// at a time left the core waiting on it; K independent vectors in flight fill those waits.
+// Each lane does the same IEEE operations in the same order in either type (the selects are
+// blends, the negations sign flips): the same numbers.
+SEEPDEM_INLINE double ld(const double* p) { return *p; }
+SEEPDEM_INLINE void st(double* p, double v) { *p = v; }
+SEEPDEM_INLINE double vsqrt(double x) { return std::sqrt(x); }
+SEEPDEM_INLINE double vabs(double x) { return std::fabs(x); }
+SEEPDEM_INLINE bool lt(double a, double b) { return a < b; }
+SEEPDEM_INLINE bool gt(double a, double b) { return a > b; }
+SEEPDEM_INLINE bool eq(double a, double b) { return a == b; }
+SEEPDEM_INLINE bool ne(double a, double b) { return a != b; }
+SEEPDEM_INLINE double sel(bool m, double a, double b) { return m ? a : b; }
+SEEPDEM_INLINE bool mand(bool a, bool b) { return a & b; }
+SEEPDEM_INLINE bool mor(bool a, bool b) { return a | b; }
+SEEPDEM_INLINE bool mnot(bool a) { return !a; }
+template <class V>
+SEEPDEM_INLINE V splat(double s) { return V(s); }
+
+#if defined(__AVX__) && !defined(SEEPDEM_NO_WIDE_BATCH)
+#define SEEPDEM_WIDE_BATCH 1
+// vectors of four pairs a call: the kernel's share of the force pass on goaf_settled (1 thread,
+// perf) was 19.3 % with one, 17.1 % with two, 18.3 % with four (more spills)
+constexpr int kWide = 2;
+
+template <int K>
+struct Wide {
+    __m256d v[K];
+    Wide() = default;
+    explicit Wide(double s) {
+        for (int k = 0; k < K; ++k) v[k] = _mm256_set1_pd(s);
+    }
+};
+template <int K>
+struct WideMask {
+    __m256d v[K];
+};
+#define SEEPDEM_WIDE_OP(op, fn)                                                                    \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE Wide<K> operator op(const Wide<K>& a, const Wide<K>& b) {                      \
+        Wide<K> r;                                                                                 \
+        for (int k = 0; k < K; ++k) r.v[k] = fn(a.v[k], b.v[k]);                                   \
+        return r;                                                                                  \
+    }                                                                                              \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE Wide<K> operator op(double a, const Wide<K>& b) { return Wide<K>(a) op b; }   \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE Wide<K> operator op(const Wide<K>& a, double b) { return a op Wide<K>(b); }
+SEEPDEM_WIDE_OP(+, _mm256_add_pd)
+SEEPDEM_WIDE_OP(-, _mm256_sub_pd)
+SEEPDEM_WIDE_OP(*, _mm256_mul_pd)
+SEEPDEM_WIDE_OP(/, _mm256_div_pd)
+#undef SEEPDEM_WIDE_OP
+template <int K>
+SEEPDEM_INLINE Wide<K> operator-(const Wide<K>& a) {   // a sign flip, as the scalar negation
+    Wide<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm256_xor_pd(a.v[k], _mm256_set1_pd(-0.0));
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE Wide<K> vsqrt(const Wide<K>& a) {
+    Wide<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm256_sqrt_pd(a.v[k]);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE Wide<K> vabs(const Wide<K>& a) {
+    Wide<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm256_andnot_pd(_mm256_set1_pd(-0.0), a.v[k]);
+    return r;
+}
+// the comparisons of C++ (ordered, but != unordered: true for a NaN)
+#define SEEPDEM_WIDE_CMP(name, pred)                                                               \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE WideMask<K> name(const Wide<K>& a, const Wide<K>& b) {                         \
+        WideMask<K> r;                                                                             \
+        for (int k = 0; k < K; ++k) r.v[k] = _mm256_cmp_pd(a.v[k], b.v[k], pred);                  \
+        return r;                                                                                  \
+    }                                                                                              \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE WideMask<K> name(const Wide<K>& a, double b) { return name(a, Wide<K>(b)); }
+SEEPDEM_WIDE_CMP(lt, _CMP_LT_OQ)
+SEEPDEM_WIDE_CMP(gt, _CMP_GT_OQ)
+SEEPDEM_WIDE_CMP(eq, _CMP_EQ_OQ)
+SEEPDEM_WIDE_CMP(ne, _CMP_NEQ_UQ)
+#undef SEEPDEM_WIDE_CMP
+template <int K>
+SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, const Wide<K>& a, const Wide<K>& b) {
+    Wide<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm256_blendv_pd(b.v[k], a.v[k], m.v[k]);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, const Wide<K>& a, double b) { return sel(m, a, Wide<K>(b)); }
+template <int K>
+SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, double a, const Wide<K>& b) { return sel(m, Wide<K>(a), b); }
+template <int K>
+SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, double a, double b) { return sel(m, Wide<K>(a), Wide<K>(b)); }
+template <int K>
+SEEPDEM_INLINE WideMask<K> mand(const WideMask<K>& a, const WideMask<K>& b) {
+    WideMask<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm256_and_pd(a.v[k], b.v[k]);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE WideMask<K> mor(const WideMask<K>& a, const WideMask<K>& b) {
+    WideMask<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm256_or_pd(a.v[k], b.v[k]);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE WideMask<K> mnot(const WideMask<K>& a) {
+    WideMask<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm256_xor_pd(a.v[k], _mm256_castsi256_pd(_mm256_set1_epi64x(-1)));
+    return r;
+}
+template <class V>
+SEEPDEM_INLINE V ldv(const double* p);
+template <>
+SEEPDEM_INLINE double ldv<double>(const double* p) { return *p; }
+template <>
+SEEPDEM_INLINE Wide<kWide> ldv<Wide<kWide>>(const double* p) {
+    Wide<kWide> r;
+    for (int k = 0; k < kWide; ++k) r.v[k] = _mm256_loadu_pd(p + 4 * k);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE void st(double* p, const Wide<K>& a) {
+    for (int k = 0; k < K; ++k) _mm256_storeu_pd(p + 4 * k, a.v[k]);
+}
+#else
+template <class V>
+SEEPDEM_INLINE V ldv(const double* p) { return *p; }
+#endif
+
 // limit_vector, branch-free: (x, y, z) scaled to length `limit` when longer; returns whether it was.
-inline bool limit_lane(double& x, double& y, double& z, double limit) {
-    const double s2 = x * x + y * y + z * z;
-    const bool slip = s2 > limit * limit;
-    const double ls = limit / std::sqrt(s2 > 0.0 ? s2 : 1.0);
-    x = slip ? ls * x : x;
-    y = slip ? ls * y : y;
-    z = slip ? ls * z : z;
+template <class V>
+SEEPDEM_INLINE auto limit_lane(V& x, V& y, V& z, const V& limit) {
+    const V s2 = x * x + y * y + z * z;
+    const auto slip = gt(s2, limit * limit);
+    const V ls = limit / vsqrt(sel(gt(s2, 0.0), s2, 1.0));
+    x = sel(slip, ls * x, x);
+    y = sel(slip, ls * y, y);
+    z = sel(slip, ls * z, z);
     return slip;
 }
 
-// Roll: the model has rrlinear rolling resistance; Bond: a parallel bond on the lanes with
-// hasb (each a loop of its own, so that all vectorise without conditional stores).  Mod: the
-// stiffnesses come from the modulus (from_modulus); Dash: the dashpots there are (0: none, 1:
-// the normal one, 2: any).  The loop is compiled once per case, as the compiler would not
-// unswitch them: it computed both sides and selected one, two divisions and a square root a
-// lane (of five and five) spent on a stiffness and a dashpot that the model does not have.
+// the model's constants (linear_stiffness, the dashpots of evaluate_contact, the bond)
+struct BatchConsts {
+    double pkn, pks, emod, kratio, beta_n, beta_s, fric;
+    bool notens;
+    double rfric, pbr, pbkn, pbks, pbten, pbcoh, pbtanfa, pbmcf;
+    explicit BatchConsts(const ContactParams& pm)
+        : pkn(pm.kn), pks(pm.ks), emod(pm.emod), kratio(pm.kratio), beta_n(pm.beta_n), beta_s(pm.beta_s),
+          fric(pm.fric), notens(pm.no_tension != 0), rfric(pm.rfric), pbr(pm.pb_radmult), pbkn(pm.pb_kn),
+          pbks(pm.pb_ks), pbten(pm.pb_ten), pbcoh(pm.pb_coh), pbtanfa(pm.pb_tanfa), pbmcf(pm.pb_mcf) {}
+};
+
+// Lanes p .. of b (one, or 4 K for Wide<K>).  Roll: the model has rrlinear rolling
+// resistance; Bond: a parallel bond on the lanes with hasb.  Mod: the stiffnesses come from
+// the modulus (from_modulus); Dash: the dashpots there are (0: none, 1: the normal one, 2:
+// any; viscous, batch_for).  Compiled once per case, as the compiler would not unswitch them:
+// it computed both sides and selected one, two divisions and a square root a lane (of five
+// and five) spent on a stiffness and a dashpot that the model does not have.
+template <class V, bool Roll, bool Bond, bool Mod, int Dash>
+SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double dt) {
+    const auto L = [p](const double* a) { return ldv<V>(a + p); };
+    // --- geometry (ball_pair_geom) ---
+    const V dx = L(b.dx), dy = L(b.dy), dz = L(b.dz);
+    const V r1 = L(b.r1), r2 = L(b.r2);
+    const V dist = vsqrt(dx * dx + dy * dy + dz * dz);
+    const V inv = 1.0 / dist;
+    const V nx = inv * dx, ny = inv * dy, nz = inv * dz;
+    const V ov = r1 + r2 - dist;
+    const V cr1 = r1 - 0.5 * ov, cr2 = r2 - 0.5 * ov;
+    const V w1x = L(b.w1x), w1y = L(b.w1y), w1z = L(b.w1z);
+    const V w2x = L(b.w2x), w2y = L(b.w2y), w2z = L(b.w2z);
+    const V ax = cr1 * w1x + cr2 * w2x;
+    const V ay = cr1 * w1y + cr2 * w2y;
+    const V az = cr1 * w1z + cr2 * w2z;
+    const V vrx = L(b.vx) - (ay * nz - az * ny);
+    const V vry = L(b.vy) - (az * nx - ax * nz);
+    const V vrz = L(b.vz) - (ax * ny - ay * nx);
+    // --- normal spring and dashpots ---
+    const V vn = vrx * nx + vry * ny + vrz * nz;
+    const V vtx = vrx - vn * nx, vty = vry - vn * ny, vtz = vrz - vn * nz;
+    V kn = splat<V>(c.pkn), ks = splat<V>(c.pks);
+    if constexpr (Mod) {
+        const V rmin = sel(lt(r1, r2), r1, r2);
+        kn = kPi * rmin * rmin * c.emod / (r1 + r2);
+        ks = kn / c.kratio;
+    }
+    const V fn_el = kn * ov;
+    V cn = splat<V>(0.0), cs = splat<V>(0.0);
+    const bool dn = Dash >= 1 && c.beta_n > 0.0, ds = Dash >= 2 && c.beta_s > 0.0;
+    if (dn || ds) {
+        const V m1 = L(b.m1), m2 = L(b.m2);
+        const V mc = m1 * m2 / (m1 + m2);
+        if (dn) cn = 2.0 * c.beta_n * vsqrt(mc * kn);
+        if (ds) cs = 2.0 * c.beta_s * vsqrt(mc * ks);
+    }
+    V fn = fn_el - cn * vn;
+    if (c.notens) fn = sel(lt(fn, 0.0), 0.0, fn);
+    // --- shear spring: turned into the contact plane (magnitude kept), incremented, slip ---
+    const V hx = L(b.hx), hy = L(b.hy), hz = L(b.hz);
+    const V h2 = hx * hx + hy * hy + hz * hz;
+    const V hn = hx * nx + hy * ny + hz * nz;
+    const V qx = hx - hn * nx, qy = hy - hn * ny, qz = hz - hn * nz;
+    const V q2 = qx * qx + qy * qy + qz * qz;
+    const auto qpos = gt(q2, 0.0);
+    const V sc = vsqrt(h2 / sel(qpos, q2, 1.0));
+    const auto keep = eq(h2, 0.0);          // a zero spring stays as it is
+    const auto turn = mand(mnot(keep), qpos);  // else it is the (zero) projection
+    const V rx = sel(keep, hx, sel(turn, sc * qx, qx));
+    const V ry = sel(keep, hy, sel(turn, sc * qy, qy));
+    const V rz = sel(keep, hz, sel(turn, sc * qz, qz));
+    const V kdt = ks * dt;
+    V sx = rx - kdt * vtx, sy = ry - kdt * vty, sz = rz - kdt * vtz;
+    const V fn_pos = sel(gt(fn_el, 0.0), fn_el, 0.0);
+    const auto slip = limit_lane(sx, sy, sz, c.fric * fn_pos);
+    st(b.hx + p, sx);
+    st(b.hy + p, sy);
+    st(b.hz + p, sz);
+    V fsx = sx, fsy = sy, fsz = sz;
+    if (ds) {
+        const auto dash = mand(gt(cs, 0.0), mnot(slip));
+        fsx = sel(dash, sx - cs * vtx, sx);
+        fsy = sel(dash, sy - cs * vty, sy);
+        fsz = sel(dash, sz - cs * vtz, sz);
+    }
+    // --- force on ball 1 and the moments of the shear force ---
+    const V cx = ny * fsz - nz * fsy, cy = nz * fsx - nx * fsz, cz = nx * fsy - ny * fsx;
+    V t1x = -cr1 * cx, t1y = -cr1 * cy, t1z = -cr1 * cz;
+    V t2x = -cr2 * cx, t2y = -cr2 * cy, t2z = -cr2 * cz;
+    if constexpr (Roll) {
+        // rrlinear: Mr <- P (Mr - kr dt w_rel), kr = ks R^2, |Mr| <= mu_r R fn_el
+        const V reff = r1 * r2 / (r1 + r2);
+        const V rlimit = c.rfric * reff * fn_pos;
+        const V kr = ks * reff * reff;
+        const V krdt = kr * dt;
+        const V ux = L(b.mx) - krdt * (w1x - w2x);
+        const V uy = L(b.my) - krdt * (w1y - w2y);
+        const V uz = L(b.mz) - krdt * (w1z - w2z);
+        const V un = ux * nx + uy * ny + uz * nz;
+        V mx = ux - un * nx, my = uy - un * ny, mz = uz - un * nz;
+        limit_lane(mx, my, mz, rlimit);
+        st(b.mx + p, mx);
+        st(b.my + p, my);
+        st(b.mz + p, mz);
+        t1x = t1x + mx; t1y = t1y + my; t1z = t1z + mz;
+        t2x = t2x - mx; t2y = t2y - my; t2z = t2z - mz;
+    }
+    if constexpr (!Bond) {
+        st(b.fx + p, fn * nx + fsx);
+        st(b.fy + p, fn * ny + fsy);
+        st(b.fz + p, fn * nz + fsz);
+    } else {
+        // --- the parallel bond (parallel_bond_part, update path, branch-free) ---
+        const V rb = c.pbr * sel(lt(r1, r2), r1, r2);
+        const V rb2 = rb * rb;
+        const V area = kPi * rb2;
+        const V kna = c.pbkn * area, ksa = c.pbks * area;
+        const V kn_dt = kna * dt, ks_dt = ksa * dt;
+        const V sfn = L(b.bs[kPBFn]) + kn_dt * vn;
+        const V usx = L(b.bs[kPBFs]) - ks_dt * vrx;
+        const V usy = L(b.bs[kPBFs + 1]) - ks_dt * vry;
+        const V usz = L(b.bs[kPBFs + 2]) - ks_dt * vrz;
+        const V usn = usx * nx + usy * ny + usz * nz;
+        const V sfx = usx - usn * nx, sfy = usy - usn * ny, sfz = usz - usn * nz;
+        const V wrx = w1x - w2x, wry = w1y - w2y, wrz = w1z - w2z;
+        const V smt = L(b.bs[kPBMt]) - (0.5 * rb2 * ks_dt) * (wrx * nx + wry * ny + wrz * nz);
+        const V kb = 0.25 * rb2 * kn_dt;
+        const V ubx = L(b.bs[kPBMb]) - kb * wrx;
+        const V uby = L(b.bs[kPBMb + 1]) - kb * wry;
+        const V ubz = L(b.bs[kPBMb + 2]) - kb * wrz;
+        const V ubn = ubx * nx + uby * ny + ubz * nz;
+        const V smx = ubx - ubn * nx, smy = uby - ubn * ny, smz = ubz - ubn * nz;
+        // the strengths, multiplied through by A rb, compared squared (parallel_bond_part)
+        const V arb = area * rb;
+        const double bend = 4.0 * c.pbmcf;
+        const V twist = 2.0 * c.pbmcf * vabs(smt);
+        const V rest1 = c.pbten * arb - sfn * rb;
+        // (bitwise, not short-circuit operators: no control flow in the loop)
+        const auto e1 = mor(lt(rest1, 0.0), gt(bend * bend * (smx * smx + smy * smy + smz * smz), rest1 * rest1));
+        const V rest2 = (c.pbcoh * arb - sfn * rb * c.pbtanfa) - twist;
+        const auto e2 = mor(lt(rest2, 0.0), gt(rb2 * (sfx * sfx + sfy * sfy + sfz * sfz), rest2 * rest2));
+        const auto hb = ne(L(b.hasb), 0.0);
+        const auto brk = mor(e1, e2);
+        const V mode = sel(e1, 1.0, 2.0);
+        st(b.broke + p, sel(mand(hb, brk), mode, 0.0));
+        st(b.bs[kPBFn] + p, sel(brk, 0.0, sfn));
+        st(b.bs[kPBFs] + p, sel(brk, 0.0, sfx));
+        st(b.bs[kPBFs + 1] + p, sel(brk, 0.0, sfy));
+        st(b.bs[kPBFs + 2] + p, sel(brk, 0.0, sfz));
+        st(b.bs[kPBMt] + p, sel(brk, 0.0, smt));
+        st(b.bs[kPBMb] + p, sel(brk, 0.0, smx));
+        st(b.bs[kPBMb + 1] + p, sel(brk, 0.0, smy));
+        st(b.bs[kPBMb + 2] + p, sel(brk, 0.0, smz));
+        // the bond's parts (none when broken or absent) and the contact's (none in a gap)
+        const auto live = mand(hb, mnot(brk));
+        const V pfn = sel(live, -sfn, 0.0);
+        const V pfx = sel(live, sfx, 0.0), pfy = sel(live, sfy, 0.0), pfz = sel(live, sfz, 0.0);
+        const V pmx = sel(live, smt * nx + smx, 0.0);
+        const V pmy = sel(live, smt * ny + smy, 0.0);
+        const V pmz = sel(live, smt * nz + smz, 0.0);
+        const auto tch = ne(L(b.touch), 0.0);
+        const V cfn = sel(tch, fn, 0.0);
+        const V cfx = sel(tch, fsx, 0.0), cfy = sel(tch, fsy, 0.0), cfz = sel(tch, fsz, 0.0);
+        if constexpr (!Roll) {
+            // as the force pass: one lever-arm product for both shear forces
+            const V ftx = cfx + pfx, fty = cfy + pfy, ftz = cfz + pfz;
+            const V fnt = cfn + pfn;
+            st(b.fx + p, fnt * nx + ftx);
+            st(b.fy + p, fnt * ny + fty);
+            st(b.fz + p, fnt * nz + ftz);
+            const V ux = ny * ftz - nz * fty, uy = nz * ftx - nx * ftz, uz = nx * fty - ny * ftx;
+            t1x = pmx - cr1 * ux; t1y = pmy - cr1 * uy; t1z = pmz - cr1 * uz;
+            t2x = -(cr2 * ux) - pmx; t2y = -(cr2 * uy) - pmy; t2z = -(cr2 * uz) - pmz;
+        } else {
+            // the contact (with its rolling moment), then the bond added
+            st(b.fx + p, (cfn * nx + cfx) + (pfn * nx + pfx));
+            st(b.fy + p, (cfn * ny + cfy) + (pfn * ny + pfy));
+            st(b.fz + p, (cfn * nz + cfz) + (pfn * nz + pfz));
+            const V ux = ny * pfz - nz * pfy, uy = nz * pfx - nx * pfz, uz = nx * pfy - ny * pfx;
+            t1x = sel(tch, t1x, 0.0) + (pmx - cr1 * ux);
+            t1y = sel(tch, t1y, 0.0) + (pmy - cr1 * uy);
+            t1z = sel(tch, t1z, 0.0) + (pmz - cr1 * uz);
+            t2x = sel(tch, t2x, 0.0) + (-(cr2 * ux) - pmx);
+            t2y = sel(tch, t2y, 0.0) + (-(cr2 * uy) - pmy);
+            t2z = sel(tch, t2z, 0.0) + (-(cr2 * uz) - pmz);
+        }
+    }
+    st(b.t1x + p, t1x);
+    st(b.t1y + p, t1y);
+    st(b.t1z + p, t1z);
+    st(b.t2x + p, t2x);
+    st(b.t2y + p, t2y);
+    st(b.t2z + p, t2z);
+}
+
+// Lanes [0, n) of b: in Wide<kWide> calls while 4 kWide lanes remain, the rest one at a time
+// (a loop the compiler vectorises).
 template <bool Roll, bool Bond, bool Mod, int Dash>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    // the model's constants (linear_stiffness and the dashpots of evaluate_contact)
-    const double pkn = pm.kn, pks = pm.ks, emod = pm.emod, kratio = pm.kratio;
-    const double beta_n = pm.beta_n, beta_s = pm.beta_s;   // (viscous dashpots: Dash > 0, batch_for)
-    const double fric = pm.fric;
-    const bool notens = pm.no_tension != 0;
-    const double rfric = pm.rfric;
-    const double pbr = pm.pb_radmult, pbkn = pm.pb_kn, pbks = pm.pb_ks;
-    const double pbten = pm.pb_ten, pbcoh = pm.pb_coh, pbtanfa = pm.pb_tanfa, pbmcf = pm.pb_mcf;
-    for (int p = 0; p < n; ++p) {
-        // --- geometry (ball_pair_geom) ---
-        const double dist = std::sqrt(b.dx[p] * b.dx[p] + b.dy[p] * b.dy[p] + b.dz[p] * b.dz[p]);
-        const double inv = 1.0 / dist;
-        const double nx = inv * b.dx[p], ny = inv * b.dy[p], nz = inv * b.dz[p];
-        const double ov = b.r1[p] + b.r2[p] - dist;
-        const double cr1 = b.r1[p] - 0.5 * ov, cr2 = b.r2[p] - 0.5 * ov;
-        const double ax = cr1 * b.w1x[p] + cr2 * b.w2x[p];
-        const double ay = cr1 * b.w1y[p] + cr2 * b.w2y[p];
-        const double az = cr1 * b.w1z[p] + cr2 * b.w2z[p];
-        const double vrx = b.vx[p] - (ay * nz - az * ny);
-        const double vry = b.vy[p] - (az * nx - ax * nz);
-        const double vrz = b.vz[p] - (ax * ny - ay * nx);
-        // --- normal spring and dashpots ---
-        const double m1 = b.m1[p], m2 = b.m2[p];
-        const double mc = m1 * m2 / (m1 + m2);
-        const double vn = vrx * nx + vry * ny + vrz * nz;
-        const double vtx = vrx - vn * nx, vty = vry - vn * ny, vtz = vrz - vn * nz;
-        double kn = pkn, ks = pks;
-        if constexpr (Mod) {
-            const double r1 = b.r1[p], r2 = b.r2[p];
-            const double rmin = r1 < r2 ? r1 : r2;
-            kn = kPi * rmin * rmin * emod / (r1 + r2);
-            ks = kn / kratio;
-        }
-        const double fn_el = kn * ov;
-        const double cn = Dash >= 1 && beta_n > 0.0 ? 2.0 * beta_n * std::sqrt(mc * kn) : 0.0;
-        const double cs = Dash >= 2 && beta_s > 0.0 ? 2.0 * beta_s * std::sqrt(mc * ks) : 0.0;
-        double fn = fn_el - cn * vn;
-        fn = (notens && fn < 0.0) ? 0.0 : fn;
-        // --- shear spring: turned into the contact plane (magnitude kept), incremented, slip ---
-        const double hx = b.hx[p], hy = b.hy[p], hz = b.hz[p];
-        const double h2 = hx * hx + hy * hy + hz * hz;
-        const double hn = hx * nx + hy * ny + hz * nz;
-        const double qx = hx - hn * nx, qy = hy - hn * ny, qz = hz - hn * nz;
-        const double q2 = qx * qx + qy * qy + qz * qz;
-        const double sc = std::sqrt(h2 / (q2 > 0.0 ? q2 : 1.0));
-        const bool keep = h2 == 0.0;          // a zero spring stays as it is
-        const bool turn = !keep && q2 > 0.0;  // else it is the (zero) projection
-        const double rx = keep ? hx : (turn ? sc * qx : qx);
-        const double ry = keep ? hy : (turn ? sc * qy : qy);
-        const double rz = keep ? hz : (turn ? sc * qz : qz);
-        const double kdt = ks * dt;
-        double sx = rx - kdt * vtx, sy = ry - kdt * vty, sz = rz - kdt * vtz;
-        const bool slip = limit_lane(sx, sy, sz, fric * (fn_el > 0.0 ? fn_el : 0.0));
-        b.hx[p] = sx;
-        b.hy[p] = sy;
-        b.hz[p] = sz;
-        const bool dash = cs > 0.0 && !slip;
-        const double fsx = dash ? sx - cs * vtx : sx;
-        const double fsy = dash ? sy - cs * vty : sy;
-        const double fsz = dash ? sz - cs * vtz : sz;
-        // --- force on ball 1 and the moments of the shear force ---
-        const double cx = ny * fsz - nz * fsy, cy = nz * fsx - nx * fsz, cz = nx * fsy - ny * fsx;
-        double t1x = -cr1 * cx, t1y = -cr1 * cy, t1z = -cr1 * cz;
-        double t2x = -cr2 * cx, t2y = -cr2 * cy, t2z = -cr2 * cz;
-        if (Roll) {
-            // rrlinear: Mr <- P (Mr - kr dt w_rel), kr = ks R^2, |Mr| <= mu_r R fn_el
-            const double r1 = b.r1[p], r2 = b.r2[p];
-            const double reff = r1 * r2 / (r1 + r2);
-            const double rlimit = rfric * reff * (fn_el > 0.0 ? fn_el : 0.0);
-            const double kr = ks * reff * reff;
-            const double krdt = kr * dt;
-            const double ux = b.mx[p] - krdt * (b.w1x[p] - b.w2x[p]);
-            const double uy = b.my[p] - krdt * (b.w1y[p] - b.w2y[p]);
-            const double uz = b.mz[p] - krdt * (b.w1z[p] - b.w2z[p]);
-            const double un = ux * nx + uy * ny + uz * nz;
-            double mx = ux - un * nx, my = uy - un * ny, mz = uz - un * nz;
-            limit_lane(mx, my, mz, rlimit);
-            b.mx[p] = mx;
-            b.my[p] = my;
-            b.mz[p] = mz;
-            t1x = t1x + mx; t1y = t1y + my; t1z = t1z + mz;
-            t2x = t2x - mx; t2y = t2y - my; t2z = t2z - mz;
-        }
-        if (!Bond) {
-            b.fx[p] = fn * nx + fsx;
-            b.fy[p] = fn * ny + fsy;
-            b.fz[p] = fn * nz + fsz;
-        } else {
-            // --- the parallel bond (parallel_bond_part, update path, branch-free) ---
-            const double r1 = b.r1[p], r2 = b.r2[p];
-            const double rb = pbr * (r1 < r2 ? r1 : r2);
-            const double rb2 = rb * rb;
-            const double area = kPi * rb2;
-            const double kna = pbkn * area, ksa = pbks * area;
-            const double kn_dt = kna * dt, ks_dt = ksa * dt;
-            const double sfn = b.bs[kPBFn][p] + kn_dt * vn;
-            const double usx = b.bs[kPBFs][p] - ks_dt * vrx;
-            const double usy = b.bs[kPBFs + 1][p] - ks_dt * vry;
-            const double usz = b.bs[kPBFs + 2][p] - ks_dt * vrz;
-            const double usn = usx * nx + usy * ny + usz * nz;
-            const double sfx = usx - usn * nx, sfy = usy - usn * ny, sfz = usz - usn * nz;
-            const double wrx = b.w1x[p] - b.w2x[p], wry = b.w1y[p] - b.w2y[p], wrz = b.w1z[p] - b.w2z[p];
-            const double smt = b.bs[kPBMt][p] - (0.5 * rb2 * ks_dt) * (wrx * nx + wry * ny + wrz * nz);
-            const double kb = 0.25 * rb2 * kn_dt;
-            const double ubx = b.bs[kPBMb][p] - kb * wrx;
-            const double uby = b.bs[kPBMb + 1][p] - kb * wry;
-            const double ubz = b.bs[kPBMb + 2][p] - kb * wrz;
-            const double ubn = ubx * nx + uby * ny + ubz * nz;
-            const double smx = ubx - ubn * nx, smy = uby - ubn * ny, smz = ubz - ubn * nz;
-            // the strengths, multiplied through by A rb, compared squared (parallel_bond_part)
-            const double arb = area * rb;
-            const double bend = 4.0 * pbmcf;
-            const double twist = 2.0 * pbmcf * std::fabs(smt);
-            const double rest1 = pbten * arb - sfn * rb;
-            // (bitwise, not short-circuit operators: no control flow in the loop)
-            const bool e1 = (rest1 < 0.0) | (bend * bend * (smx * smx + smy * smy + smz * smz) > rest1 * rest1);
-            const double rest2 = (pbcoh * arb - sfn * rb * pbtanfa) - twist;
-            const bool e2 = (rest2 < 0.0) | (rb2 * (sfx * sfx + sfy * sfy + sfz * sfz) > rest2 * rest2);
-            const bool hb = b.hasb[p] != 0.0;
-            const bool brk = e1 | e2;
-            const double mode = e1 ? 1.0 : 2.0;
-            b.broke[p] = (hb & brk) ? mode : 0.0;
-            b.bs[kPBFn][p] = brk ? 0.0 : sfn;
-            b.bs[kPBFs][p] = brk ? 0.0 : sfx;
-            b.bs[kPBFs + 1][p] = brk ? 0.0 : sfy;
-            b.bs[kPBFs + 2][p] = brk ? 0.0 : sfz;
-            b.bs[kPBMt][p] = brk ? 0.0 : smt;
-            b.bs[kPBMb][p] = brk ? 0.0 : smx;
-            b.bs[kPBMb + 1][p] = brk ? 0.0 : smy;
-            b.bs[kPBMb + 2][p] = brk ? 0.0 : smz;
-            // the bond's parts (none when broken or absent) and the contact's (none in a gap)
-            const bool live = hb & !brk;
-            const double pfn = live ? -sfn : 0.0;
-            const double pfx = live ? sfx : 0.0, pfy = live ? sfy : 0.0, pfz = live ? sfz : 0.0;
-            const double pmx = live ? smt * nx + smx : 0.0;
-            const double pmy = live ? smt * ny + smy : 0.0;
-            const double pmz = live ? smt * nz + smz : 0.0;
-            const bool tch = b.touch[p] != 0.0;
-            const double cfn = tch ? fn : 0.0;
-            const double cfx = tch ? fsx : 0.0, cfy = tch ? fsy : 0.0, cfz = tch ? fsz : 0.0;
-            if (!Roll) {
-                // as the force pass: one lever-arm product for both shear forces
-                const double ftx = cfx + pfx, fty = cfy + pfy, ftz = cfz + pfz;
-                const double fnt = cfn + pfn;
-                b.fx[p] = fnt * nx + ftx;
-                b.fy[p] = fnt * ny + fty;
-                b.fz[p] = fnt * nz + ftz;
-                const double qx = ny * ftz - nz * fty, qy = nz * ftx - nx * ftz, qz = nx * fty - ny * ftx;
-                t1x = pmx - cr1 * qx; t1y = pmy - cr1 * qy; t1z = pmz - cr1 * qz;
-                t2x = -(cr2 * qx) - pmx; t2y = -(cr2 * qy) - pmy; t2z = -(cr2 * qz) - pmz;
-            } else {
-                // the contact (with its rolling moment), then the bond added
-                b.fx[p] = (cfn * nx + cfx) + (pfn * nx + pfx);
-                b.fy[p] = (cfn * ny + cfy) + (pfn * ny + pfy);
-                b.fz[p] = (cfn * nz + cfz) + (pfn * nz + pfz);
-                const double qx = ny * pfz - nz * pfy, qy = nz * pfx - nx * pfz, qz = nx * pfy - ny * pfx;
-                t1x = (tch ? t1x : 0.0) + (pmx - cr1 * qx);
-                t1y = (tch ? t1y : 0.0) + (pmy - cr1 * qy);
-                t1z = (tch ? t1z : 0.0) + (pmz - cr1 * qz);
-                t2x = (tch ? t2x : 0.0) + (-(cr2 * qx) - pmx);
-                t2y = (tch ? t2y : 0.0) + (-(cr2 * qy) - pmy);
-                t2z = (tch ? t2z : 0.0) + (-(cr2 * qz) - pmz);
-            }
-        }
-        b.t1x[p] = t1x;
-        b.t1y[p] = t1y;
-        b.t1z[p] = t1z;
-        b.t2x[p] = t2x;
-        b.t2y[p] = t2y;
-        b.t2z[p] = t2z;
-    }
+    const BatchConsts c(pm);
+    int p = 0;
+#if defined(SEEPDEM_WIDE_BATCH)
+    for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<kWide>, Roll, Bond, Mod, Dash>(b, p, c, dt);
+#endif
+    for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash>(b, p, c, dt);
 }
 
 }  // namespace

@@ -2,11 +2,11 @@
 // viscous or no damping, incremental linear shear spring with Coulomb slip; and with PFC
 // rrlinear rolling resistance), for the force
 // pass of the engine (engine.cpp): the touching pairs of a run of rows are gathered into the
-// local arrays of a ContactBatch (structure of arrays), plain_contact_batch evaluates them in
-// one branch-free loop that the compiler vectorises (both sides of every branch computed, one
-// selected), and the engine scatters the forces back in entry order.  A batch holds the pairs
-// of one contact model (a pair of another model closes it first), so the model's
-// coefficients are the loop's constants.
+// local arrays of a ContactBatch (structure of arrays), plain_contact_batch evaluates them
+// branch-free (both sides of every branch computed, one selected; vectorised by the compiler,
+// or with AVX two vectors of four pairs at a time, batch.cpp), and the engine scatters the
+// forces back in entry order.  A batch holds the pairs of one contact model (a pair of another
+// model closes it first), so the model's coefficients are the loop's constants.
 //
 // The lane formulas are those of ball_pair_geom + evaluate_contact<kKernelPlain or
 // kKernelRolling> (update path) in contact/evaluate.hpp, written branch-free.  contact/batch.cpp is compiled with
