@@ -795,30 +795,16 @@ void Engine::compute_forces_impl(bool advance) {
             // vectorised plain kernel (contact/batch.hpp), then scattered back in entry order:
             // every force array sees the same additions in the same order as in the loop below.
             ContactBatch& B = cbatch_[t];
-            std::int64_t cur = -1;   // the row whose sums fi, ti are open
-            Vec3 fi{0, 0, 0}, ti{0, 0, 0};
             // the batch's nlanes lanes, of contact model bk (bbond: with the parallel bond)
             auto run_batch = [&](const int nlanes, const int bk, const bool bbond) {
                 if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h);
                 else plain_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h);
-                // the open row, its sums, the lane count, the block and the arrays in locals:
-                // the captured ones have escaped, and every store to a force array would
-                // write them back or reload them
-                std::int64_t row = cur;
-                Vec3 fr = fi, tr = ti;
+                // the block and the arrays in locals: the captured ones have escaped, and every
+                // store to a force array would reload them
                 double* const Fb = F, * const Tb = T;
                 const std::int64_t lo = i0, hi = i1;
                 for (int p = 0; p < nlanes; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
-                    if (i != row) {
-                        if (row >= 0) {
-                            add3_packed(Fb, row, fr.x, fr.y, fr.z);
-                            add3_packed(Tb, row, tr.x, tr.y, tr.z);
-                        }
-                        row = i;
-                        fr = {0, 0, 0};
-                        tr = {0, 0, 0};
-                    }
                     if (Bonds && bbond && B.hasb[p] != 0.0) {
                         double* s = bstate + B.bond[p] * kPBState;
                         for (int c = 0; c < kPBState; ++c) s[c] = B.bs[c][p];
@@ -846,9 +832,11 @@ void Engine::compute_forces_impl(bool advance) {
                             if (any_set(hs, Hc)) new_record(B.entry[p], B.here[p], hs);
                         }
                     }
+                    // each pair added to both balls as it comes (a sum per row, added when the
+                    // row changed, cost a mispredicted branch at most rows: 8-13 % of the pass)
                     const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
-                    fr = fr + f;
-                    tr = tr + Vec3{B.t1x[p], B.t1y[p], B.t1z[p]};
+                    add3_packed(Fb, i, f.x, f.y, f.z);
+                    add3_packed(Tb, i, B.t1x[p], B.t1y[p], B.t1z[p]);
                     if (j >= lo && j < hi) {
                         add3_packed(Fb, j, -f.x, -f.y, -f.z);
                         add3_packed(Tb, j, B.t2x[p], B.t2y[p], B.t2z[p]);
@@ -856,9 +844,6 @@ void Engine::compute_forces_impl(bool advance) {
                         owed.push_back({j, {-f.x, -f.y, -f.z}, {B.t2x[p], B.t2y[p], B.t2z[p]}});
                     }
                 }
-                cur = row;
-                fi = fr;
-                ti = tr;
             };
             // The rows are gathered (gather_rows) in runs that stop where a batch must be
             // evaluated (full, or the next pair has another model); the batch runs between them
@@ -894,17 +879,12 @@ void Engine::compute_forces_impl(bool advance) {
             missing_model = missing_model || g.missing_model;
             gone.resize(static_cast<std::size_t>(g.ngone));
             if (g.nlane > 0) run_batch(g.nlane, g.bk, g.bbond);
-            if (cur >= 0) {
-                add3(F, cur, fi);
-                add3(T, cur, ti);
-            }
         }
         if (!batched) {
             for (std::int64_t i = i0; i < i1; ++i) {
                 const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
                 const double ri = r[i], mi = m(i);
                 const int gi = grp[i];
-                Vec3 fi{0, 0, 0}, ti{0, 0, 0};
                 for (std::int64_t e = rs[i]; e < rs[i + 1]; ++e) {
                     if (prefetch && e + kPrefetchAhead < e_end)
                         prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, F, T);
@@ -962,8 +942,8 @@ void Engine::compute_forces_impl(bool advance) {
                             c.t2 = c.t2 + (-(g.cr2 * nx) - b.m);
                         }
                     }
-                    fi = fi + c.f;
-                    ti = ti + c.t1;
+                    add3(F, i, c.f);
+                    add3(T, i, c.t1);
                     if (j >= i0 && j < i1) {
                         add3(F, j, -c.f);
                         add3(T, j, c.t2);
@@ -971,8 +951,6 @@ void Engine::compute_forces_impl(bool advance) {
                         owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
                     }
                 }
-                add3(F, i, fi);
-                add3(T, i, ti);
             }
         }
         // parallel bonds without a neighbour entry, of the balls of this block (sorted by b1)
