@@ -379,6 +379,18 @@ void Engine::sort_now() {
     unsorted_ = false;
 }
 
+// gravity + body acceleration of each group (the same sums as per ball), in gacc_
+const double* Engine::group_accel() {
+    const int ng = table.ngroups;
+    gacc_.resize(3 * static_cast<std::size_t>(ng));
+    for (int q = 0; q < ng; ++q) {
+        gacc_[3 * q] = gravity.x + body_accel[3 * q];
+        gacc_[3 * q + 1] = gravity.y + body_accel[3 * q + 1];
+        gacc_[3 * q + 2] = gravity.z + body_accel[3 * q + 2];
+    }
+    return gacc_.data();
+}
+
 void Engine::ensure_forces() {
     if (unsorted_ && sort_interval > 0) sort_now();
     if (dirty_) rebuild(nullptr);
@@ -584,9 +596,10 @@ void Engine::compute_forces_impl(bool advance) {
     const double h = dt;
     const double now = time;
     const int upd = advance ? 1 : 0;
-    // the law of motion of this cycle zeroed the force arrays (Engine::cycle)
-    const bool prezeroed = forces_zeroed_ && advance;
-    forces_zeroed_ = false;
+    // the law of motion of this cycle set the force arrays to the balls' weights and the
+    // moments to zero (Engine::cycle)
+    const bool preloaded = forces_preloaded_ && advance;
+    forces_preloaded_ = false;
 
     // fluid: cell of every ball (own block), and for the momentum closure the ball volume per
     // cell from per-thread partial sums added in thread order (serial when the grid is large)
@@ -627,14 +640,7 @@ void Engine::compute_forces_impl(bool advance) {
     std::uint8_t* bkeep = bonds.keep.data();
     std::int64_t nbroke = 0;
 
-    // gravity + body acceleration of each group (the same sums as per ball)
-    gacc_.resize(3 * static_cast<std::size_t>(ng));
-    for (int q = 0; q < ng; ++q) {
-        gacc_[3 * q] = gravity.x + body_accel[3 * q];
-        gacc_[3 * q + 1] = gravity.y + body_accel[3 * q + 1];
-        gacc_[3 * q + 2] = gravity.z + body_accel[3 * q + 2];
-    }
-    const double* gacc = gacc_.data();
+    const double* gacc = group_accel();
 
     // the threads' blocks (several threads): contiguous runs of segments (kSegmentsPerThread
     // a thread, of equal ball counts) with equal shares of the work, estimated per segment
@@ -736,8 +742,8 @@ void Engine::compute_forces_impl(bool advance) {
             for (int q = s0; q < s1; ++q) nbq += bond_count_[q];
         }
         if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + nbq, std::uint8_t{1});
-        if (!prezeroed) {
-            std::fill(F + 3 * i0, F + 3 * i1, 0.0);
+        if (!preloaded) {   // each ball's weight first, as the law of motion leaves it (preload_weight)
+            for (std::int64_t i = i0; i < i1; ++i) preload_weight(F, i, m(i), gacc + 3 * grp[i]);
             std::fill(T + 3 * i0, T + 3 * i1, 0.0);
         }
         if (fl) {
@@ -1043,17 +1049,8 @@ void Engine::compute_forces_impl(bool advance) {
                         T[3 * o.k + c] += o.t[c];
                     }
                 }
-        for (std::int64_t i = i0; i < i1; ++i) {
-            // locals: F might alias the accelerations, which would be reloaded after each store
-            const double* a = gacc + 3 * grp[i];
-            const double ax = a[0], ay = a[1], az = a[2];
-            const double mi = m(i);
-            F[3 * i] += mi * ax;
-            F[3 * i + 1] += mi * ay;
-            F[3 * i + 2] += mi * az;
-            if (applied != nullptr)
-                for (int c = 0; c < 3; ++c) F[3 * i + c] += applied[3 * i + c];
-        }
+        if (applied != nullptr)
+            for (std::int64_t k = 3 * i0; k < 3 * i1; ++k) F[k] += applied[k];
         // the fluid force last, in its own pass (coupling/fluid_kernel.hpp: batched and vectorised
         // for the drag laws): per ball the same sum, in the same order, as when added in the loop above
         if (fl) add_fluid_forces(ff, i0, i1, fcell, x, v, r, F);
@@ -1207,26 +1204,28 @@ void Engine::cycle(std::int64_t nsteps) {
         const std::uint8_t* fx = balls.fixed.empty() ? nullptr : balls.fixed.data();
         const float* ref = nl.pos_at_build.data();
         const double alpha = local_damping;
+        const double* gacc = group_accel();
         if (fx == nullptr) {   // the common case: blocks of balls through the vectorised update
             const std::int64_t nblk = (n + kLeapfrogBlock - 1) / kLeapfrogBlock;
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
             for (std::int64_t b = 0; b < nblk; ++b) {
                 const std::int64_t i = b * kLeapfrogBlock;
                 const int nb = static_cast<int>(std::min<std::int64_t>(kLeapfrogBlock, n - i));
-                maxd2 = alpha == 0.0 ? leapfrog_block<false>(i, nb, x, v, w, F, T, r, m, ref, alpha, h, maxd2)
-                                     : leapfrog_block<true>(i, nb, x, v, w, F, T, r, m, ref, alpha, h, maxd2);
+                maxd2 = alpha == 0.0 ? leapfrog_block<false>(i, nb, x, v, w, F, T, r, m, gacc, ref, alpha, h, maxd2)
+                                     : leapfrog_block<true>(i, nb, x, v, w, F, T, r, m, gacc, ref, alpha, h, maxd2);
             }
         } else {
 #pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
             for (std::int64_t i = 0; i < n; ++i) {
                 const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m(i), fx, ref, alpha, h);
                 maxd2 = d2 > maxd2 ? d2 : maxd2;
-                for (int c = 0; c < 3; ++c) F[3 * i + c] = T[3 * i + c] = 0.0;
+                preload_weight(F, i, m(i), gacc + 3 * m.grp[i]);
+                for (int c = 0; c < 3; ++c) T[3 * i + c] = 0.0;
             }
         }
-        // the forces were used up (zeroed): the step's force pass adds onto them without a fill
-        // (sorting, rebuilding and deleting balls keep zeros zeros)
-        forces_zeroed_ = true;
+        // the forces were used up and set to the weights: the step's force pass adds onto them
+        // without a fill of its own (sorting, rebuilding and deleting balls carry them along)
+        forces_preloaded_ = true;
         forces_valid_ = false;
         double maxw = 0.0;
         for (auto& wl : walls) {

@@ -142,6 +142,7 @@ public:
     // (shear springs) takes this step's increment; false: a re-evaluation of the same state
     // (after an edit from outside, or for output) that leaves the history as it is.
     void compute_forces(bool advance);
+    const double* group_accel();       // gravity + body acceleration per group (gacc_)
     void ensure_forces();              // rebuild / re-evaluate if the state changed since
     double critical_timestep();
     ContactRecords contacts();
@@ -204,7 +205,7 @@ private:
     std::int64_t step_at_build_ = 0;   // the step of the last neighbour build
     bool dirty_ = true;
     bool forces_valid_ = false;
-    bool forces_zeroed_ = false;   // the force and moment arrays hold zeros (the law of motion zeroed them)
+    bool forces_preloaded_ = false;   // the force arrays hold the weights, the moments zeros (the law of motion set them)
     bool unsorted_ = true;       // balls added since the last spatial sort
     // Force and torque that a thread owes a ball outside its own block, applied by the
     // owner after the contact loop in thread order (deterministic, race free).

@@ -22,6 +22,15 @@ SEEPDEM_HD double damped(double f, double v, double alpha) {
     return f - (alpha * std::fabs(f)) * s;
 }
 
+// The force a step starts from: ball i's weight, m (gravity + body acceleration of its group,
+// a[0..2]).  The law of motion leaves it in the force array once the force is read, and a
+// force pass outside a cycle fills it (Engine::compute_forces), so the contacts add onto it.
+SEEPDEM_HD void preload_weight(double* f, std::int64_t i, double m, const double* a) {
+    f[3 * i] = m * a[0];
+    f[3 * i + 1] = m * a[1];
+    f[3 * i + 2] = m * a[2];
+}
+
 // Advance ball i (mass m; fixed: FixBits per ball, or nullptr when none is fixed); returns its squared displacement since `ref` (the last neighbour build).
 SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w, const double* f,
                                 const double* t, const double* r, double m,
@@ -48,22 +57,26 @@ SEEPDEM_HD double leapfrog_ball(std::int64_t i, double* x, double* v, double* w,
 // contiguous), then the squared displacements per ball.  Each value is computed by the same
 // operations in the same order as leapfrog_ball (bit-identical, FMA contraction included: the
 // compiler contracts the same products in both).  Returns the largest squared displacement,
-// folded into `maxd2` as the caller's loop does.  The force and moment of the block are zeroed
-// once read (the next force pass adds onto zeros: Engine::cycle; one pass over them fewer).
+// folded into `maxd2` as the caller's loop does.  Once read, the force of the block is set to
+// its weights (gacc: the acceleration of each group, preload_weight) and the moment to zero:
+// the next force pass adds onto them (Engine::cycle; a pass over the forces fewer).
 constexpr int kLeapfrogBlock = 64;
 
 template <bool Damp>
 inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, double* __restrict v,
                              double* __restrict w, double* __restrict f, double* __restrict t,
                              const double* __restrict r, const Particles::Masses& masses,
-                             const float* __restrict ref, double alpha, double dt, double maxd2) {
-    double im[3 * kLeapfrogBlock], ii[3 * kLeapfrogBlock], dd[3 * kLeapfrogBlock];
+                             const double* __restrict gacc, const float* __restrict ref, double alpha,
+                             double dt, double maxd2) {
+    double im[3 * kLeapfrogBlock], ii[3 * kLeapfrogBlock], dd[3 * kLeapfrogBlock], wt[3 * kLeapfrogBlock];
     for (int p = 0; p < nb; ++p) {
         const double ri = r[i0 + p];
-        const double m = masses.of(i0 + p, masses.grp[i0 + p], ri);
+        const std::int32_t g = masses.grp[i0 + p];
+        const double m = masses.of(i0 + p, g, ri);
         const double a = 1.0 / m, b = 1.0 / Particles::inertia(m, ri);
         im[3 * p] = a; im[3 * p + 1] = a; im[3 * p + 2] = a;
         ii[3 * p] = b; ii[3 * p + 1] = b; ii[3 * p + 2] = b;
+        preload_weight(wt, p, m, gacc + 3 * g);
     }
     const std::int64_t k0 = 3 * i0;
     for (int q = 0; q < 3 * nb; ++q) {
@@ -72,7 +85,7 @@ inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, doub
         // (Damp: alpha != 0, the caller's test, so that the undamped loop has no damping at all)
         const double fd = Damp ? damped(f[k], vk, alpha) : f[k];
         const double td = Damp ? damped(t[k], wk, alpha) : t[k];
-        f[k] = 0.0;
+        f[k] = wt[q];
         t[k] = 0.0;
         const double vn = vk + fd * im[q] * dt;
         v[k] = vn;
