@@ -448,15 +448,19 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const double mcoef = g.mcoef;
     const int uniform = g.uniform;   // (Uniform: the batch's model from the start, g.bk)
     const int ng = g.ng;
-    const std::int64_t i1 = g.i1, e_end = g.e_end, gcap = g.gcap;
-    std::int64_t* const gbuf = g.gbuf;
-    std::int64_t i = g.i, e = g.e, rec = g.rec, bq = g.bq, ngone = g.ngone;
+    const std::int64_t i1 = g.i1, e_end = g.e_end;
+    std::int64_t i = g.i, e = g.e, rec = g.rec, bq = g.bq;
+    // Room in gbuf for the separations: each entry drops at most one record, so the run may go
+    // on to entry elim (the rows past it wait for more room).  (The separations, rare, go
+    // through g: their counter and buffer held in registers pushed the entry loop's own to the
+    // stack.)
+    const std::int64_t elim = e + (g.gcap - g.ngone);
     int nlane = g.nlane, bk = g.bk;
     bool bbond = g.bbond, missing_model = g.missing_model;
     int status = kGatherDone;
     for (; i < i1; ++i) {
         const std::int64_t ee = rs[i + 1];
-        if (ngone + (ee - e) > gcap) {   // (each entry drops at most one record)
+        if (ee > elim) {
             status = kGatherRoom;
             break;
         }
@@ -483,7 +487,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             if (apart) {
                 if (he != nullptr) {   // a pair that separated: its record goes after the pass
                     nb[e] = raw & ~NeighborList::kRecord;
-                    gbuf[ngone++] = here;
+                    g.gbuf[g.ngone++] = here;
                 }
                 if (qb < 0) continue;   // (a bond holds it across the gap: on to the bond)
             }
@@ -557,7 +561,6 @@ out:
     g.e = e;
     g.rec = rec;
     g.bq = bq;
-    g.ngone = ngone;
     g.nlane = nlane;
     g.bk = bk;
     g.bbond = bbond;
