@@ -420,7 +420,6 @@ struct GatherRun {
     const double* bstate;
     const double* F, * T;   // (prefetched)
     Particles::Masses m;
-    double mcoef;   // Uniform: the masses' coefficient (m = mcoef r^3)
     int uniform;    // Uniform: the contact model of every pair
     int ng;
     std::int64_t i1, e_end;
@@ -445,7 +444,6 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const ContactParams* const models = g.models;
     const double* const bstate = g.bstate;
     const Particles::Masses m = g.m;
-    const double mcoef = g.mcoef;
     const int uniform = g.uniform;   // (Uniform: the batch's model from the start, g.bk)
     const int ng = g.ng;
     const std::int64_t i1 = g.i1, e_end = g.e_end;
@@ -465,7 +463,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             break;
         }
         const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
-        const double ri = r[i], mi = Uniform ? mcoef * (ri * ri * ri) : m(i);
+        const double ri = r[i], mi = Uniform ? 0.0 : m(i);   // (Uniform: the kernel's, ContactBatch::mcoef)
         const int gi = Uniform ? 0 : grp[i];
         for (; e < ee; ++e) {
             if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
@@ -500,7 +498,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             const bool kb = Bonds && models[k].bond == kBondParallel;
             if (apart && !kb) continue;   // an inert bond across a gap: nothing
             // the pair's loads before the batch's stores (which could alias them)
-            const double mj = Uniform ? mcoef * (rj * rj * rj) : m.of(j, gj, rj);
+            const double mj = Uniform ? 0.0 : m.of(j, gj, rj);
             const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
             int q;
             if (!Uniform && k != bk) {   // one model per batch
@@ -530,7 +528,10 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             }
             B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
             B.r1[q] = ri; B.r2[q] = rj;
-            B.m1[q] = mi; B.m2[q] = mj;
+            if (!Uniform) {
+                B.m1[q] = mi;
+                B.m2[q] = mj;
+            }
             B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
             B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
             B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
@@ -860,7 +861,9 @@ void Engine::compute_forces_impl(bool advance) {
             // the entry loop (every vector register is clobbered by a call, and the row's values,
             // live across it, sat on the stack), and the separations go into `gone` by index, its
             // room made per row (each entry drops at most one record).
-            GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, mcoef, uni, ng, i1, e_end,
+            B.mass_r3 = uni >= 0;   // (Uniform: the kernel computes the masses)
+            B.mcoef = mcoef;
+            GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, uni, ng, i1, e_end,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
                         i0, rs[i0], rec, bq, static_cast<std::int64_t>(gone.size()), 0, uni, false, false, 0, -1, false};
             for (;;) {

@@ -173,10 +173,12 @@ struct BatchConsts {
     double pkn, pks, emod, kratio, beta_n, beta_s, fric;
     bool notens;
     double rfric, pbr, pbkn, pbks, pbten, pbcoh, pbtanfa, pbmcf;
-    explicit BatchConsts(const ContactParams& pm)
+    bool mass_r3;   // ContactBatch::mass_r3, mcoef
+    double mcoef;
+    BatchConsts(const ContactParams& pm, bool r3, double mc)
         : pkn(pm.kn), pks(pm.ks), emod(pm.emod), kratio(pm.kratio), beta_n(pm.beta_n), beta_s(pm.beta_s),
           fric(pm.fric), notens(pm.no_tension != 0), rfric(pm.rfric), pbr(pm.pb_radmult), pbkn(pm.pb_kn),
-          pbks(pm.pb_ks), pbten(pm.pb_ten), pbcoh(pm.pb_coh), pbtanfa(pm.pb_tanfa), pbmcf(pm.pb_mcf) {}
+          pbks(pm.pb_ks), pbten(pm.pb_ten), pbcoh(pm.pb_coh), pbtanfa(pm.pb_tanfa), pbmcf(pm.pb_mcf), mass_r3(r3), mcoef(mc) {}
 };
 
 // Lanes p .. of b (one, or 4 K for Wide<K>).  Roll: the model has rrlinear rolling
@@ -217,7 +219,14 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     V cn = splat<V>(0.0), cs = splat<V>(0.0);
     const bool dn = Dash >= 1 && c.beta_n > 0.0, ds = Dash >= 2 && c.beta_s > 0.0;
     if (dn || ds) {
-        const V m1 = L(b.m1), m2 = L(b.m2);
+        V m1, m2;
+        if (c.mass_r3) {   // (the product of Particles::Masses: the same masses)
+            m1 = c.mcoef * (r1 * r1 * r1);
+            m2 = c.mcoef * (r2 * r2 * r2);
+        } else {
+            m1 = L(b.m1);
+            m2 = L(b.m2);
+        }
         const V mc = m1 * m2 / (m1 + m2);
         if (dn) cn = 2.0 * c.beta_n * vsqrt(mc * kn);
         if (ds) cs = 2.0 * c.beta_s * vsqrt(mc * ks);
@@ -365,7 +374,7 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
 // (a loop the compiler vectorises).
 template <bool Roll, bool Bond, bool Mod, int Dash>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    const BatchConsts c(pm);
+    const BatchConsts c(pm, b.mass_r3, b.mcoef);
     int p = 0;
 #if defined(SEEPDEM_WIDE_BATCH)
     for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<kWide>, Roll, Bond, Mod, Dash>(b, p, c, dt);

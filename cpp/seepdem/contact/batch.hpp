@@ -53,6 +53,10 @@ struct ContactBatch {
     std::int64_t entry[kContactBatch], here[kContactBatch];
     double* rec[kContactBatch];   // the pair's history record, nullptr: a first touch
     std::int64_t bond[kContactBatch];   // the lane's bond in the bond list (Bond kernels)
+    // mass_r3: the balls' masses are mcoef r^3 (one density), computed by the kernel where it
+    // needs them, and m1, m2 are not set; else they are
+    bool mass_r3 = false;
+    double mcoef = 0.0;
 
     // Lane `from`'s inputs and book-keeping to lane `to` (a lane gathered for the next batch).
     void copy_lane(int from, int to) {
