@@ -629,7 +629,8 @@ void Engine::compute_forces_impl(bool advance) {
     fresh_hist_.resize(nt);
     rec_count_.assign(static_cast<std::size_t>(nt), 0);
     bond_count_.assign(static_cast<std::size_t>(nt), 0);
-    wbuf_.assign(static_cast<std::size_t>(nt) * nw * 9, 0.0);
+    const std::size_t wstride = (static_cast<std::size_t>(nw) * 9 + 15) / 8 * 8;   // (+ a line apart)
+    wbuf_.assign(static_cast<std::size_t>(nt) * wstride + 8, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
     const std::int64_t nbonds = bonds.size();
@@ -997,7 +998,7 @@ void Engine::compute_forces_impl(bool advance) {
             }
         }
         // ball-wall candidates of the balls of this block (the list is sorted by ball)
-        double* wb = wbuf_.data() + static_cast<std::size_t>(t) * nw * 9;
+        double* wb = wbuf_.data() + static_cast<std::size_t>(t) * wstride;
         const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
         const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
         for (std::int64_t e = e0; e < e1; ++e) {
@@ -1065,7 +1066,7 @@ void Engine::compute_forces_impl(bool advance) {
         Wall& wl = walls[iw];
         double a[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
         for (int t = 0; t < nt; ++t)
-            for (int c = 0; c < 9; ++c) a[c] += wbuf_[(static_cast<std::size_t>(t) * nw + iw) * 9 + c];
+            for (int c = 0; c < 9; ++c) a[c] += wbuf_[static_cast<std::size_t>(t) * wstride + iw * 9 + c];
         wl.force = {a[0], a[1], a[2]};
         wl.moment = {a[3], a[4], a[5]};
         wl.kn_sum = a[6];

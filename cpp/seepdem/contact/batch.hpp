@@ -24,7 +24,7 @@ namespace seepdem {
 
 constexpr int kContactBatch = 32;   // pairs per batch (~10 kB of local arrays per thread)
 
-struct ContactBatch {
+struct alignas(64) ContactBatch {
     // in: per pair (lane)
     double dx[kContactBatch], dy[kContactBatch], dz[kContactBatch];   // d = x1 - x2
     double r1[kContactBatch], r2[kContactBatch], m1[kContactBatch], m2[kContactBatch];
