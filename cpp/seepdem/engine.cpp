@@ -408,8 +408,8 @@ void Engine::ensure_forces() {
 // own, whose loop keeps its pointers and counters in registers: inline in the parallel region
 // they were reloaded from the stack at every entry (3-7 % of the pass).  Returns kGatherFull
 // (the batch is full), kGatherSwitch (lane g.wq waits to open a batch of model g.nk: the batch
-// so far runs first), kGatherRoom (row g.i needs room in gbuf for its separations) or
-// kGatherDone (the block's rows are done); the run resumes at g.i, g.e.
+// so far runs first), kGatherRoom (row g.i would pass the entries that the room in gbuf for
+// separations covers) or kGatherDone (the block's rows are done); the run resumes at g.i, g.e.
 struct GatherRun {
     // in
     const double* x, * v, * w, * r;
@@ -434,6 +434,7 @@ struct GatherRun {
     bool nkb;
 };
 constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3;
+constexpr std::int64_t kGatherRoomMin = 1024;   // entries of room for separations a run starts with, at least
 
 template <int Hc, bool Bonds, bool Prefetch, bool Uniform>
 SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
@@ -630,7 +631,7 @@ void Engine::compute_forces_impl(bool advance) {
     rec_count_.assign(static_cast<std::size_t>(nt), 0);
     bond_count_.assign(static_cast<std::size_t>(nt), 0);
     const std::size_t wstride = (static_cast<std::size_t>(nw) * 9 + 15) / 8 * 8;   // (+ a line apart)
-    wbuf_.assign(static_cast<std::size_t>(nt) * wstride + 8, 0.0);
+    wbuf_.assign(static_cast<std::size_t>(nt) * wstride, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
     bool missing_model = false;
     const std::int64_t nbonds = bonds.size();
@@ -860,8 +861,9 @@ void Engine::compute_forces_impl(bool advance) {
             // evaluated (full, or the next pair has another model); the batch runs between them
             // and the run resumes at the entry after, reloading the row.  So no call lies inside
             // the entry loop (every vector register is clobbered by a call, and the row's values,
-            // live across it, sat on the stack), and the separations go into `gone` by index, its
-            // room made per row (each entry drops at most one record).
+            // live across it, sat on the stack), and the separations go into `gone` by index (each
+            // entry drops at most one record: a run covers as many entries as there is room, and
+            // the room grows with the separations, kGatherRoomMin ahead of them).
             B.mass_r3 = uni >= 0;   // (Uniform: the kernel computes the masses)
             B.mcoef = mcoef;
             GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, uni, ng, i1, e_end,
@@ -874,10 +876,16 @@ void Engine::compute_forces_impl(bool advance) {
                                                     : gather_rows<Hc, Bonds, false, false>(g, B));
                 if (st == kGatherDone) break;
                 if (st == kGatherRoom) {
-                    const std::int64_t need = g.ngone + (rs[g.i + 1] - g.e) + 64;
-                    gone.resize(std::max<std::size_t>(2 * gone.size(), static_cast<std::size_t>(need)));
-                    g.gbuf = gone.data();
-                    g.gcap = static_cast<std::int64_t>(gone.size());
+                    // grown only where the row does not fit or the room ahead is short (a run
+                    // through a loose bed, which fills batches slowly, stops at every end of its
+                    // room: growing then would size `gone` by the entries, not the separations)
+                    const std::int64_t need = g.ngone + (rs[g.i + 1] - g.e);
+                    if (need > g.gcap || g.gcap - g.ngone < kGatherRoomMin) {
+                        gone.resize(std::max<std::size_t>(2 * gone.size(),
+                                                          static_cast<std::size_t>(need + kGatherRoomMin)));
+                        g.gbuf = gone.data();
+                        g.gcap = static_cast<std::int64_t>(gone.size());
+                    }
                     continue;
                 }
                 run_batch(g.nlane, g.bk, g.bbond);
@@ -1046,8 +1054,8 @@ void Engine::compute_forces_impl(bool advance) {
             }
 #pragma omp barrier
         }
-        // what the other threads owe this block, in thread order; then applied, gravity,
-        // body and fluid forces
+        // what the other threads owe this block, in thread order; then the applied and the fluid
+        // forces (the weights came first)
         for (int q = 0; q < nt; ++q)
             for (const Foreign& o : foreign_[q])
                 if (o.k >= i0 && o.k < i1) {
@@ -1078,9 +1086,10 @@ void Engine::compute_forces_impl(bool advance) {
     // keep the per-thread buffers' memory in proportion to their use
     for (auto& f : foreign_)
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
+    // (+ 4096: the room for separations, kGatherRoomMin and more, stays from pass to pass)
     for (auto* lists : {&gone_, &fresh_at_})
         for (auto& f : *lists)
-            if (f.capacity() > 4 * f.size() + 1024) std::vector<std::int64_t>(f).swap(f);
+            if (f.capacity() > 4 * f.size() + 4096) std::vector<std::int64_t>(f).swap(f);
     for (auto& f : fresh_hist_)
         if (f.capacity() > 4 * f.size() + 4096) std::vector<double>(f).swap(f);
     for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());

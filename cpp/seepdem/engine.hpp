@@ -4,7 +4,8 @@
 // integrate/leapfrog.hpp) -> walls move with their velocities -> time advances -> the
 // neighbour list is rebuilt if a ball moved more than half the skin (or a ball plus a wall
 // moved more than the skin), sorting the particles spatially every `sort_interval` builds ->
-// forces at the new positions (contact kernels, then applied force, gravity and body forces).
+// forces at the new positions (the weights, gravity and body forces, then the contact kernels and
+// the applied force).
 // After cycle(n) the force arrays therefore belong to the current positions.
 //
 // Threads: every loop runs over a fixed, contiguous partition of the (spatially sorted)
@@ -224,10 +225,10 @@ private:
     std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per segment
     std::vector<std::int64_t> seg_work_;    // the work estimate of each segment (segment_work)
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
-    std::vector<double> gacc_;              // gravity + body acceleration per group (force pass)
+    std::vector<double> gacc_;              // gravity + body acceleration per group (group_accel)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
     void sync_history_layout();
-    std::vector<double> wbuf_;   // nthreads * nwall * 9: per-thread wall force, moment, kn, count, elastic push
+    std::vector<double> wbuf_;   // per thread nwall * 9 (padded to whole lines, a line apart): wall force, moment, kn, count, elastic push
 };
 
 }  // namespace seepdem

@@ -25,7 +25,6 @@ namespace {
 // at a time left the core waiting on it; K independent vectors in flight fill those waits.
 // Each lane does the same IEEE operations in the same order in either type (the selects are
 // blends, the negations sign flips): the same numbers.
-SEEPDEM_INLINE double ld(const double* p) { return *p; }
 SEEPDEM_INLINE void st(double* p, double v) { *p = v; }
 SEEPDEM_INLINE double vsqrt(double x) { return std::sqrt(x); }
 SEEPDEM_INLINE double vabs(double x) { return std::fabs(x); }
