@@ -172,12 +172,11 @@ struct BatchConsts {
     double pkn, pks, emod, kratio, beta_n, beta_s, fric;
     bool notens;
     double rfric, pbr, pbkn, pbks, pbten, pbcoh, pbtanfa, pbmcf;
-    bool mass_r3;   // ContactBatch::mass_r3, mcoef
-    double mcoef;
-    BatchConsts(const ContactParams& pm, bool r3, double mc)
+    double mcoef;   // ContactBatch::mcoef
+    BatchConsts(const ContactParams& pm, double mc)
         : pkn(pm.kn), pks(pm.ks), emod(pm.emod), kratio(pm.kratio), beta_n(pm.beta_n), beta_s(pm.beta_s),
           fric(pm.fric), notens(pm.no_tension != 0), rfric(pm.rfric), pbr(pm.pb_radmult), pbkn(pm.pb_kn),
-          pbks(pm.pb_ks), pbten(pm.pb_ten), pbcoh(pm.pb_coh), pbtanfa(pm.pb_tanfa), pbmcf(pm.pb_mcf), mass_r3(r3), mcoef(mc) {}
+          pbks(pm.pb_ks), pbten(pm.pb_ten), pbcoh(pm.pb_coh), pbtanfa(pm.pb_tanfa), pbmcf(pm.pb_mcf), mcoef(mc) {}
 };
 
 // Lanes p .. of b (one, or 4 K for Wide<K>).  Roll: the model has rrlinear rolling
@@ -186,7 +185,7 @@ struct BatchConsts {
 // any; viscous, batch_for).  Compiled once per case, as the compiler would not unswitch them:
 // it computed both sides and selected one, two divisions and a square root a lane (of five
 // and five) spent on a stiffness and a dashpot that the model does not have.
-template <class V, bool Roll, bool Bond, bool Mod, int Dash>
+template <class V, bool Roll, bool Bond, bool Mod, int Dash, bool R3>
 SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double dt) {
     const auto L = [p](const double* a) { return ldv<V>(a + p); };
     // --- geometry (ball_pair_geom) ---
@@ -216,10 +215,16 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     }
     const V fn_el = kn * ov;
     V cn = splat<V>(0.0), cs = splat<V>(0.0);
-    const bool dn = Dash >= 1 && c.beta_n > 0.0, ds = Dash >= 2 && c.beta_s > 0.0;
-    if (dn || ds) {
+    // The tests of the model below are the same for every lane.  One lane (double) at a time
+    // they are selects, not branches: the loop over the lanes stays one the compiler vectorises
+    // (with branches in it, the portable build's ran scalar: +11 % instructions).
+    constexpr bool one = std::is_same_v<V, double>;
+    // (batch_for: Dash 1 has beta_n > 0; Dash 2 has beta_s > 0 and any beta_n)
+    constexpr bool ds = Dash >= 2;
+    const bool dn = Dash == 1 || (Dash == 2 && c.beta_n > 0.0);
+    if constexpr (Dash >= 1) {
         V m1, m2;
-        if (c.mass_r3) {   // (the product of Particles::Masses: the same masses)
+        if constexpr (R3) {   // (ContactBatch::mass_r3: the product of Particles::Masses, the same masses)
             m1 = c.mcoef * (r1 * r1 * r1);
             m2 = c.mcoef * (r2 * r2 * r2);
         } else {
@@ -227,11 +232,13 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
             m2 = L(b.m2);
         }
         const V mc = m1 * m2 / (m1 + m2);
-        if (dn) cn = 2.0 * c.beta_n * vsqrt(mc * kn);
-        if (ds) cs = 2.0 * c.beta_s * vsqrt(mc * ks);
+        if constexpr (one) cn = dn ? 2.0 * c.beta_n * vsqrt(mc * kn) : 0.0;
+        else if (dn) cn = 2.0 * c.beta_n * vsqrt(mc * kn);
+        if constexpr (ds) cs = 2.0 * c.beta_s * vsqrt(mc * ks);
     }
     V fn = fn_el - cn * vn;
-    if (c.notens) fn = sel(lt(fn, 0.0), 0.0, fn);
+    if constexpr (one) fn = (c.notens && fn < 0.0) ? 0.0 : fn;
+    else if (c.notens) fn = sel(lt(fn, 0.0), 0.0, fn);
     // --- shear spring: turned into the contact plane (magnitude kept), incremented, slip ---
     const V hx = L(b.hx), hy = L(b.hy), hz = L(b.hz);
     const V h2 = hx * hx + hy * hy + hz * hz;
@@ -253,7 +260,7 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     st(b.hy + p, sy);
     st(b.hz + p, sz);
     V fsx = sx, fsy = sy, fsz = sz;
-    if (ds) {
+    if constexpr (ds) {
         const auto dash = mand(gt(cs, 0.0), mnot(slip));
         fsx = sel(dash, sx - cs * vtx, sx);
         fsy = sel(dash, sy - cs * vty, sy);
@@ -373,12 +380,24 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
 // (a loop the compiler vectorises).
 template <bool Roll, bool Bond, bool Mod, int Dash>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    const BatchConsts c(pm, b.mass_r3, b.mcoef);
-    int p = 0;
+    const BatchConsts c(pm, b.mcoef);
+    // (R3, ContactBatch::mass_r3: an instance of its own, as a select on it made control flow
+    // that stopped the vectoriser; bonded batches never have it)
+    const auto run = [&](auto r3) {
+        constexpr bool R3 = decltype(r3)::value;
+        int p = 0;
 #if defined(SEEPDEM_WIDE_BATCH)
-    for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<kWide>, Roll, Bond, Mod, Dash>(b, p, c, dt);
+        for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<kWide>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
 #endif
-    for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash>(b, p, c, dt);
+        for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+    };
+    if constexpr (!Bond && Dash >= 1) {
+        if (b.mass_r3) {
+            run(std::true_type{});
+            return;
+        }
+    }
+    run(std::false_type{});
 }
 
 }  // namespace
