@@ -122,6 +122,7 @@ void bind_engine(nb::module_& m) {
         .def_prop_ro("timers", [](const Engine& e) {
             nb::dict d;
             d["build"] = e.t_build; d["force"] = e.t_force; d["integrate"] = e.t_integrate;
+            d["force_wait"] = e.t_force_wait;
             return d; })
         // --- set-up ---
         .def("set_groups", &Engine::set_groups, nb::arg("ngroups"))

@@ -687,7 +687,8 @@ void Engine::compute_forces_impl(bool advance) {
     // the arrays' pointers private to each thread: shared ones live in memory and are
     // reloaded after every store that could alias them (the entry loop's hot loads)
     std::int64_t npend = 0;   // a re-evaluation's first touches (see fresh_pending_)
-#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend) \
+    double waited = 0.0;   // the threads' time at the barrier after their blocks (several threads)
+#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend, waited) \
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
@@ -1040,7 +1041,11 @@ void Engine::compute_forces_impl(bool advance) {
             a[6] += c.kn; a[7] += 1.0;
             a[8] += c.fn_el * dot(g.n, wl.normal);
         }
+        {
+            const auto tw = nt > 1 ? Clock::now() : t0;
 #pragma omp barrier
+            if (nt > 1) waited += seconds_since(tw);
+        }
         if (fmom) {
             if (fpart) {
                 for (std::int64_t c = nfc * t / nt; c < nfc * (t + 1) / nt; ++c) {
@@ -1097,6 +1102,7 @@ void Engine::compute_forces_impl(bool advance) {
     if (!upd) fresh_pending_ = npend;
     forces_valid_ = true;
     t_force += seconds_since(t0);
+    t_force_wait += waited;
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
 }

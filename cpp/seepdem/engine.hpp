@@ -188,8 +188,9 @@ public:
     // Fluid force on every ball at the current state (no side effects), (N, 3).
     std::vector<double> fluid_forces();
 
-    // profiling counters [s]
-    double t_build = 0.0, t_force = 0.0, t_integrate = 0.0;
+    // profiling counters [s]; t_force_wait: the time the threads waited for each other in the
+    // force pass (at the barrier after their blocks), summed over the threads
+    double t_build = 0.0, t_force = 0.0, t_integrate = 0.0, t_force_wait = 0.0;
 
 private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);

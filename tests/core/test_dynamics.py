@@ -203,6 +203,23 @@ def test_thread_counts_agree_to_round_off():
     assert np.allclose(out[0], out[1], rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_force_pass_wait_timer(threads):
+    """stats()["force_wait"]: the threads' time at the force pass's barrier, summed over the
+    threads; none with one thread, and with two at most both threads' share of the pass."""
+    m = dense_elastic(threads=threads)
+    m.dt = 0.2 * m.critical_timestep()
+    s0 = m.stats()
+    m.cycle(200)
+    s1 = m.stats()
+    wait, force = s1["force_wait"] - s0["force_wait"], s1["force"] - s0["force"]
+    assert force > 0.0
+    if threads == 1:
+        assert wait == 0.0
+    else:
+        assert 0.0 <= wait <= threads * force
+
+
 def test_critical_timestep_single_contact():
     m = seepdem.Model(threads=1)
     m.add_wall("floor", [0, 0, 0], [0, 0, 1])
