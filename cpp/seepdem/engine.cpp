@@ -628,8 +628,6 @@ void Engine::compute_forces_impl(bool advance) {
     gone_.resize(nt);
     fresh_at_.resize(nt);
     fresh_hist_.resize(nt);
-    rec_count_.assign(static_cast<std::size_t>(nt), 0);
-    bond_count_.assign(static_cast<std::size_t>(nt), 0);
     const std::size_t wstride = (static_cast<std::size_t>(nw) * 9 + 15) / 8 * 8;   // (+ a line apart)
     wbuf_.assign(static_cast<std::size_t>(nt) * wstride, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
@@ -646,7 +644,7 @@ void Engine::compute_forces_impl(bool advance) {
     std::uint8_t* bkeep = bonds.keep.data();
     std::int64_t nbroke = 0;
 
-    const double* gacc = group_accel();
+    const double* gacc = preloaded ? nullptr : group_accel();   // (for the fill of the weights)
 
     // the threads' blocks (several threads): contiguous runs of segments (kSegmentsPerThread
     // a thread, of equal ball counts) with equal shares of the work, estimated per segment

@@ -38,6 +38,10 @@ SEEPDEM_INLINE bool mor(bool a, bool b) { return a | b; }
 SEEPDEM_INLINE bool mnot(bool a) { return !a; }
 template <class V>
 SEEPDEM_INLINE V splat(double s) { return V(s); }
+template <class V>
+SEEPDEM_INLINE V ldv(const double* p);   // lanes p[0 ..] of V
+template <>
+SEEPDEM_INLINE double ldv<double>(const double* p) { return *p; }
 
 #if defined(__AVX__) && !defined(SEEPDEM_NO_WIDE_BATCH)
 #define SEEPDEM_WIDE_BATCH 1
@@ -136,10 +140,6 @@ SEEPDEM_INLINE WideMask<K> mnot(const WideMask<K>& a) {
     for (int k = 0; k < K; ++k) r.v[k] = _mm256_xor_pd(a.v[k], _mm256_castsi256_pd(_mm256_set1_epi64x(-1)));
     return r;
 }
-template <class V>
-SEEPDEM_INLINE V ldv(const double* p);
-template <>
-SEEPDEM_INLINE double ldv<double>(const double* p) { return *p; }
 template <>
 SEEPDEM_INLINE Wide<kWide> ldv<Wide<kWide>>(const double* p) {
     Wide<kWide> r;
@@ -150,9 +150,6 @@ template <int K>
 SEEPDEM_INLINE void st(double* p, const Wide<K>& a) {
     for (int k = 0; k < K; ++k) _mm256_storeu_pd(p + 4 * k, a.v[k]);
 }
-#else
-template <class V>
-SEEPDEM_INLINE V ldv(const double* p) { return *p; }
 #endif
 
 // limit_vector, branch-free: (x, y, z) scaled to length `limit` when longer; returns whether it was.
@@ -167,7 +164,9 @@ SEEPDEM_INLINE auto limit_lane(V& x, V& y, V& z, const V& limit) {
     return slip;
 }
 
-// the model's constants (linear_stiffness, the dashpots of evaluate_contact, the bond)
+// the model's constants (linear_stiffness, the dashpots of evaluate_contact, the bond), copied:
+// read through the model, they would be reloaded after every store to the batch (which could
+// alias them)
 struct BatchConsts {
     double pkn, pks, emod, kratio, beta_n, beta_s, fric;
     bool notens;

@@ -130,6 +130,14 @@ SEEPDEM_HD double wall_length_scale(const Wall& w, Vec3 x) {
     return std::sqrt(norm2(x - w.pos)) + (w.kind == WallKind::Cylinder ? w.radius : 0.0);
 }
 
+// The contact with an infinite plane at signed distance dn (along its normal) of the ball's centre.
+SEEPDEM_INLINE bool plane_contact(const Wall& w, double dn, double r, double reach, Vec3& n, double& overlap) {
+    if (dn >= r + reach || dn <= -r) return false;
+    n = w.normal;
+    overlap = r - dn;
+    return true;
+}
+
 SEEPDEM_HD bool wall_contact_any(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
     if (r < w.screen) return false;   // passes the screen's mesh
     if (w.kind == WallKind::Cylinder) return cylinder_contact(w, x, r, reach, n, overlap);
@@ -166,12 +174,7 @@ SEEPDEM_HD bool wall_contact_any(const Wall& w, Vec3 x, double r, double reach, 
             return contact_from_point(x - rim, r, reach, w.normal, n, overlap);
         }
     }
-    if (w.kind == WallKind::Plane) {
-        if (dn >= r + reach || dn <= -r) return false;
-        n = w.normal;
-        overlap = r - dn;
-        return true;
-    }
+    if (w.kind == WallKind::Plane) return plane_contact(w, dn, r, reach, n, overlap);
     const double du = dot(d, w.u), dv = dot(d, w.v);
     const double cu = du < -w.half_u ? -w.half_u : (du > w.half_u ? w.half_u : du);
     const double cv = dv < -w.half_v ? -w.half_v : (dv > w.half_v ? w.half_v : dv);
@@ -180,16 +183,11 @@ SEEPDEM_HD bool wall_contact_any(const Wall& w, Vec3 x, double r, double reach, 
 
 // The contact of a ball (centre x, radius r) with wall w within `reach`: the unit normal n from
 // the wall to the ball and the overlap.  An infinite plane without a hole that the ball does
-// not pass (box walls, most candidates) inline, with wall_contact_any's own arithmetic; any
-// other wall through it.
+// not pass (box walls, most candidates) inline, through the plane_contact of
+// wall_contact_any; any other wall through wall_contact_any.
 SEEPDEM_INLINE bool wall_contact(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
-    if (w.kind == WallKind::Plane && w.hole == HoleKind::None && !(r < w.screen)) {
-        const double dn = dot(x - w.pos, w.normal);
-        if (dn >= r + reach || dn <= -r) return false;
-        n = w.normal;
-        overlap = r - dn;
-        return true;
-    }
+    if (w.kind == WallKind::Plane && w.hole == HoleKind::None && !(r < w.screen))
+        return plane_contact(w, dot(x - w.pos, w.normal), r, reach, n, overlap);
     return wall_contact_any(w, x, r, reach, n, overlap);
 }
 
