@@ -25,7 +25,8 @@ add_library(seepdem_core STATIC
   cpp/seepdem/neighbor/neighbor.cpp
   cpp/seepdem/coupling/porosity.cpp
   cpp/seepdem/coupling/fluid_balance.cpp
-  cpp/seepdem/coupling/fluid_kernel.cpp)
+  cpp/seepdem/coupling/fluid_kernel.cpp
+  cpp/seepdem/machine/latency.cpp)
 # Hidden symbols: the core is linked into the one extension module, so its functions bind there
 # and are called directly (with default visibility every call between them went through the
 # PLT, interposable: the batch runs of the force pass, the wall contact test, the merge).
@@ -64,6 +65,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(cpp/seepdem/coupling/fluid_kernel.cpp PROPERTIES
     COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")
 endif()
+find_package(Threads REQUIRED)   # (machine/latency.cpp: std::thread)
+target_link_libraries(seepdem_core PUBLIC Threads::Threads)
 if(SEEPDEM_OPENMP)
   find_package(OpenMP)
   if(OpenMP_CXX_FOUND)

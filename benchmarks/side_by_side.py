@@ -19,6 +19,14 @@ threads or ranks meet at every step loses all of such a window (a plain OpenMP l
 arrays, no seepdem in it, has been measured here at 1.7x on 2 threads in one minute and below
 1x in the next); the best window is each code on the machine when nothing else holds it.
 
+Before each run the sitting takes the one-way latency of a cache line handed between CPUs 0 and
+1 (seepdem._core.core_latency_ns, about 20 ms): some 50 ns while the host keeps the two vCPUs
+on cores that share a cache, 200-250 ns while it has them on different dies.  Threads that share
+memory pay for the second (seepdem's force pass reads its neighbours across the thread blocks
+where the other thread writes them); separate processes, as LIGGGHTS' MPI ranks, do not.  The
+table then gives the medians again for the runs taken at each kind of placement (near: below
+NEAR_NS), with their ratios where both codes ran at it.
+
     python benchmarks/side_by_side.py                          # three specimens, 2 rounds
     python benchmarks/side_by_side.py goaf_settled --rounds 3 --scaling --json sitting.json
 
@@ -43,6 +51,16 @@ SPECIMENS = ["goaf_settled", "mono_settled", "goaf"]
 TARGET = {"goaf_settled": 3.0, "mono_settled": 3.0, "goaf": 1.5}
 ROLLING_MAX = 1.25   # rrlinear at most 25 % slower than linear
 THREADS_AIM = 1.8
+NEAR_NS = 100.0      # a cross-core latency below this: the two vCPUs share a cache
+
+
+def cross_core_ns() -> float:
+    """The one-way latency [ns] of a cache line between CPUs 0 and 1 now (NaN: not measurable)."""
+    try:
+        from seepdem import _core
+        return float(_core.core_latency_ns(0, 1, 50000))
+    except (ImportError, ValueError):   # (one CPU, or CPU 0 or 1 not ours)
+        return float("nan")
 
 
 def _run(cmd: list[str], what: str) -> None:
@@ -110,15 +128,19 @@ def main(argv=None) -> int:
         runs += [("LIGGGHTS 1r", lambda n, t: liggghts(n, 1, a, t))]
         runs += [(f"seepdem 1t linear{tag[k]}", lambda n, t, k=k: seepdem(n, 1, "linear", a, t, k)[0]) for k in skins]
     pps: dict[str, dict[str, list[float]]] = {n: {lab: [] for lab, _ in runs} for n in a.specimens}
-    print(f"{'round':>5s} {'specimen':14s} {'run':27s} {'p-steps/s (A, B)':>24s}", flush=True)
+    lat: dict[str, dict[str, list[float]]] = {n: {lab: [] for lab, _ in runs} for n in a.specimens}
+    print(f"{'round':>5s} {'specimen':14s} {'run':27s} {'p-steps/s (A, B)':>24s} {'core-core ns':>12s}", flush=True)
     with tempfile.TemporaryDirectory(prefix="side_by_side_") as td:
         tmp = Path(td)
         for k in range(a.rounds):
             for name in a.specimens:
                 for lab, fn in runs:
+                    ns = cross_core_ns()
                     vals = fn(name, tmp)
                     pps[name][lab] += vals
-                    print(f"{k + 1:5d} {name:14s} {lab:27s} {', '.join(f'{v:.3e}' for v in vals):>24s}", flush=True)
+                    lat[name][lab] += [ns] * len(vals)
+                    print(f"{k + 1:5d} {name:14s} {lab:27s} {', '.join(f'{v:.3e}' for v in vals):>24s} {ns:12.0f}",
+                          flush=True)
 
     med = {n: {lab: statistics.median(v) for lab, v in d.items()} for n, d in pps.items()}
     best = {n: {lab: max(v) for lab, v in d.items()} for n, d in pps.items()}
@@ -164,8 +186,30 @@ def main(argv=None) -> int:
                       f"{'>= %.1f' % THREADS_AIM:>7s}   (LIGGGHTS 1 -> {a.ranks} ranks {lsp:.2f}x; "
                       f"best windows {bsp:.2f}x, LIGGGHTS {blsp:.2f}x)")
         summary[name] = s
+    # the same medians, split by where the host had the vCPUs when each run started
+    print(f"\nby placement (cross-core latency before the run: near < {NEAR_NS:.0f} ns <= far)")
+    print(f"{'specimen':14s} {'run':27s} {'near':>10s} {'/ LIGGGHTS':>10s} {'runs':>5s} {'far':>10s} {'/ LIGGGHTS':>10s} {'runs':>5s}")
+    for name in a.specimens:
+        split = {}
+        for lab, _ in runs:
+            v, ns = pps[name][lab], lat[name][lab]
+            split[lab] = {"near": [x for x, q in zip(v, ns) if q < NEAR_NS],
+                          "far": [x for x, q in zip(v, ns) if q >= NEAR_NS]}
+        cells, out = [], {}
+        for lab, _ in runs:
+            row = []
+            for where in ("near", "far"):
+                got, ref = split[lab][where], split[lg][where]
+                m = statistics.median(got) if got else float("nan")
+                r = m / statistics.median(ref) if got and ref else float("nan")
+                out.setdefault(where, {})[lab] = {"pps": m, "ratio": r, "windows": len(got)}
+                row += [f"{m:10.3e}", f"{r:10.2f}", f"{len(got) // 2:5d}"]
+            cells.append(f"{name:14s} {lab:27s} " + " ".join(row))
+        print("\n".join(cells))
+        summary[name]["by_placement"] = out
     if a.json:
-        a.json.write_text(json.dumps({"specimens": summary, "runs": pps, "rounds": a.rounds, "nsteps": a.nsteps,
+        a.json.write_text(json.dumps({"specimens": summary, "runs": pps, "core_latency_ns": lat,
+                                      "rounds": a.rounds, "nsteps": a.nsteps,
                                       "nwarm": a.nwarm, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=1))
         print(f"wrote {a.json}")
     return 0

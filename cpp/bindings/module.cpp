@@ -1,6 +1,8 @@
 // The compiled module seepdem._core: creates the areas, one binding file each.
 #include "common.hpp"
 
+#include "seepdem/machine/latency.hpp"
+
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -17,6 +19,9 @@ NB_MODULE(_core, m) {
     m.def("max_threads", []() { return 1; });
     m.def("num_procs", []() { return 1; });
 #endif
+    m.def("core_latency_ns", &seepdem::core_latency_ns, nb::arg("cpu_a") = 0, nb::arg("cpu_b") = 1,
+          nb::arg("rounds") = 100000, nb::call_guard<nb::gil_scoped_release>(),
+          "one-way latency [ns] of a cache line handed between CPUs cpu_a and cpu_b (machine/latency.hpp)");
     seepdem::bind::bind_contact(m);
     seepdem::bind::bind_walls(m);
     seepdem::bind::bind_engine(m);
