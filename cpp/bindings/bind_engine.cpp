@@ -87,6 +87,9 @@ void bind_engine(nb::module_& m) {
         .def_rw("premake_from", &Engine::premake_from,
                 "first touches from which an advancing pass makes their records in place beforehand "
                 "(the peak memory of a new bed's first step; the same results either way)")
+        .def_rw("ghost_copies", &Engine::ghost_copies,
+                "several threads: other blocks' balls read from packed copies (false: from the arrays; the same numbers)")
+        .def_prop_ro("num_ghosts", &Engine::num_ghosts, "balls copied for other threads' blocks at the last pass that used copies")
         .def_rw("uniform_gather", &Engine::uniform_gather,
                 "the batched gather's instance for one contact model and one density (False: the general one; "
                 "the same numbers)")

@@ -423,6 +423,12 @@ struct GatherRun {
     int uniform;    // Uniform: the contact model of every pair
     int ng;
     std::int64_t i1, e_end;
+    // Ghost: the block, and for the entries whose j lies outside it (in entry order from kf)
+    // the slots of their balls in the packed copy (x, v, w: 9 doubles a slot)
+    std::int64_t lo, hi;
+    const double* gcopy;
+    const std::int32_t* gslot;
+    std::int64_t kf;
     std::int64_t* gbuf;     // the separations' records (room: gcap)
     std::int64_t gcap;
     // in and out: where the run is, the records and bonds before it, the batch's lanes and model
@@ -436,7 +442,7 @@ struct GatherRun {
 constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3;
 constexpr std::int64_t kGatherRoomMin = 1024;   // entries of room for separations a run starts with, at least
 
-template <int Hc, bool Bonds, bool Prefetch, bool Uniform>
+template <int Hc, bool Bonds, bool Prefetch, bool Uniform, bool Ghost>
 SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const double* const x = g.x, * const v = g.v, * const w = g.w, * const r = g.r;
     const std::int32_t* const grp = g.grp, * const rs = g.rs, * const pair = g.pair;
@@ -449,6 +455,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const int ng = g.ng;
     const std::int64_t i1 = g.i1, e_end = g.e_end;
     std::int64_t i = g.i, e = g.e, rec = g.rec, bq = g.bq;
+    const std::int64_t glo = g.lo, ghi = g.hi;
     // Room in gbuf for the separations: each entry drops at most one record, so the run may go
     // on to entry elim (the rows past it wait for more room).  (The separations, rare, go
     // through g: their counter and buffer held in registers pushed the entry loop's own to the
@@ -474,7 +481,10 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             // ball-step more, cachegrind goaf_settled)
             const std::int32_t raw = nb[e];
             const std::int32_t j = NeighborList::other(raw);
-            const Vec3 d = xi - load3(x, j);
+            // another block's ball: its position and velocities from the owner's packed copy
+            const double* gp = nullptr;
+            if (Ghost && (j < glo || j >= ghi)) gp = g.gcopy + 9 * static_cast<std::size_t>(g.gslot[g.kf++]);
+            const Vec3 d = xi - (Ghost && gp != nullptr ? load3(gp, 0) : load3(x, j));
             const double rj = r[j];
             const double rsum = ri + rj;
             const double d2 = norm2(d);
@@ -500,7 +510,8 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
             if (apart && !kb) continue;   // an inert bond across a gap: nothing
             // the pair's loads before the batch's stores (which could alias them)
             const double mj = Uniform ? 0.0 : m.of(j, gj, rj);
-            const Vec3 dv = vi - load3(v, j), wj = load3(w, j);
+            const Vec3 dv = vi - (Ghost && gp != nullptr ? load3(gp, 1) : load3(v, j));
+            const Vec3 wj = Ghost && gp != nullptr ? load3(gp, 2) : load3(w, j);
             int q;
             if (!Uniform && k != bk) {   // one model per batch
                 if (nlane > 0) {
@@ -653,6 +664,15 @@ void Engine::compute_forces_impl(bool advance) {
     // of the list alone (deterministic).  One thread: one block, nothing counted.
     const bool rows = nl.row_start.size() == static_cast<std::size_t>(n) + 1;
     const int nseg = nt > 1 && rows && n > 0 ? static_cast<int>(std::min<std::int64_t>(kSegmentsPerThread * nt, n)) : 0;
+    block_start_.assign(nseg > 0 ? static_cast<std::size_t>(nt) + 1 : 0, -1);
+    // the other blocks' balls through packed copies (several threads, the batched lean pass)
+    const bool ghosts = (Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds && upd && contact_batch != 0 && nseg > 0 &&
+                        ghost_copies;
+    if (ghosts) {
+        ghost_ball_.resize(nt);
+        ghost_slot_.resize(nt);
+        ghost_copy_.resize(nt);
+    }
     rec_count_.assign(static_cast<std::size_t>(nseg), 0);
     bond_count_.assign(static_cast<std::size_t>(nseg), 0);
     seg_work_.assign(static_cast<std::size_t>(nseg), 0);
@@ -740,11 +760,58 @@ void Engine::compute_forces_impl(bool advance) {
             const int s0 = bound(t), s1 = bound(t + 1);
             i0 = n * s0 / nseg;
             i1 = n * s1 / nseg;
+            block_start_[t] = i0;   // (the ghosts' and the law of motion's split)
+            if (t == nt - 1) block_start_[nt] = i1;
             for (int q = 0; q < s0; ++q) {
                 rec += rec_count_[q];
                 bq += bond_count_[q];
             }
             for (int q = s0; q < s1; ++q) nbq += bond_count_[q];
+        }
+        if (ghosts) {
+#pragma omp barrier
+            // (every thread finds the same; none changes what it reads before the next barrier)
+            const bool stale = ghost_builds_ != nl.builds || ghost_bounds_ != block_start_;
+            if (stale) {
+#pragma omp barrier
+                // this block's foreign entries: the balls they name (sorted, once each: the
+                // slots of the packed copy) and, in entry order, the slot of each
+                auto& gb = ghost_ball_[t];
+                auto& gs = ghost_slot_[t];
+                gs.clear();
+                for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) {
+                    const std::int32_t j = NeighborList::other(nb[e]);
+                    if (j < i0 || j >= i1) gs.push_back(j);
+                }
+                gb.assign(gs.begin(), gs.end());
+                std::sort(gb.begin(), gb.end());
+                gb.erase(std::unique(gb.begin(), gb.end()), gb.end());
+                for (auto& q : gs) q = static_cast<std::int32_t>(std::lower_bound(gb.begin(), gb.end(), q) - gb.begin());
+                ghost_copy_[t].resize(9 * gb.size());
+                if (t == 0) {
+                    ghost_bounds_ = block_start_;
+                    ghost_builds_ = nl.builds;
+                }
+#pragma omp barrier
+            }
+            // this block's balls that the other blocks name, into their copies
+            for (int q = 0; q < nt; ++q) {
+                if (q == t) continue;
+                const auto& gb = ghost_ball_[q];
+                const auto a = std::lower_bound(gb.begin(), gb.end(), static_cast<std::int32_t>(i0)) - gb.begin();
+                const auto b = std::lower_bound(gb.begin(), gb.end(), static_cast<std::int32_t>(i1)) - gb.begin();
+                double* out = ghost_copy_[q].data();
+                for (auto k = a; k < b; ++k) {
+                    const std::int64_t s = gb[k];
+                    double* o = out + 9 * k;
+                    for (int c = 0; c < 3; ++c) {
+                        o[c] = x[3 * s + c];
+                        o[3 + c] = v[3 * s + c];
+                        o[6 + c] = w[3 * s + c];
+                    }
+                }
+            }
+#pragma omp barrier
         }
         if (upd && anyb) std::fill(bkeep + bq, bkeep + bq + nbq, std::uint8_t{1});
         if (!preloaded) {   // each ball's weight first, as the law of motion leaves it (preload_weight)
@@ -866,13 +933,19 @@ void Engine::compute_forces_impl(bool advance) {
             B.mass_r3 = uni >= 0;   // (Uniform: the kernel computes the masses)
             B.mcoef = mcoef;
             GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, uni, ng, i1, e_end,
+                        i0, i1, ghosts ? ghost_copy_[t].data() : nullptr, ghosts ? ghost_slot_[t].data() : nullptr, 0,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
                         i0, rs[i0], rec, bq, static_cast<std::int64_t>(gone.size()), 0, uni, false, false, 0, -1, false};
             for (;;) {
-                const int st = uni >= 0 ? (prefetch ? gather_rows<Hc, false, true, true>(g, B)
-                                                    : gather_rows<Hc, false, false, true>(g, B))
-                                        : (prefetch ? gather_rows<Hc, Bonds, true, false>(g, B)
-                                                    : gather_rows<Hc, Bonds, false, false>(g, B));
+                const int st =
+                    ghosts ? (uni >= 0 ? (prefetch ? gather_rows<Hc, false, true, true, true>(g, B)
+                                                   : gather_rows<Hc, false, false, true, true>(g, B))
+                                       : (prefetch ? gather_rows<Hc, false, true, false, true>(g, B)
+                                                   : gather_rows<Hc, false, false, false, true>(g, B)))
+                           : (uni >= 0 ? (prefetch ? gather_rows<Hc, false, true, true, false>(g, B)
+                                                   : gather_rows<Hc, false, false, true, false>(g, B))
+                                       : (prefetch ? gather_rows<Hc, Bonds, true, false, false>(g, B)
+                                                   : gather_rows<Hc, Bonds, false, false, false>(g, B)));
                 if (st == kGatherDone) break;
                 if (st == kGatherRoom) {
                     // grown only where the row does not fit or the room ahead is short (a run
@@ -1225,22 +1298,27 @@ void Engine::cycle(std::int64_t nsteps) {
         const float* ref = nl.pos_at_build.data();
         const double alpha = local_damping;
         const double* gacc = group_accel();
-        if (fx == nullptr) {   // the common case: blocks of balls through the vectorised update
-            const std::int64_t nblk = (n + kLeapfrogBlock - 1) / kLeapfrogBlock;
-#pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
-            for (std::int64_t b = 0; b < nblk; ++b) {
-                const std::int64_t i = b * kLeapfrogBlock;
-                const int nb = static_cast<int>(std::min<std::int64_t>(kLeapfrogBlock, n - i));
-                maxd2 = alpha == 0.0 ? leapfrog_block<false>(i, nb, x, v, w, F, T, r, m, gacc, ref, alpha, h, maxd2)
-                                     : leapfrog_block<true>(i, nb, x, v, w, F, T, r, m, gacc, ref, alpha, h, maxd2);
-            }
-        } else {
-#pragma omp parallel for num_threads(nt) schedule(static) reduction(max : maxd2)
-            for (std::int64_t i = 0; i < n; ++i) {
-                const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m(i), fx, ref, alpha, h);
-                maxd2 = d2 > maxd2 ? d2 : maxd2;
-                preload_weight(F, i, m(i), gacc + 3 * m.grp[i]);
-                for (int c = 0; c < 3; ++c) T[3 * i + c] = 0.0;
+        // Each thread moves the balls of its block of the last force pass: the forces it
+        // computed, and the positions it and the ghost copies read next, stay in its caches
+        // (any split gives the same numbers).
+        const bool own = nt > 1 && block_start_.size() == static_cast<std::size_t>(nt) + 1 && block_start_[nt] == n;
+#pragma omp parallel num_threads(nt) reduction(max : maxd2)
+        {
+            const int t = thread_id();
+            const std::int64_t a = own ? block_start_[t] : n * t / nt, b = own ? block_start_[t + 1] : n * (t + 1) / nt;
+            if (fx == nullptr) {   // the common case: blocks of balls through the vectorised update
+                for (std::int64_t i = a; i < b; i += kLeapfrogBlock) {
+                    const int nb = static_cast<int>(std::min<std::int64_t>(kLeapfrogBlock, b - i));
+                    maxd2 = alpha == 0.0 ? leapfrog_block<false>(i, nb, x, v, w, F, T, r, m, gacc, ref, alpha, h, maxd2)
+                                         : leapfrog_block<true>(i, nb, x, v, w, F, T, r, m, gacc, ref, alpha, h, maxd2);
+                }
+            } else {
+                for (std::int64_t i = a; i < b; ++i) {
+                    const double d2 = leapfrog_ball(i, x, v, w, F, T, r, m(i), fx, ref, alpha, h);
+                    maxd2 = d2 > maxd2 ? d2 : maxd2;
+                    preload_weight(F, i, m(i), gacc + 3 * m.grp[i]);
+                    for (int c = 0; c < 3; ++c) T[3 * i + c] = 0.0;
+                }
             }
         }
         // the forces were used up and set to the weights: the step's force pass adds onto them
@@ -1573,6 +1651,10 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto& f : gone_) foreign += cap(f);
     for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);
+    for (const auto* lists : {&ghost_ball_, &ghost_slot_})
+        for (const auto& f : *lists) foreign += cap(f);
+    for (const auto& f : ghost_copy_) foreign += cap(f);
+    foreign += cap(ghost_bounds_) + cap(block_start_);
     foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(gacc_);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +

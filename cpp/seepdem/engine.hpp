@@ -95,6 +95,14 @@ public:
     // the batched gather's instance for one model and one density (no per-pair lookups of
     // group, model and mass); false: the general instance (the same numbers)
     bool uniform_gather = true;
+    // several threads: the other blocks' balls through copies their owners pack each pass
+    // (ghost_ball_); false: read where the owners write them (the same numbers)
+    bool ghost_copies = true;
+    std::int64_t num_ghosts() const {
+        std::int64_t k = 0;
+        for (const auto& g : ghost_ball_) k += static_cast<std::int64_t>(g.size());
+        return k;
+    }
     // first touches (met by the last re-evaluation) from which an advancing pass makes their
     // records in place beforehand (compute_forces); the results are the same either way
     std::int64_t premake_from = 65536;
@@ -225,6 +233,17 @@ private:
     std::vector<std::int64_t> rec_count_;   // records per segment of the balls (several threads)
     std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per segment
     std::vector<std::int64_t> seg_work_;    // the work estimate of each segment (segment_work)
+    std::vector<std::int64_t> block_start_; // the threads' blocks of the last force pass (nt + 1; empty: none)
+    // Ghosts (several threads, the batched lean pass): a thread does not read the positions and
+    // velocities of another block's balls where their owner writes them (with the vCPUs on two
+    // dies every such cache line costs hundreds of ns, both ways, every step), but from a copy
+    // the owner packs at the start of the pass.  Per thread: the other blocks' balls its entries
+    // name (sorted), the slot of each of its foreign entries in entry order, and the packed
+    // copy (x, v, w: 9 doubles a slot); the list and blocks they were made for.
+    std::vector<std::vector<std::int32_t>> ghost_ball_, ghost_slot_;
+    std::vector<std::vector<double>> ghost_copy_;
+    std::vector<std::int64_t> ghost_bounds_;
+    std::int64_t ghost_builds_ = -1;
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (group_accel)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)

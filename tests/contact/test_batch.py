@@ -408,3 +408,24 @@ def test_the_single_model_gather_with_a_group_named_after_the_balls():
     fast, general = run(True), run(False)
     for a, b in zip(fast, general):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
+def test_ghost_copies_change_no_value(threads, rolling):
+    """With several threads a block reads the other blocks' balls from copies their owners
+    pack at the start of each pass: through touches, separations, slip, sorts and rebuilds
+    the run has the same bits as one that reads them where the owners write them."""
+    runs = []
+    for ghosts in (True, False):
+        m, ids = dense_bed(1, rolling, threads=threads)
+        m.sort_interval = 2
+        m._engine.ghost_copies = ghosts
+        m.cycle(300)
+        runs.append((state(m, ids), m._engine.num_ghosts, m._engine.builds))
+    (a, na, ba), (b, nb, _) = runs
+    assert na > 50 and nb == 0 and ba > 3   # copies made (and rebuilt), and none without
+    for x, y in zip(a[:4], b[:4]):
+        assert np.array_equal(x, y)
+    for k in ("id1", "id2", "fs", "fn"):
+        assert np.array_equal(a[4][k], b[4][k])
