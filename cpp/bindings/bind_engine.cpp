@@ -89,6 +89,8 @@ void bind_engine(nb::module_& m) {
                 "(the peak memory of a new bed's first step; the same results either way)")
         .def_rw("ghost_copies", &Engine::ghost_copies,
                 "several threads: other blocks' balls read from packed copies (false: from the arrays; the same numbers)")
+        .def_rw("block_merge", &Engine::block_merge,
+                "several threads: each merges its block's contact records after the pass (false: one thread; the same records)")
         .def_prop_ro("num_ghosts", &Engine::num_ghosts, "balls copied for other threads' blocks at the last pass that used copies")
         .def_rw("uniform_gather", &Engine::uniform_gather,
                 "the batched gather's instance for one contact model and one density (False: the general one; "

@@ -668,6 +668,14 @@ void Engine::compute_forces_impl(bool advance) {
     // the other blocks' balls through packed copies (several threads, the batched lean pass)
     const bool ghosts = (Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds && upd && contact_batch != 0 && nseg > 0 &&
                         ghost_copies;
+    // the merge of the records by block (several threads, blocks of rows in thread order)
+    const bool pmerge = upd && nseg > 0 && block_merge;
+    if (pmerge) {
+        merge_span_.resize(nt);
+        merge_runs_.resize(nt);
+        merge_stage_.resize(nt);
+        merge_stage_at_.resize(nt);
+    }
     if (ghosts) {
         ghost_ball_.resize(nt);
         ghost_slot_.resize(nt);
@@ -864,6 +872,7 @@ void Engine::compute_forces_impl(bool advance) {
             broke.push_back({now, ids[i], ids[j], mode, cp.x, cp.y, cp.z});
         };
         const std::int64_t e_end = rs[i1];              // the block's entries end
+        const std::int64_t rec_lo = rec;                // the block's records begin
         const bool prefetch = n >= prefetch_from;
         bool batched = false;
         constexpr bool Lean = Mode == kKernelPlain || Mode == kKernelRolling;
@@ -971,6 +980,7 @@ void Engine::compute_forces_impl(bool advance) {
             }
             missing_model = missing_model || g.missing_model;
             gone.resize(static_cast<std::size_t>(g.ngone));
+            rec = g.rec;
             if (g.nlane > 0) run_batch(g.nlane, g.bk, g.bbond);
         }
         if (!batched) {
@@ -1145,6 +1155,29 @@ void Engine::compute_forces_impl(bool advance) {
         // the fluid force last, in its own pass (coupling/fluid_kernel.hpp: batched and vectorised
         // for the drag laws): per ball the same sum, in the same order, as when added in the loop above
         if (fl) add_fluid_forces(ff, i0, i1, fcell, x, v, r, F);
+        if (pmerge) {
+            // this step's separations and first touches, each block's by its thread (the same
+            // records as merge_records; the blocks' ends through a stage, after a barrier)
+            merge_span_[t] = {rec_lo, rec - rec_lo,
+                              static_cast<std::int64_t>(fresh_at.size()) - static_cast<std::int64_t>(gone.size())};
+#pragma omp barrier
+#pragma omp single
+            {
+                std::int64_t change = 0;
+                for (int q = 0; q < nt; ++q) change += merge_span_[q][2];
+                if (change > 0) {
+                    const std::size_t need = static_cast<std::size_t>(nl.num_records() + change) * static_cast<std::size_t>(nl.stride);
+                    if (need > nl.hist.capacity()) nl.hist.reserve(std::max(need, nl.hist.size() + nl.hist.size() / 32 + 64 * static_cast<std::size_t>(nl.stride)));
+                    nl.hist.resize(need);
+                }
+            }   // (a barrier: the history has its room)
+            std::int64_t shift = 0;
+            for (int q = 0; q < t; ++q) shift += merge_span_[q][2];
+            nl.merge_block(merge_span_[t][0], merge_span_[t][1], shift, gone, fresh_at, fresh_h, merge_runs_[t],
+                           merge_stage_[t], merge_stage_at_[t]);
+#pragma omp barrier
+            nl.merge_block_finish(merge_stage_[t], merge_stage_at_[t]);
+        }
     }
     for (int iw = 0; iw < nw; ++iw) {
         Wall& wl = walls[iw];
@@ -1158,7 +1191,13 @@ void Engine::compute_forces_impl(bool advance) {
         wl.fn_elastic = a[8];
     }
     // the records of this step's separations go, its first touches get theirs (in entry order)
-    if (upd) nl.merge_records(gone_.data(), fresh_at_.data(), fresh_hist_.data(), nt);
+    if (pmerge) {
+        std::int64_t change = 0;
+        for (int q = 0; q < nt; ++q) change += merge_span_[q][2];
+        if (change < 0) nl.hist.resize(static_cast<std::size_t>(nl.num_records() + change) * static_cast<std::size_t>(nl.stride));
+    } else if (upd) {
+        nl.merge_records(gone_.data(), fresh_at_.data(), fresh_hist_.data(), nt);
+    }
     // keep the per-thread buffers' memory in proportion to their use
     for (auto& f : foreign_)
         if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
@@ -1654,7 +1693,10 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto* lists : {&ghost_ball_, &ghost_slot_})
         for (const auto& f : *lists) foreign += cap(f);
     for (const auto& f : ghost_copy_) foreign += cap(f);
-    foreign += cap(ghost_bounds_) + cap(block_start_);
+    foreign += cap(ghost_bounds_) + cap(block_start_) + cap(merge_span_);
+    for (const auto* lists : {&merge_runs_, &merge_stage_at_})
+        for (const auto& f : *lists) foreign += cap(f);
+    for (const auto& f : merge_stage_) foreign += cap(f);
     foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(gacc_);
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +

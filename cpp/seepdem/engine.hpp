@@ -16,6 +16,7 @@
 // count is bit-identical every time.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -98,6 +99,9 @@ public:
     // several threads: the other blocks' balls through copies their owners pack each pass
     // (ghost_ball_); false: read where the owners write them (the same numbers)
     bool ghost_copies = true;
+    // several threads: each merges the records of its own block after the pass
+    // (NeighborList::merge_block); false: one thread, merge_records (the same records)
+    bool block_merge = true;
     std::int64_t num_ghosts() const {
         std::int64_t k = 0;
         for (const auto& g : ghost_ball_) k += static_cast<std::int64_t>(g.size());
@@ -243,6 +247,10 @@ private:
     std::vector<std::vector<std::int32_t>> ghost_ball_, ghost_slot_;
     std::vector<std::vector<double>> ghost_copy_;
     std::vector<std::int64_t> ghost_bounds_;
+    // the merge by block: per thread its records (first, count) and their change, and scratch
+    std::vector<std::array<std::int64_t, 3>> merge_span_;
+    std::vector<std::vector<std::int64_t>> merge_runs_, merge_stage_at_;
+    std::vector<std::vector<double>> merge_stage_;
     std::int64_t ghost_builds_ = -1;
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (group_accel)

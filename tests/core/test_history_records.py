@@ -3,6 +3,7 @@ first touch and dropped on separation): a pair that separates and touches again 
 fresh spring, the records are exactly the touching pairs, and the bookkeeping is
 deterministic and independent of the thread count."""
 import numpy as np
+import pytest
 
 import seepdem
 from seepdem import LinearContact
@@ -199,3 +200,24 @@ def test_history_carried_in_place_equals_a_second_array():
         assert builds[-1] > 20 and max(records) > 20 and records[-1] > 0
         blobs.append(history_blob(m))
     assert blobs[0] == blobs[1]
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_records_merged_by_block_are_those_of_one_merge(threads):
+    """With several threads each merges the separations and first touches of its own block
+    (the blocks' ends through a stage): the records, their order and the run are those of the
+    one merge of all the threads' lists."""
+    runs = []
+    for by_block in (True, False):
+        m = gas(threads)
+        m._engine.block_merge = by_block
+        blobs = []
+        for _ in range(6):
+            m.cycle(150)
+            blobs.append((m._engine.num_history_records, history_blob(m)))
+        runs.append((blobs, by_id(m, "position"), by_id(m, "velocity")))
+    (a, pa, va), (b, pb, vb) = runs
+    assert max(n for n, _ in a) > 20
+    assert [n for n, _ in a] == [n for n, _ in b]
+    assert all(x == y for (_, x), (_, y) in zip(a, b))
+    assert np.array_equal(pa, pb) and np.array_equal(va, vb)

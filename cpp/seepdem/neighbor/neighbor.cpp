@@ -146,6 +146,83 @@ void NeighborList::merge_records(const std::vector<std::int64_t>* gone, const st
     if (nnew < nold) hist.resize(nnew * S);
 }
 
+void NeighborList::merge_block(std::int64_t rec_begin, std::int64_t count, std::int64_t shift,
+                               const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
+                               const std::vector<double>& fresh_values, std::vector<std::int64_t>& runs,
+                               std::vector<double>& stage, std::vector<std::int64_t>& stage_at) {
+    const std::size_t S = static_cast<std::size_t>(stride);
+    const std::int64_t lo = rec_begin, hi = rec_begin + count;   // the block's old range
+    const std::size_t ng = gone.size(), nf = fresh_at.size();
+    stage.clear();
+    stage_at.clear();
+    double* h = hist.data();
+    // the runs of kept records between the changes, each moved by shift + (fresh before it) -
+    // (gone before it), as in merge_records
+    runs.clear();
+    {
+        std::size_t gi = 0, fi = 0;
+        std::int64_t i = lo;
+        while (i < hi) {
+            while (fi < nf && fresh_at[fi] <= i) ++fi;
+            if (gi < ng && gone[gi] == i) {
+                ++gi;
+                ++i;
+                continue;
+            }
+            std::int64_t end = hi;
+            if (gi < ng) end = std::min(end, gone[gi]);
+            if (fi < nf) end = std::min(end, fresh_at[fi]);
+            const std::int64_t s = shift + static_cast<std::int64_t>(fi) - static_cast<std::int64_t>(gi);
+            if (s != 0) runs.insert(runs.end(), {i, end - i, s});
+            i = end;
+        }
+    }
+    const std::size_t nr = runs.size() / 3;
+    // first what lands outside the old range (read before anything is written)
+    const auto keep = [&](std::int64_t src, std::int64_t dst) {
+        stage.insert(stage.end(), h + static_cast<std::size_t>(src) * S, h + static_cast<std::size_t>(src + 1) * S);
+        stage_at.push_back(dst);
+    };
+    for (std::size_t q = 0; q < nr; ++q) {
+        const std::int64_t from = runs[3 * q], len = runs[3 * q + 1], sh = runs[3 * q + 2];
+        for (std::int64_t k = from; k < from + len && k + sh < lo; ++k) keep(k, k + sh);
+        for (std::int64_t k = std::max(from, hi - sh); k < from + len; ++k) keep(k, k + sh);
+    }
+    // then the moves inside it: down in increasing order, up in decreasing order
+    const auto move = [&](std::size_t q) {
+        const std::int64_t from = runs[3 * q], len = runs[3 * q + 1], sh = runs[3 * q + 2];
+        const std::int64_t d0 = std::max(from + sh, lo), d1 = std::min(from + len + sh, hi);
+        if (d1 > d0)
+            std::memmove(h + static_cast<std::size_t>(d0) * S, h + static_cast<std::size_t>(d0 - sh) * S,
+                         static_cast<std::size_t>(d1 - d0) * S * sizeof(double));
+    };
+    for (std::size_t q = 0; q < nr; ++q)
+        if (runs[3 * q + 2] < 0) move(q);
+    for (std::size_t q = nr; q-- > 0;)
+        if (runs[3 * q + 2] > 0) move(q);
+    // the fresh records: fresh k after the kept records before its place and the k before it
+    std::size_t gi = 0;
+    for (std::size_t k = 0; k < nf; ++k) {
+        while (gi < ng && gone[gi] < fresh_at[k]) ++gi;
+        const std::int64_t at = shift + fresh_at[k] - static_cast<std::int64_t>(gi) + static_cast<std::int64_t>(k);
+        const double* v = fresh_values.data() + k * S;
+        if (at >= lo && at < hi) {
+            std::copy(v, v + S, h + static_cast<std::size_t>(at) * S);
+        } else {
+            stage.insert(stage.end(), v, v + S);
+            stage_at.push_back(at);
+        }
+    }
+}
+
+void NeighborList::merge_block_finish(const std::vector<double>& stage, const std::vector<std::int64_t>& stage_at) {
+    const std::size_t S = static_cast<std::size_t>(stride);
+    double* h = hist.data();
+    for (std::size_t k = 0; k < stage_at.size(); ++k)
+        std::copy(stage.begin() + static_cast<std::ptrdiff_t>(k * S), stage.begin() + static_cast<std::ptrdiff_t>((k + 1) * S),
+                  h + static_cast<std::size_t>(stage_at[k]) * S);
+}
+
 std::size_t NeighborList::bytes() const {
     return row_start.capacity() * sizeof(std::int32_t) + nbr.capacity() * sizeof(std::int32_t) +
            hist.capacity() * sizeof(double) +

@@ -89,6 +89,20 @@ public:
                        const std::vector<double>& fresh_values) {
         merge_records(&gone, &fresh_at, &fresh_values, 1);
     }
+    // merge_records by block, for the threads of a pass that each merge the records of their
+    // own block (the same result): records [rec_begin, rec_begin + count) of the old history,
+    // the block's gone and fresh lists (as merge_records', absolute), and `shift`, the change in
+    // the number of records before the block.  merge_block moves the block's records that land
+    // in its old range in place, and leaves those that land outside it (a few, at its ends, in
+    // a neighbour's old range) in stage / stage_at; once every block's merge_block is done (a
+    // barrier), merge_block_finish writes them.  `runs` is the caller's scratch.  The history
+    // must already have its new size where it grows (and shrinks to it after).  So no thread
+    // touches another block's records but at the ends, where a thread on another die would
+    // fetch every moved line.
+    void merge_block(std::int64_t rec_begin, std::int64_t count, std::int64_t shift, const std::vector<std::int64_t>& gone,
+                     const std::vector<std::int64_t>& fresh_at, const std::vector<double>& fresh_values,
+                     std::vector<std::int64_t>& runs, std::vector<double>& stage, std::vector<std::int64_t>& stage_at);
+    void merge_block_finish(const std::vector<double>& stage, const std::vector<std::int64_t>& stage_at);
     std::size_t bytes() const;
 
 private:
