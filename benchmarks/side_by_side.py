@@ -25,7 +25,8 @@ on cores that share a cache, 200-250 ns while it has them on different dies.  Th
 memory pay for the second (seepdem's force pass reads its neighbours across the thread blocks
 where the other thread writes them); separate processes, as LIGGGHTS' MPI ranks, do not.  The
 table then gives the medians again for the runs taken at each kind of placement (near: below
-NEAR_NS), with their ratios where both codes ran at it.
+NEAR_NS), each against LIGGGHTS' median over all its windows (its ranks share no memory, and
+its speed does not follow the placement).
 
     python benchmarks/side_by_side.py                          # three specimens, 2 rounds
     python benchmarks/side_by_side.py goaf_settled --rounds 3 --scaling --json sitting.json
@@ -187,7 +188,8 @@ def main(argv=None) -> int:
                       f"best windows {bsp:.2f}x, LIGGGHTS {blsp:.2f}x)")
         summary[name] = s
     # the same medians, split by where the host had the vCPUs when each run started
-    print(f"\nby placement (cross-core latency before the run: near < {NEAR_NS:.0f} ns <= far)")
+    print(f"\nby placement (cross-core latency before the run: near < {NEAR_NS:.0f} ns <= far; "
+          f"ratios to LIGGGHTS' median over all windows)")
     print(f"{'specimen':14s} {'run':27s} {'near':>10s} {'/ LIGGGHTS':>10s} {'runs':>5s} {'far':>10s} {'/ LIGGGHTS':>10s} {'runs':>5s}")
     for name in a.specimens:
         split = {}
@@ -199,9 +201,9 @@ def main(argv=None) -> int:
         for lab, _ in runs:
             row = []
             for where in ("near", "far"):
-                got, ref = split[lab][where], split[lg][where]
+                got = split[lab][where]
                 m = statistics.median(got) if got else float("nan")
-                r = m / statistics.median(ref) if got and ref else float("nan")
+                r = m / med[name][lg] if got else float("nan")
                 out.setdefault(where, {})[lab] = {"pps": m, "ratio": r, "windows": len(got)}
                 row += [f"{m:10.3e}", f"{r:10.2f}", f"{len(got) // 2:5d}"]
             cells.append(f"{name:14s} {lab:27s} " + " ".join(row))
