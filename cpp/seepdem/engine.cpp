@@ -713,6 +713,7 @@ void Engine::compute_forces_impl(bool advance) {
     // the arrays' pointers private to each thread: shared ones live in memory and are
     // reloaded after every store that could alias them (the entry loop's hot loads)
     std::int64_t npend = 0;   // a re-evaluation's first touches (see fresh_pending_)
+    std::int64_t merge_change = 0;   // (pmerge) the pass's records gained less those lost
     double waited = 0.0;   // the threads' time at the barrier after their blocks (several threads)
 #pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend, waited) \
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
@@ -1163,13 +1164,8 @@ void Engine::compute_forces_impl(bool advance) {
 #pragma omp barrier
 #pragma omp single
             {
-                std::int64_t change = 0;
-                for (int q = 0; q < nt; ++q) change += merge_span_[q][2];
-                if (change > 0) {
-                    const std::size_t need = static_cast<std::size_t>(nl.num_records() + change) * static_cast<std::size_t>(nl.stride);
-                    if (need > nl.hist.capacity()) nl.hist.reserve(std::max(need, nl.hist.size() + nl.hist.size() / 32 + 64 * static_cast<std::size_t>(nl.stride)));
-                    nl.hist.resize(need);
-                }
+                for (int q = 0; q < nt; ++q) merge_change += merge_span_[q][2];
+                if (merge_change > 0) nl.resize_records(nl.num_records() + merge_change);
             }   // (a barrier: the history has its room)
             std::int64_t shift = 0;
             for (int q = 0; q < t; ++q) shift += merge_span_[q][2];
@@ -1192,9 +1188,7 @@ void Engine::compute_forces_impl(bool advance) {
     }
     // the records of this step's separations go, its first touches get theirs (in entry order)
     if (pmerge) {
-        std::int64_t change = 0;
-        for (int q = 0; q < nt; ++q) change += merge_span_[q][2];
-        if (change < 0) nl.hist.resize(static_cast<std::size_t>(nl.num_records() + change) * static_cast<std::size_t>(nl.stride));
+        if (merge_change < 0) nl.resize_records(nl.num_records() + merge_change);
     } else if (upd) {
         nl.merge_records(gone_.data(), fresh_at_.data(), fresh_hist_.data(), nt);
     }
@@ -1694,8 +1688,8 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
         for (const auto& f : *lists) foreign += cap(f);
     for (const auto& f : ghost_copy_) foreign += cap(f);
     foreign += cap(ghost_bounds_) + cap(block_start_) + cap(merge_span_);
-    for (const auto* lists : {&merge_runs_, &merge_stage_at_})
-        for (const auto& f : *lists) foreign += cap(f);
+    for (const auto& f : merge_runs_) foreign += cap(f);
+    for (const auto& f : merge_stage_at_) foreign += cap(f);
     for (const auto& f : merge_stage_) foreign += cap(f);
     foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(gacc_);
     return {

@@ -249,7 +249,8 @@ private:
     std::vector<std::int64_t> ghost_bounds_;
     // the merge by block: per thread its records (first, count) and their change, and scratch
     std::vector<std::array<std::int64_t, 3>> merge_span_;
-    std::vector<std::vector<std::int64_t>> merge_runs_, merge_stage_at_;
+    std::vector<std::vector<NeighborList::MergeRun>> merge_runs_;
+    std::vector<std::vector<std::int64_t>> merge_stage_at_;
     std::vector<std::vector<double>> merge_stage_;
     std::int64_t ghost_builds_ = -1;
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond

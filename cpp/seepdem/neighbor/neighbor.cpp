@@ -71,6 +71,33 @@ struct PieceCursor {
     void next() { ++k; }
 };
 
+// The runs of kept records between the changes among old records [lo, hi) (the lists' changes
+// all lie there, from their fronts), each moved by shift + (fresh before it) - (gone before
+// it); the runs that do not move are left out.
+void collect_runs(PieceCursor g, PieceCursor f, std::int64_t lo, std::int64_t hi, std::int64_t shift,
+                  std::vector<NeighborList::MergeRun>& runs) {
+    runs.clear();
+    std::int64_t gi = 0, fi = 0, i = lo;
+    while (i < hi) {
+        while (!f.done() && f.get() <= i) {
+            f.next();
+            ++fi;
+        }
+        if (!g.done() && g.get() == i) {
+            g.next();
+            ++gi;
+            ++i;
+            continue;
+        }
+        std::int64_t end = hi;
+        if (!g.done()) end = std::min(end, g.get());
+        if (!f.done()) end = std::min(end, f.get());
+        const std::int64_t s = shift + fi - gi;
+        if (s != 0) runs.push_back({i, end - i, s});
+        i = end;
+    }
+}
+
 }  // namespace
 
 void NeighborList::merge_records(const std::vector<std::int64_t>* gone, const std::vector<std::int64_t>* fresh_at,
@@ -84,41 +111,13 @@ void NeighborList::merge_records(const std::vector<std::int64_t>* gone, const st
     if (ng == 0 && nf == 0) return;
     const std::size_t nold = hist.size() / S;
     const std::size_t nnew = nold - ng + nf;
-    if (nnew > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
-        throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
     // The kept records come in runs between the changes; a run moves by (fresh before it) -
     // (gone before it) records.  Each record moves at most once, and a run whose shift is 0
     // stays where it is: the runs that move down go first, in increasing order, then those that
     // move up, in decreasing order (neither overwrites a record still to move: the order of the
     // records is kept), then the fresh records fill the gaps.
-    merge_runs_.clear();
-    {
-        PieceCursor g{gone, pieces}, f{fresh_at, pieces};
-        std::size_t gi = 0, fi = 0, i = 0;
-        while (i < nold) {
-            while (!f.done() && static_cast<std::size_t>(f.get()) <= i) {
-                f.next();
-                ++fi;
-            }
-            if (!g.done() && static_cast<std::size_t>(g.get()) == i) {
-                g.next();
-                ++gi;
-                ++i;
-                continue;
-            }
-            std::size_t end = nold;
-            if (!g.done()) end = std::min(end, static_cast<std::size_t>(g.get()));
-            if (!f.done()) end = std::min(end, static_cast<std::size_t>(f.get()));
-            const std::int64_t shift = static_cast<std::int64_t>(fi) - static_cast<std::int64_t>(gi);
-            if (shift != 0) merge_runs_.push_back({static_cast<std::int64_t>(i), static_cast<std::int64_t>(end - i), shift});
-            i = end;
-        }
-    }
-    if (nnew > nold) {
-        const std::size_t need = nnew * S;
-        if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
-        hist.resize(need);
-    }
+    collect_runs(PieceCursor{gone, pieces}, PieceCursor{fresh_at, pieces}, 0, static_cast<std::int64_t>(nold), 0, merge_runs_);
+    if (nnew > nold) resize_records(static_cast<std::int64_t>(nnew));
     double* h = hist.data();
     const auto move = [h, S](const MergeRun& r) {
         std::memmove(h + static_cast<std::size_t>(r.from + r.shift) * S, h + static_cast<std::size_t>(r.from) * S,
@@ -143,12 +142,20 @@ void NeighborList::merge_records(const std::vector<std::int64_t>* gone, const st
             std::copy(vals + q * S, vals + (q + 1) * S, h + at * S);
         }
     }
-    if (nnew < nold) hist.resize(nnew * S);
+    if (nnew < nold) resize_records(static_cast<std::int64_t>(nnew));
+}
+
+void NeighborList::resize_records(std::int64_t records) {
+    if (records > std::numeric_limits<std::int32_t>::max())
+        throw std::length_error("neighbour list: more than 2^31 - 1 contact history records");
+    const std::size_t S = static_cast<std::size_t>(stride), need = static_cast<std::size_t>(records) * S;
+    if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
+    hist.resize(need);
 }
 
 void NeighborList::merge_block(std::int64_t rec_begin, std::int64_t count, std::int64_t shift,
                                const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
-                               const std::vector<double>& fresh_values, std::vector<std::int64_t>& runs,
+                               const std::vector<double>& fresh_values, std::vector<MergeRun>& runs,
                                std::vector<double>& stage, std::vector<std::int64_t>& stage_at) {
     const std::size_t S = static_cast<std::size_t>(stride);
     const std::int64_t lo = rec_begin, hi = rec_begin + count;   // the block's old range
@@ -156,50 +163,27 @@ void NeighborList::merge_block(std::int64_t rec_begin, std::int64_t count, std::
     stage.clear();
     stage_at.clear();
     double* h = hist.data();
-    // the runs of kept records between the changes, each moved by shift + (fresh before it) -
-    // (gone before it), as in merge_records
-    runs.clear();
-    {
-        std::size_t gi = 0, fi = 0;
-        std::int64_t i = lo;
-        while (i < hi) {
-            while (fi < nf && fresh_at[fi] <= i) ++fi;
-            if (gi < ng && gone[gi] == i) {
-                ++gi;
-                ++i;
-                continue;
-            }
-            std::int64_t end = hi;
-            if (gi < ng) end = std::min(end, gone[gi]);
-            if (fi < nf) end = std::min(end, fresh_at[fi]);
-            const std::int64_t s = shift + static_cast<std::int64_t>(fi) - static_cast<std::int64_t>(gi);
-            if (s != 0) runs.insert(runs.end(), {i, end - i, s});
-            i = end;
-        }
-    }
-    const std::size_t nr = runs.size() / 3;
+    collect_runs(PieceCursor{&gone, 1}, PieceCursor{&fresh_at, 1}, lo, hi, shift, runs);
     // first what lands outside the old range (read before anything is written)
     const auto keep = [&](std::int64_t src, std::int64_t dst) {
         stage.insert(stage.end(), h + static_cast<std::size_t>(src) * S, h + static_cast<std::size_t>(src + 1) * S);
         stage_at.push_back(dst);
     };
-    for (std::size_t q = 0; q < nr; ++q) {
-        const std::int64_t from = runs[3 * q], len = runs[3 * q + 1], sh = runs[3 * q + 2];
-        for (std::int64_t k = from; k < from + len && k + sh < lo; ++k) keep(k, k + sh);
-        for (std::int64_t k = std::max(from, hi - sh); k < from + len; ++k) keep(k, k + sh);
+    for (const MergeRun& u : runs) {
+        for (std::int64_t k = u.from; k < u.from + u.len && k + u.shift < lo; ++k) keep(k, k + u.shift);
+        for (std::int64_t k = std::max(u.from, hi - u.shift); k < u.from + u.len; ++k) keep(k, k + u.shift);
     }
-    // then the moves inside it: down in increasing order, up in decreasing order
-    const auto move = [&](std::size_t q) {
-        const std::int64_t from = runs[3 * q], len = runs[3 * q + 1], sh = runs[3 * q + 2];
-        const std::int64_t d0 = std::max(from + sh, lo), d1 = std::min(from + len + sh, hi);
+    // then the moves inside it: down in increasing order, up in decreasing order (merge_records)
+    const auto move = [&](const MergeRun& u) {
+        const std::int64_t d0 = std::max(u.from + u.shift, lo), d1 = std::min(u.from + u.len + u.shift, hi);
         if (d1 > d0)
-            std::memmove(h + static_cast<std::size_t>(d0) * S, h + static_cast<std::size_t>(d0 - sh) * S,
+            std::memmove(h + static_cast<std::size_t>(d0) * S, h + static_cast<std::size_t>(d0 - u.shift) * S,
                          static_cast<std::size_t>(d1 - d0) * S * sizeof(double));
     };
-    for (std::size_t q = 0; q < nr; ++q)
-        if (runs[3 * q + 2] < 0) move(q);
-    for (std::size_t q = nr; q-- > 0;)
-        if (runs[3 * q + 2] > 0) move(q);
+    for (const MergeRun& u : runs)
+        if (u.shift < 0) move(u);
+    for (auto u = runs.rbegin(); u != runs.rend(); ++u)
+        if (u->shift > 0) move(*u);
     // the fresh records: fresh k after the kept records before its place and the k before it
     std::size_t gi = 0;
     for (std::size_t k = 0; k < nf; ++k) {

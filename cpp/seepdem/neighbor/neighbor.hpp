@@ -74,6 +74,10 @@ public:
 
     std::int64_t num_pairs() const { return static_cast<std::int64_t>(nbr.size()); }
     std::int64_t num_records() const { return static_cast<std::int64_t>(hist.size()) / stride; }
+    // a run of kept records that a merge moves: old record index, records, records moved by
+    struct MergeRun {
+        std::int64_t from, len, shift;
+    };
     // Change the records after a pass over the entries (both lists in increasing order):
     // remove the records `gone` (record indices; their entries' marks already cleared) and
     // insert, for each fresh entry, its record `fresh_values` (stride doubles) in front of
@@ -101,14 +105,15 @@ public:
     // fetch every moved line.
     void merge_block(std::int64_t rec_begin, std::int64_t count, std::int64_t shift, const std::vector<std::int64_t>& gone,
                      const std::vector<std::int64_t>& fresh_at, const std::vector<double>& fresh_values,
-                     std::vector<std::int64_t>& runs, std::vector<double>& stage, std::vector<std::int64_t>& stage_at);
+                     std::vector<MergeRun>& runs, std::vector<double>& stage, std::vector<std::int64_t>& stage_at);
     void merge_block_finish(const std::vector<double>& stage, const std::vector<std::int64_t>& stage_at);
     std::size_t bytes() const;
 
+    // `hist` sized for `records` records: grown by at least a 32nd where it must (no doubling);
+    // more than 2^31 - 1 records throw std::length_error
+    void resize_records(std::int64_t records);
+
 private:
-    struct MergeRun {
-        std::int64_t from, len, shift;   // old record index, records, records moved by
-    };
     std::vector<MergeRun> merge_runs_;   // merge_records' scratch (kept: no allocation a step)
 
 public:
