@@ -91,6 +91,16 @@ void bind_engine(nb::module_& m) {
                 "several threads: other blocks' balls read from packed copies (false: from the arrays; the same numbers)")
         .def_rw("block_merge", &Engine::block_merge,
                 "several threads: each merges its block's contact records after the pass (false: one thread; the same records)")
+        .def_rw("flat_gather", &Engine::flat_gather,
+                "the batched gather of one model and one density in flat passes over chunks of entries "
+                "(false: row by row; the same numbers)")
+        .def_prop_rw(
+            "flat_chunk", [](const Engine& e) { return e.flat_chunk; },
+            [](Engine& e, std::int64_t k) {
+                if (k < 1) throw std::invalid_argument("flat_chunk = " + std::to_string(k) + ": must be at least 1 (entries a chunk)");
+                e.flat_chunk = k;
+            },
+            "entries a chunk of the flat gather takes, at most (a row with more takes a chunk of its own)")
         .def_prop_ro("num_ghosts", &Engine::num_ghosts, "balls copied for other threads' blocks at the last pass that used copies")
         .def_rw("uniform_gather", &Engine::uniform_gather,
                 "the batched gather's instance for one contact model and one density (False: the general one; "

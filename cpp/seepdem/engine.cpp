@@ -403,6 +403,17 @@ void Engine::ensure_forces() {
 #define SEEPDEM_NOINLINE
 #endif
 
+// v in a register, its value unknown to the optimiser (so that it cannot fold the test that
+// made it into a branch); nothing on other compilers
+template <class T>
+SEEPDEM_INLINE void opaque(T& v) {
+#if defined(__GNUC__)
+    asm("" : "+r"(v));
+#else
+    (void)v;
+#endif
+}
+
 // The gather of the batched force pass (compute_forces_impl): the touching (or bonded) pairs
 // of a block's rows into the lanes of a batch, from row g.i, entry g.e on.  A function of its
 // own, whose loop keeps its pointers and counters in registers: inline in the parallel region
@@ -438,8 +449,18 @@ struct GatherRun {
     // out (kGatherSwitch): the waiting lane and its model
     int wq, nk;
     bool nkb;
+    // gather_flat: the chunk (Engine::FlatChunk, room for fcap entries), its touching entries
+    // (fn) and the next of them to become a lane (fc)
+    std::int32_t* fmark;
+    std::int64_t* fitem;
+    const double** fghost;
+    std::int64_t fcap, fn, fc;
+    bool fgchunk;   // the list is of a chunk with another block's balls (packed copies)
+    // Ghost, gather_flat: the entries of other blocks' balls (in entry order, nforeign)
+    const std::int32_t* gentry;
+    std::int64_t nforeign;
 };
-constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3;
+constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3, kGatherChunk = 4;
 constexpr std::int64_t kGatherRoomMin = 1024;   // entries of room for separations a run starts with, at least
 
 template <int Hc, bool Bonds, bool Prefetch, bool Uniform, bool Ghost>
@@ -581,6 +602,159 @@ out:
     return status;
 }
 
+// The gather of gather_rows<Hc, false, Prefetch, true, Ghost> (one model, one density, no
+// bonds) in two flat passes over a chunk of whole rows, up to Engine::flat_chunk entries: the touch
+// test of every entry, writing each touching one to the chunk's list and advancing the count
+// by the test (the separations, rare, by a branch), then the lanes from the list.  The row of
+// an entry comes from the row ends, marked in the chunk and summed as the scan goes, not from
+// a loop per row: so neither the end of a row (a few entries, of varying number) nor the touch
+// test is a branch to mispredict (2.3 a ball-step in gather_rows, cachegrind goaf_settled).
+// The lanes, their order and their values are those of gather_rows.  Returns kGatherFull,
+// kGatherRoom, kGatherChunk (row g.i alone has more entries than the chunk has room for) or
+// kGatherDone; a batch full in the middle of a list resumes there (g.fc).
+template <int Hc, bool Prefetch, bool Ghost>
+SEEPDEM_NOINLINE int gather_flat(GatherRun& g, ContactBatch& B) {
+    const double* const x = g.x, * const v = g.v, * const w = g.w, * const r = g.r;
+    const std::int32_t* const rs = g.rs;
+    std::int32_t* const nb = g.nb;
+    double* const hist = g.hist;
+    const std::int64_t i1 = g.i1, e_end = g.e_end;
+    const std::int64_t glo = g.lo, ghi = g.hi;
+    std::int32_t* const mark = g.fmark;
+    std::int64_t* const item = g.fitem;
+    const double** const lghost = g.fghost;
+    int nlane = g.nlane;
+    std::int64_t c = g.fc, fn = g.fn;
+    // Ghost: the chunks with an entry of another block's ball take the packed copies (G), the
+    // others (most) the loops without them
+    bool gchunk = g.fgchunk;
+    // the chunk's touching entries into lanes, until the batch is full (true) or the list done
+    // (the row's values loaded again per lane: from the first level of cache, and no branch on
+    // the row)
+    const auto lanes = [&](auto gt) {
+        constexpr bool G = decltype(gt)::value;
+        for (; c < fn; ++c) {
+            const std::int64_t i = item[2 * c] >> 32, e = item[2 * c] & 0xffffffff, rc = item[2 * c + 1];
+            const std::int32_t j = NeighborList::other(nb[e]);
+            const double* const gp = G ? lghost[c] : nullptr;
+            const Vec3 xi = load3(x, i), vi = load3(v, i), wi = load3(w, i);
+            const Vec3 d = xi - (G && gp != nullptr ? load3(gp, 0) : load3(x, j));
+            const Vec3 dv = vi - (G && gp != nullptr ? load3(gp, 1) : load3(v, j));
+            const Vec3 wj = G && gp != nullptr ? load3(gp, 2) : load3(w, j);
+            const int q = nlane++;
+            B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
+            B.r1[q] = r[i]; B.r2[q] = r[j];
+            B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
+            B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
+            B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
+            if (rc >= 0) {
+                double* const he = hist + static_cast<std::size_t>(rc) * Hc;
+                B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
+                if (Hc == 6) {
+                    B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
+                }
+                B.rec[q] = he;
+            } else {   // a first touch runs on zeros; its entry and place are for its new record
+                B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
+                B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
+                B.entry[q] = e;
+                B.here[q] = ~rc;
+                B.rec[q] = nullptr;
+            }
+            B.i[q] = static_cast<std::int32_t>(i);
+            B.j[q] = j;
+            if (nlane == kContactBatch) {
+                ++c;
+                return true;
+            }
+        }
+        return false;
+    };
+    for (;;) {
+        if (Ghost && gchunk ? lanes(std::true_type{}) : lanes(std::false_type{})) {
+            g.fc = c;
+            g.fn = fn;
+            g.fgchunk = gchunk;
+            g.nlane = nlane;
+            return kGatherFull;
+        }
+        fn = 0;
+        c = 0;
+        if (g.i >= i1) {
+            g.fc = g.fn = 0;
+            g.nlane = nlane;
+            g.e = rs[i1];
+            return kGatherDone;
+        }
+        // the next chunk: whole rows, within the chunk's room and the room for separations
+        // (each entry drops at most one record), their ends marked
+        const std::int64_t i0 = g.i, ea = rs[i0];
+        const std::int64_t elim = ea + (g.gcap - g.ngone);
+        const std::int64_t lim = std::min(ea + g.fcap, elim);
+        std::int64_t ib = i0;
+        while (ib < i1 && rs[ib + 1] <= lim) {
+            ++ib;
+            ++mark[rs[ib] - ea];
+        }
+        if (ib == i0) {
+            g.fc = g.fn = 0;
+            g.nlane = nlane;
+            g.e = ea;
+            return rs[i0 + 1] > elim ? kGatherRoom : kGatherChunk;
+        }
+        const std::int64_t eb = rs[ib];
+        std::int64_t row = i0, rec = g.rec, ngone = g.ngone, kf = g.kf;
+        std::int64_t* const gbuf = g.gbuf;
+        gchunk = Ghost && kf < g.nforeign && g.gentry[kf] < eb;
+        // the touch test of every entry of the chunk: each written to the list, the count
+        // advanced by the test
+        const auto scan = [&](auto gt) {
+            constexpr bool G = decltype(gt)::value;
+            for (std::int64_t e = ea; e < eb; ++e) {
+                if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
+                    prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, g.grp, v, w, g.F, g.T);
+                std::int32_t* const mk = mark + (e - ea);
+                row += *mk;   // the rows that ended before this entry
+                *mk = 0;
+                const std::int32_t raw = nb[e];
+                const std::int32_t j = NeighborList::other(raw);
+                // another block's ball: its position and velocities from the owner's packed copy
+                const double* gp = nullptr;
+                if (G && (j < glo || j >= ghi)) gp = g.gcopy + 9 * static_cast<std::size_t>(g.gslot[kf++]);
+                const Vec3 d = load3(x, row) - (G && gp != nullptr ? load3(gp, 0) : load3(x, j));
+                const double rsum = r[row] + r[j];
+                const double d2 = norm2(d);
+                // (the record flag as a number: as a test, GCC branched on it, and mispredicted
+                // it 1.5 times a ball-step)
+                const std::int64_t own = static_cast<std::uint32_t>(raw) >> 31;   // (NeighborList::kRecord)
+                const std::int64_t here = rec;   // the records before the entry
+                rec += own;
+                // (apart as a number in a register, opaque to the compiler: else GCC tested it
+                // and the flag in two branches, and mispredicted the first 1.2 times a ball-step)
+                std::int64_t apart = d2 >= rsum * rsum ? 1 : 0;
+                opaque(apart);
+                if ((apart & own) != 0) {   // a pair that separated: its record goes after the pass
+                    nb[e] = raw & ~NeighborList::kRecord;
+                    gbuf[ngone++] = here;
+                }
+                // the item: row and entry (as one number: one address for both stores), and the
+                // record (here, or ~here without one)
+                item[2 * fn] = row << 32 | e;
+                item[2 * fn + 1] = here ^ (own - 1);
+                if (G) lghost[fn] = gp;
+                fn += 1 - apart;
+            }
+        };
+        if (Ghost && gchunk) scan(std::true_type{});
+        else scan(std::false_type{});
+        mark[eb - ea] = 0;   // (the last row's end, and the empty rows after it)
+        g.i = ib;
+        g.rec = rec;
+        g.ngone = ngone;
+        g.kf = kf;
+    }
+}
+
 template <int Mode, bool Bonds>
 void Engine::compute_forces_impl(bool advance) {
     constexpr bool General = Mode == kKernelGeneral;
@@ -639,6 +813,7 @@ void Engine::compute_forces_impl(bool advance) {
     gone_.resize(nt);
     fresh_at_.resize(nt);
     fresh_hist_.resize(nt);
+    if (static_cast<int>(flat_.size()) < nt) flat_.resize(static_cast<std::size_t>(nt));
     const std::size_t wstride = (static_cast<std::size_t>(nw) * 9 + 15) / 8 * 8;   // (+ a line apart)
     wbuf_.assign(static_cast<std::size_t>(nt) * wstride, 0.0);
     const std::int64_t nwc = static_cast<std::int64_t>(nl.wc_ball.size());
@@ -679,6 +854,7 @@ void Engine::compute_forces_impl(bool advance) {
     if (ghosts) {
         ghost_ball_.resize(nt);
         ghost_slot_.resize(nt);
+        ghost_entry_.resize(nt);
         ghost_copy_.resize(nt);
     }
     rec_count_.assign(static_cast<std::size_t>(nseg), 0);
@@ -787,10 +963,15 @@ void Engine::compute_forces_impl(bool advance) {
                 // slots of the packed copy) and, in entry order, the slot of each
                 auto& gb = ghost_ball_[t];
                 auto& gs = ghost_slot_[t];
+                auto& ge = ghost_entry_[t];
                 gs.clear();
+                ge.clear();
                 for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) {
                     const std::int32_t j = NeighborList::other(nb[e]);
-                    if (j < i0 || j >= i1) gs.push_back(j);
+                    if (j < i0 || j >= i1) {
+                        gs.push_back(j);
+                        ge.push_back(static_cast<std::int32_t>(e));
+                    }
                 }
                 gb.assign(gs.begin(), gs.end());
                 std::sort(gb.begin(), gb.end());
@@ -946,8 +1127,27 @@ void Engine::compute_forces_impl(bool advance) {
                         i0, i1, ghosts ? ghost_copy_[t].data() : nullptr, ghosts ? ghost_slot_[t].data() : nullptr, 0,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
                         i0, rs[i0], rec, bq, static_cast<std::int64_t>(gone.size()), 0, uni, false, false, 0, -1, false};
+            // the flat gather's chunk (gather_flat): room for flat_chunk entries, or a longer row
+            const bool flat = uni >= 0 && flat_gather;
+            FlatChunk& fc = flat_[t];
+            auto size_chunk = [&](std::int64_t cap) {
+                fc.mark.assign(static_cast<std::size_t>(cap) + 1, 0);
+                fc.item.resize(2 * static_cast<std::size_t>(cap));
+                fc.ghost.resize(ghosts ? static_cast<std::size_t>(cap) : 0);
+                g.fmark = fc.mark.data();
+                g.fitem = fc.item.data();
+                g.fghost = fc.ghost.data();
+                g.fcap = cap;
+            };
+            if (flat) size_chunk(std::max<std::int64_t>(flat_chunk, 1));   // (within the capacity of the last pass: no allocation)
+            g.fn = g.fc = 0;
+            g.fgchunk = false;
+            g.gentry = ghosts ? ghost_entry_[t].data() : nullptr;
+            g.nforeign = ghosts ? static_cast<std::int64_t>(ghost_entry_[t].size()) : 0;
             for (;;) {
                 const int st =
+                    flat ? (ghosts ? (prefetch ? gather_flat<Hc, true, true>(g, B) : gather_flat<Hc, false, true>(g, B))
+                                   : (prefetch ? gather_flat<Hc, true, false>(g, B) : gather_flat<Hc, false, false>(g, B))) :
                     ghosts ? (uni >= 0 ? (prefetch ? gather_rows<Hc, false, true, true, true>(g, B)
                                                    : gather_rows<Hc, false, false, true, true>(g, B))
                                        : (prefetch ? gather_rows<Hc, false, true, false, true>(g, B)
@@ -957,6 +1157,10 @@ void Engine::compute_forces_impl(bool advance) {
                                        : (prefetch ? gather_rows<Hc, Bonds, true, false, false>(g, B)
                                                    : gather_rows<Hc, Bonds, false, false, false>(g, B)));
                 if (st == kGatherDone) break;
+                if (st == kGatherChunk) {   // a row longer than the chunk: room for it
+                    size_chunk(std::max<std::int64_t>(2 * g.fcap, static_cast<std::int64_t>(rs[g.i + 1]) - rs[g.i]));
+                    continue;
+                }
                 if (st == kGatherRoom) {
                     // grown only where the row does not fit or the room ahead is short (a run
                     // through a loose bed, which fills batches slowly, stops at every end of its
@@ -1684,14 +1888,15 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto& f : gone_) foreign += cap(f);
     for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);
-    for (const auto* lists : {&ghost_ball_, &ghost_slot_})
+    for (const auto* lists : {&ghost_ball_, &ghost_slot_, &ghost_entry_})
         for (const auto& f : *lists) foreign += cap(f);
     for (const auto& f : ghost_copy_) foreign += cap(f);
     foreign += cap(ghost_bounds_) + cap(block_start_) + cap(merge_span_);
     for (const auto& f : merge_runs_) foreign += cap(f);
     for (const auto& f : merge_stage_at_) foreign += cap(f);
     for (const auto& f : merge_stage_) foreign += cap(f);
-    foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(gacc_);
+    foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(gacc_) + cap(flat_);
+    for (const auto& f : flat_) foreign += f.bytes();
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +
                       cap(balls.applied_force) + cap(balls.radius) + cap(balls.mass) + cap(balls.mass_coef) + cap(balls.id) +
@@ -1705,6 +1910,11 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
         {"fluid", cap(fluid.flux) + cap(fluid.porosity) + cap(fluid.log_porosity) + cap(fluid.grad_p) +
                       cap(fluid.vsum) + cap(fluid.vpart) + cap(fluid.ball_cell) + cap(fluid.cell_terms)},
     };
+}
+
+std::size_t Engine::FlatChunk::bytes() const {
+    return mark.capacity() * sizeof(std::int32_t) + item.capacity() * sizeof(std::int64_t) +
+           ghost.capacity() * sizeof(const double*);
 }
 
 std::size_t Engine::bytes() const {

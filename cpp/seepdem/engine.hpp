@@ -102,6 +102,11 @@ public:
     // several threads: each merges the records of its own block after the pass
     // (NeighborList::merge_block); false: one thread, merge_records (the same records)
     bool block_merge = true;
+    // the batched gather of one model and one density (uniform_gather) in two flat passes over
+    // a chunk of entries (the touch test, then the lanes), without a branch per row or per
+    // touch; false: row by row (the same numbers)
+    bool flat_gather = true;
+    std::int64_t flat_chunk = 1024;   // entries a chunk of the flat gather takes, at most (a longer row: alone)
     std::int64_t num_ghosts() const {
         std::int64_t k = 0;
         for (const auto& g : ghost_ball_) k += static_cast<std::int64_t>(g.size());
@@ -245,6 +250,7 @@ private:
     // name (sorted), the slot of each of its foreign entries in entry order, and the packed
     // copy (x, v, w: 9 doubles a slot); the list and blocks they were made for.
     std::vector<std::vector<std::int32_t>> ghost_ball_, ghost_slot_;
+    std::vector<std::vector<std::int32_t>> ghost_entry_;   // per thread: its foreign entries (entry order)
     std::vector<std::vector<double>> ghost_copy_;
     std::vector<std::int64_t> ghost_bounds_;
     // the merge by block: per thread its records (first, count) and their change, and scratch
@@ -256,6 +262,16 @@ private:
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (group_accel)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
+    // per thread: the flat gather's chunk (engine.cpp, gather_flat): the row ends as marks, and
+    // the touching entries' items (two numbers each: ball << 32 | entry, and the record, or ~
+    // the records before it without one) and packed copies (nullptr: none)
+    struct FlatChunk {
+        std::vector<std::int32_t> mark;
+        std::vector<std::int64_t> item;
+        std::vector<const double*> ghost;
+        std::size_t bytes() const;
+    };
+    std::vector<FlatChunk> flat_;
     void sync_history_layout();
     std::vector<double> wbuf_;   // per thread nwall * 9 (padded to whole lines, a line apart): wall force, moment, kn, count, elastic push
 };

@@ -429,3 +429,43 @@ def test_ghost_copies_change_no_value(threads, rolling):
         assert np.array_equal(x, y)
     for k in ("id1", "id2", "fs", "fn"):
         assert np.array_equal(a[4][k], b[4][k])
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
+def test_the_flat_gather_changes_no_value(threads, rolling):
+    """The batched pass of one contact model and one density gathers its lanes in two flat
+    passes over chunks of entries (Engine::flat_gather): the same bits as the gather row by row,
+    over a run with touches, separations, slip, sorts and rebuilds, on one thread and on several
+    (other blocks' balls from the packed copies), with chunks of the default size and with
+    chunks of three entries, which most rows outgrow (a chunk of their own, grown for them)."""
+    rng, n, pos, r, vel = _jittered_bed(13, 8)
+    w0 = rng.normal(0, 20.0, (n, 3))
+    roll = {"rolling": RRLinear(0.2)} if rolling else {}
+    model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4),
+                         **roll)
+
+    def run(flat: bool, chunk: int = 1024):
+        m = seepdem.Model(threads=threads)
+        m.sort_interval = 2
+        m._engine.flat_gather = flat
+        m._engine.flat_chunk = chunk
+        ids = m.add_balls(pos, r, group="sand", velocity=vel)
+        m.balls.angular_velocity = w0
+        m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.044, 0.035])
+        m.set_contact(model)
+        out = _settle_and_state(m, ids, 300, 300)
+        assert m._engine.builds > 3
+        return out
+
+    rows = run(False)
+    for chunk in (1024, 3):
+        flat = run(True, chunk)
+        for a, b in zip(flat, rows):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_the_flat_chunk_must_hold_an_entry():
+    m = seepdem.Model()
+    with pytest.raises(ValueError, match=r"flat_chunk = 0: must be at least 1"):
+        m._engine.flat_chunk = 0
