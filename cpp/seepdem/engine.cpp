@@ -706,47 +706,53 @@ SEEPDEM_NOINLINE int gather_flat(GatherRun& g, ContactBatch& B) {
         std::int64_t row = i0, rec = g.rec, ngone = g.ngone, kf = g.kf;
         std::int64_t* const gbuf = g.gbuf;
         gchunk = Ghost && kf < g.nforeign && g.gentry[kf] < eb;
-        // the touch test of every entry of the chunk: each written to the list, the count
-        // advanced by the test
-        const auto scan = [&](auto gt) {
-            constexpr bool G = decltype(gt)::value;
-            for (std::int64_t e = ea; e < eb; ++e) {
-                if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
-                    prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, g.grp, v, w, g.F, g.T);
-                std::int32_t* const mk = mark + (e - ea);
-                row += *mk;   // the rows that ended before this entry
-                *mk = 0;
-                const std::int32_t raw = nb[e];
-                const std::int32_t j = NeighborList::other(raw);
-                // another block's ball: its position and velocities from the owner's packed copy
-                const double* gp = nullptr;
-                if (G && (j < glo || j >= ghi)) gp = g.gcopy + 9 * static_cast<std::size_t>(g.gslot[kf++]);
-                const Vec3 d = load3(x, row) - (G && gp != nullptr ? load3(gp, 0) : load3(x, j));
-                const double rsum = r[row] + r[j];
-                const double d2 = norm2(d);
-                // (the record flag as a number: as a test, GCC branched on it, and mispredicted
-                // it 1.5 times a ball-step)
-                const std::int64_t own = static_cast<std::uint32_t>(raw) >> 31;   // (NeighborList::kRecord)
-                const std::int64_t here = rec;   // the records before the entry
-                rec += own;
-                // (apart as a number in a register, opaque to the compiler: else GCC tested it
-                // and the flag in two branches, and mispredicted the first 1.2 times a ball-step)
-                std::int64_t apart = d2 >= rsum * rsum ? 1 : 0;
-                opaque(apart);
-                if ((apart & own) != 0) {   // a pair that separated: its record goes after the pass
-                    nb[e] = raw & ~NeighborList::kRecord;
-                    gbuf[ngone++] = here;
-                }
-                // the item: row and entry (as one number: one address for both stores), and the
-                // record (here, or ~here without one)
-                item[2 * fn] = row << 32 | e;
-                item[2 * fn + 1] = here ^ (own - 1);
-                if (G) lghost[fn] = gp;
-                fn += 1 - apart;
+        // the touch test of entry e (its ball's values at gp: the packed copy, or nullptr: in x):
+        // written to the list, the count advanced by the test
+        const auto test = [&](const std::int64_t e, const double* const gp, auto gt) {
+            constexpr bool G = decltype(gt)::value;   // (a chunk with packed copies: lghost written)
+            if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
+                prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, g.grp, v, w, g.F, g.T);
+            std::int32_t* const mk = mark + (e - ea);
+            row += *mk;   // the rows that ended before this entry
+            *mk = 0;
+            const std::int32_t raw = nb[e];
+            const std::int32_t j = NeighborList::other(raw);
+            const Vec3 d = load3(x, row) - (G && gp != nullptr ? load3(gp, 0) : load3(x, j));
+            const double rsum = r[row] + r[j];
+            const double d2 = norm2(d);
+            // (the record flag as a number: as a test, GCC branched on it, and mispredicted
+            // it 1.5 times a ball-step)
+            const std::int64_t own = static_cast<std::uint32_t>(raw) >> 31;   // (NeighborList::kRecord)
+            const std::int64_t here = rec;   // the records before the entry
+            rec += own;
+            // (apart as a number in a register, opaque to the compiler: else GCC tested it
+            // and the flag in two branches, and mispredicted the first 1.2 times a ball-step)
+            std::int64_t apart = d2 >= rsum * rsum ? 1 : 0;
+            opaque(apart);
+            if ((apart & own) != 0) {   // a pair that separated: its record goes after the pass
+                nb[e] = raw & ~NeighborList::kRecord;
+                gbuf[ngone++] = here;
             }
+            // the item: row and entry (as one number: one address for both stores), and the
+            // record (here, or ~here without one)
+            item[2 * fn] = row << 32 | e;
+            item[2 * fn + 1] = here ^ (own - 1);
+            if (G) lghost[fn] = gp;
+            fn += 1 - apart;
         };
-        if (Ghost && gchunk) scan(std::true_type{});
-        else scan(std::false_type{});
+        if (Ghost && gchunk) {
+            // the entries of other blocks' balls (gentry, from kf) with their packed copies, the
+            // runs between them as in the other chunks
+            for (std::int64_t e = ea;;) {
+                const std::int64_t ef = kf < g.nforeign ? std::min<std::int64_t>(g.gentry[kf], eb) : eb;
+                for (; e < ef; ++e) test(e, nullptr, std::true_type{});
+                if (e == eb) break;
+                test(e, g.gcopy + 9 * static_cast<std::size_t>(g.gslot[kf++]), std::true_type{});
+                ++e;
+            }
+        } else {
+            for (std::int64_t e = ea; e < eb; ++e) test(e, nullptr, std::false_type{});
+        }
         mark[eb - ea] = 0;   // (the last row's end, and the empty rows after it)
         g.i = ib;
         g.rec = rec;
