@@ -438,18 +438,21 @@ def test_the_flat_gather_changes_no_value(threads, rolling):
     passes over chunks of entries (Engine::flat_gather): the same bits as the gather row by row,
     over a run with touches, separations, slip, sorts and rebuilds, on one thread and on several
     (other blocks' balls from the packed copies), with chunks of the default size and with
-    chunks of three entries, which most rows outgrow (a chunk of their own, grown for them)."""
+    chunks of three entries, which most rows outgrow (a chunk of their own, grown for them),
+    and in the instance that prefetches the neighbours' lines."""
     rng, n, pos, r, vel = _jittered_bed(13, 8)
     w0 = rng.normal(0, 20.0, (n, 3))
     roll = {"rolling": RRLinear(0.2)} if rolling else {}
     model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4),
                          **roll)
 
-    def run(flat: bool, chunk: int = 1024):
+    def run(flat: bool, chunk: int = 1024, prefetch: bool = False):
         m = seepdem.Model(threads=threads)
         m.sort_interval = 2
         m._engine.flat_gather = flat
         m._engine.flat_chunk = chunk
+        if prefetch:   # (the instance of the beds larger than the caches)
+            m._engine.prefetch_from = 0
         ids = m.add_balls(pos, r, group="sand", velocity=vel)
         m.balls.angular_velocity = w0
         m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.044, 0.035])
@@ -459,8 +462,8 @@ def test_the_flat_gather_changes_no_value(threads, rolling):
         return out
 
     rows = run(False)
-    for chunk in (1024, 3):
-        flat = run(True, chunk)
+    for chunk, prefetch in ((1024, False), (3, False), (1024, True)):
+        flat = run(True, chunk, prefetch)
         for a, b in zip(flat, rows):
             np.testing.assert_array_equal(a, b)
 
