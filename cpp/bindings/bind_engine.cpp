@@ -97,10 +97,14 @@ void bind_engine(nb::module_& m) {
         .def_prop_rw(
             "flat_chunk", [](const Engine& e) { return e.flat_chunk; },
             [](Engine& e, std::int64_t k) {
-                if (k < 1) throw std::invalid_argument("flat_chunk = " + std::to_string(k) + ": must be at least 1 (entries a chunk)");
+                if (k < 1 || k > (std::int64_t{1} << 20))
+                    throw std::invalid_argument("flat_chunk = " + std::to_string(k) +
+                                                ": must be from 1 to 1048576 (entries a chunk)");
                 e.flat_chunk = k;
             },
-            "entries a chunk of the flat gather takes, at most (a row with more takes a chunk of its own)")
+            "entries a chunk of the flat gather takes, at most (and no more than a thread's block has); "
+            "a row with more grows the chunk to its length for the rest of the pass")
+        .def_ro("flat_passes", &Engine::flat_passes, "force passes that gathered flat so far (flat_gather)")
         .def_prop_ro("num_ghosts", &Engine::num_ghosts, "balls copied for other threads' blocks at the last pass that used copies")
         .def_rw("uniform_gather", &Engine::uniform_gather,
                 "the batched gather's instance for one contact model and one density (False: the general one; "

@@ -451,14 +451,14 @@ struct GatherRun {
     bool nkb;
     // gather_flat: the chunk (Engine::FlatChunk, room for fcap entries), its touching entries
     // (fn) and the next of them to become a lane (fc)
-    std::int32_t* fmark;
-    std::int64_t* fitem;
-    const double** fghost;
-    std::int64_t fcap, fn, fc;
-    bool fgchunk;   // the list is of a chunk with another block's balls (packed copies)
+    std::int32_t* fmark = nullptr;
+    std::int64_t* fitem = nullptr;
+    const double** fghost = nullptr;
+    std::int64_t fcap = 0, fn = 0, fc = 0;
+    bool fgchunk = false;   // the list is of a chunk with another block's balls (packed copies)
     // Ghost, gather_flat: the entries of other blocks' balls (in entry order, nforeign)
-    const std::int32_t* gentry;
-    std::int64_t nforeign;
+    const std::int32_t* gentry = nullptr;
+    std::int64_t nforeign = 0;
 };
 constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3, kGatherChunk = 4;
 constexpr std::int64_t kGatherRoomMin = 1024;   // entries of room for separations a run starts with, at least
@@ -619,7 +619,6 @@ SEEPDEM_NOINLINE int gather_flat(GatherRun& g, ContactBatch& B) {
     std::int32_t* const nb = g.nb;
     double* const hist = g.hist;
     const std::int64_t i1 = g.i1, e_end = g.e_end;
-    const std::int64_t glo = g.lo, ghi = g.hi;
     std::int32_t* const mark = g.fmark;
     std::int64_t* const item = g.fitem;
     const double** const lghost = g.fghost;
@@ -1133,8 +1132,10 @@ void Engine::compute_forces_impl(bool advance) {
                         i0, i1, ghosts ? ghost_copy_[t].data() : nullptr, ghosts ? ghost_slot_[t].data() : nullptr, 0,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
                         i0, rs[i0], rec, bq, static_cast<std::int64_t>(gone.size()), 0, uni, false, false, 0, -1, false};
-            // the flat gather's chunk (gather_flat): room for flat_chunk entries, or a longer row
+            // the flat gather's chunk (gather_flat): room for flat_chunk entries, or a longer
+            // row (then for the rest of the pass), never more than the block has
             const bool flat = uni >= 0 && flat_gather;
+            const std::int64_t block_entries = std::max<std::int64_t>(1, static_cast<std::int64_t>(rs[i1]) - rs[i0]);
             FlatChunk& fc = flat_[t];
             auto size_chunk = [&](std::int64_t cap) {
                 fc.mark.assign(static_cast<std::size_t>(cap) + 1, 0);
@@ -1145,7 +1146,10 @@ void Engine::compute_forces_impl(bool advance) {
                 g.fghost = fc.ghost.data();
                 g.fcap = cap;
             };
-            if (flat) size_chunk(std::max<std::int64_t>(flat_chunk, 1));   // (within the capacity of the last pass: no allocation)
+            if (flat) {   // (within the capacity of the last pass: no allocation)
+                size_chunk(std::min(std::max<std::int64_t>(flat_chunk, 1), block_entries));
+                if (t == 0) ++flat_passes;
+            }
             g.fn = g.fc = 0;
             g.fgchunk = false;
             g.gentry = ghosts ? ghost_entry_[t].data() : nullptr;
@@ -1164,7 +1168,8 @@ void Engine::compute_forces_impl(bool advance) {
                                                    : gather_rows<Hc, Bonds, false, false, false>(g, B)));
                 if (st == kGatherDone) break;
                 if (st == kGatherChunk) {   // a row longer than the chunk: room for it
-                    size_chunk(std::max<std::int64_t>(2 * g.fcap, static_cast<std::int64_t>(rs[g.i + 1]) - rs[g.i]));
+                    size_chunk(std::max<std::int64_t>(std::min(2 * g.fcap, block_entries),
+                                                      static_cast<std::int64_t>(rs[g.i + 1]) - rs[g.i]));
                     continue;
                 }
                 if (st == kGatherRoom) {

@@ -106,7 +106,10 @@ public:
     // a chunk of entries (the touch test, then the lanes), without a branch per row or per
     // touch; false: row by row (the same numbers)
     bool flat_gather = true;
-    std::int64_t flat_chunk = 1024;   // entries a chunk of the flat gather takes, at most (a longer row: alone)
+    // entries a chunk of the flat gather takes, at most (and no more than the thread's block
+    // has); a longer row grows the chunk to its length, for the rest of the pass
+    std::int64_t flat_chunk = 1024;
+    std::int64_t flat_passes = 0;   // force passes that gathered flat (not saved: a counter of this process)
     std::int64_t num_ghosts() const {
         std::int64_t k = 0;
         for (const auto& g : ghost_ball_) k += static_cast<std::int64_t>(g.size());

@@ -438,8 +438,8 @@ def test_the_flat_gather_changes_no_value(threads, rolling):
     passes over chunks of entries (Engine::flat_gather): the same bits as the gather row by row,
     over a run with touches, separations, slip, sorts and rebuilds, on one thread and on several
     (other blocks' balls from the packed copies), with chunks of the default size and with
-    chunks of three entries, which most rows outgrow (a chunk of their own, grown for them),
-    and in the instance that prefetches the neighbours' lines."""
+    chunks of three entries, which the longer rows outgrow (the chunk grown to the row for the
+    rest of the pass), and in the instance that prefetches the neighbours' lines."""
     rng, n, pos, r, vel = _jittered_bed(13, 8)
     w0 = rng.normal(0, 20.0, (n, 3))
     roll = {"rolling": RRLinear(0.2)} if rolling else {}
@@ -459,6 +459,7 @@ def test_the_flat_gather_changes_no_value(threads, rolling):
         m.set_contact(model)
         out = _settle_and_state(m, ids, 300, 300)
         assert m._engine.builds > 3
+        assert (m._engine.flat_passes >= 300) == flat and (m._engine.flat_passes == 0) != flat
         return out
 
     rows = run(False)
@@ -468,7 +469,10 @@ def test_the_flat_gather_changes_no_value(threads, rolling):
             np.testing.assert_array_equal(a, b)
 
 
-def test_the_flat_chunk_must_hold_an_entry():
+@pytest.mark.parametrize("chunk", [0, -5, 2**20 + 1])
+def test_the_flat_chunk_is_bounded(chunk):
     m = seepdem.Model()
-    with pytest.raises(ValueError, match=r"flat_chunk = 0: must be at least 1"):
-        m._engine.flat_chunk = 0
+    with pytest.raises(ValueError, match=rf"flat_chunk = {chunk}: must be from 1 to 1048576"):
+        m._engine.flat_chunk = chunk
+    m._engine.flat_chunk = 2**20
+    assert m._engine.flat_chunk == 2**20
