@@ -463,6 +463,34 @@ struct GatherRun {
 constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3, kGatherChunk = 4;
 constexpr std::int64_t kGatherRoomMin = 1024;   // entries of room for separations a run starts with, at least
 
+// Lane q of B for the pair (i, j): the offset d = xi - xj, the radii, the relative velocity dv,
+// the spins, and the shear spring (and with Hc = 6 the rolling moment) from the pair's record
+// he; he = nullptr: a first touch, which runs on zeros and keeps its entry e and the records
+// before it (here) for its new record.  (The lanes of gather_rows and gather_flat.)
+template <int Hc>
+SEEPDEM_INLINE void put_lane(ContactBatch& B, int q, std::int64_t i, std::int32_t j, Vec3 d, double ri, double rj,
+                             Vec3 dv, Vec3 wi, Vec3 wj, double* he, std::int64_t e, std::int64_t here) {
+    B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
+    B.r1[q] = ri; B.r2[q] = rj;
+    B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
+    B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
+    B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
+    if (he != nullptr) {
+        B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
+        if (Hc == 6) {
+            B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
+        }
+    } else {
+        B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
+        B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
+        B.entry[q] = e;
+        B.here[q] = here;
+    }
+    B.i[q] = static_cast<std::int32_t>(i);
+    B.j[q] = j;
+    B.rec[q] = he;
+}
+
 template <int Hc, bool Bonds, bool Prefetch, bool Uniform, bool Ghost>
 SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
     const double* const x = g.x, * const v = g.v, * const w = g.w, * const r = g.r;
@@ -559,30 +587,12 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
                     for (int c = 0; c < kPBState; ++c) B.bs[c][q] = s ? s[c] : 0.0;
                 }
             }
-            B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
-            B.r1[q] = ri; B.r2[q] = rj;
             if (!Uniform) {
                 B.m1[q] = mi;
                 B.m2[q] = mj;
             }
-            B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
-            B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
-            B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
-            if (he != nullptr) {
-                B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
-                if (Hc == 6) {
-                    B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
-                }
-            } else {   // a first touch runs on zeros; its entry and place are for its new record
-                B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
-                B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
-                if (!Bonds) B.entry[q] = e;
-                B.here[q] = here;
-            }
-            B.i[q] = static_cast<std::int32_t>(i);
-            B.j[q] = j;
+            put_lane<Hc>(B, q, i, j, d, ri, rj, dv, wi, wj, he, e, here);
             if (Bonds) B.entry[q] = e;   // (and for a bond's break)
-            B.rec[q] = he;
             if ((!Uniform && status == kGatherSwitch) || nlane == kContactBatch) {
                 if (status == kGatherDone) status = kGatherFull;
                 ++e;
@@ -641,27 +651,8 @@ SEEPDEM_NOINLINE int gather_flat(GatherRun& g, ContactBatch& B) {
             const Vec3 dv = vi - (G && gp != nullptr ? load3(gp, 1) : load3(v, j));
             const Vec3 wj = G && gp != nullptr ? load3(gp, 2) : load3(w, j);
             const int q = nlane++;
-            B.dx[q] = d.x; B.dy[q] = d.y; B.dz[q] = d.z;
-            B.r1[q] = r[i]; B.r2[q] = r[j];
-            B.vx[q] = dv.x; B.vy[q] = dv.y; B.vz[q] = dv.z;
-            B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
-            B.w2x[q] = wj.x; B.w2y[q] = wj.y; B.w2z[q] = wj.z;
-            if (rc >= 0) {
-                double* const he = hist + static_cast<std::size_t>(rc) * Hc;
-                B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
-                if (Hc == 6) {
-                    B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
-                }
-                B.rec[q] = he;
-            } else {   // a first touch runs on zeros; its entry and place are for its new record
-                B.hx[q] = 0.0; B.hy[q] = 0.0; B.hz[q] = 0.0;
-                B.mx[q] = 0.0; B.my[q] = 0.0; B.mz[q] = 0.0;
-                B.entry[q] = e;
-                B.here[q] = ~rc;
-                B.rec[q] = nullptr;
-            }
-            B.i[q] = static_cast<std::int32_t>(i);
-            B.j[q] = j;
+            put_lane<Hc>(B, q, i, j, d, r[i], r[j], dv, wi, wj,
+                         rc >= 0 ? hist + static_cast<std::size_t>(rc) * Hc : nullptr, e, ~rc);
             if (nlane == kContactBatch) {
                 ++c;
                 return true;
