@@ -7,7 +7,9 @@ ks = 0.5e6 N/m, friction 0.5 (ball-ball and ball-wall), normal damping ratio 0.2
 dt = 1e-6 s, six box walls, skin 0.5 mm (`--skin auto`: seepdem's automatic skin instead,
 see Model.skin).  For each specimen: nwarm untimed steps, then
 `nsteps` timed steps (twice: windows A and B, as the LIGGGHTS decks), printing
-particle-steps per second, ball-ball contacts per particle and engine bytes per particle.
+particle-steps per second, ball-ball contacts per particle, engine bytes per particle and the
+share of the threads' time spent waiting at the barrier after the force pass's blocks (wait%:
+the imbalance of the threads' parts; 0 with one thread).
 
     python benchmarks/bench_core.py                      # all three, all cores
     python benchmarks/bench_core.py goaf_settled --threads 1 --json out.json
@@ -108,6 +110,9 @@ def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repea
                 "builds": s1["builds"] - s0["builds"], "skin": m.skin,
                 "build_s": s1["build"] - s0["build"], "force_s": s1["force"] - s0["force"],
                 "integrate_s": s1["integrate"] - s0["integrate"],
+                # the threads' time at the barrier after their blocks, summed over the threads
+                # (0 with one thread): the imbalance of the force pass
+                "wait_s": s1["force_wait"] - s0["force_wait"],
                 "bytes_per_particle": m.memory_bytes() / len(rad),
             })
     pps = statistics.median(r["pps"] for r in runs)
@@ -134,7 +139,7 @@ def main(argv=None) -> int:
     print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, model {a.model}, "
           f"skin {a.skin}")
     print(f"{'specimen':14s} {'atoms':>7s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} "
-          f"{'builds':>6s} {'skin':>8s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'bytes/p':>8s}")
+          f"{'builds':>6s} {'skin':>8s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'wait%':>6s} {'bytes/p':>8s}")
     for name in a.specimens:
         r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat, a.model, a.skin)
         results[name] = r
@@ -143,7 +148,8 @@ def main(argv=None) -> int:
             print(f"{name + ' ' + w['window']:14s} {r['atoms']:7d} {w['pps']:10.3e} "
                   f"{w['contacts_per_particle']:10.2f} {w['pairs_per_particle']:8.2f} {w['builds']:6d} {w['skin']:8.2e} "
                   f"{100 * w['build_s'] / tot:6.1f} {100 * w['force_s'] / tot:6.1f} "
-                  f"{100 * w['integrate_s'] / tot:6.1f} {w['bytes_per_particle']:8.1f}")
+                  f"{100 * w['integrate_s'] / tot:6.1f} {100 * w['wait_s'] / (a.threads * tot):6.1f} "
+                  f"{w['bytes_per_particle']:8.1f}")
         print(f"{name + ' median':14s} {r['atoms']:7d} {r['particle_steps_per_s']:10.3e}")
     print(f"peak RSS of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} MiB")
     if a.json:

@@ -43,10 +43,12 @@ bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), V
 and the cost ratio (time per particle-step, medians over all runs) of the largest bed to the
 smallest.  A small bed's timed window is a fraction of a second, so in every round a bed runs
 in as many fresh processes as its windows need to add up to ``--min-particle-steps`` (2e7: four
-runs of the 20k bed, one of the 2M bed).
+runs of the 20k bed, one of the 2M bed).  With ``--scaling`` every run is followed by the same
+bed with one thread, and the 1 -> ``--threads`` speed-up of each size (medians) is printed.
 
     python benchmarks/bench_scale.py                        # 20k and 2M, 2 rounds
     python benchmarks/bench_scale.py --n 20000 --repeat 1 --json out.json
+    python benchmarks/bench_scale.py --repeat 1 --scaling   # and each size with 1 thread
 """
 from __future__ import annotations
 
@@ -231,11 +233,15 @@ def main(argv=None) -> int:
                     help="per round, a bed runs (in fresh processes) until its timed windows add up to this "
                          "many particle-steps: a small bed's window alone is a fraction of a second")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/seepdem_bench_scale_tile.npz"))
+    ap.add_argument("--scaling", action="store_true",
+                    help="also run every bed with 1 thread (interleaved) and print the 1 -> --threads speed-up")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--single", action="store_true", help=argparse.SUPPRESS)   # one bed, JSON on stdout
     a = ap.parse_args(argv)
-    if a.repeat < 1 or a.nsteps < 1 or a.nwarm < 0:
-        ap.error("need --repeat >= 1, --nsteps >= 1, --nwarm >= 0")
+    if a.repeat < 1 or a.nsteps < 1 or a.nwarm < 0 or a.threads < 1:
+        ap.error("need --repeat >= 1, --nsteps >= 1, --nwarm >= 0, --threads >= 1")
+    if a.scaling and a.threads == 1:
+        ap.error("--scaling compares 1 thread with --threads: give --threads 2 or more")
     if a.single:
         r = run_one(a.n[0], a.threads, a.nwarm, a.nsteps, a.cache)
         r["cores"] = len(getattr(seepdem, "_START_CPUS", ()))   # the cores its OpenMP runtime found
@@ -247,18 +253,23 @@ def main(argv=None) -> int:
     print(f"{'N':>9s} {'tiles':>8s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} {'builds':>6s} "
           f"{'bytes/p':>8s} {'HWM/p':>7s}  by part (bytes/p)")
     runs = []
+    thread_counts = [a.threads, 1] if a.scaling else [a.threads]
     for _ in range(a.repeat):
         for n in a.n:
             for _ in range(max(1, math.ceil(a.min_particle_steps / (n * a.nsteps)))):
-                cmd = [sys.executable, __file__, "--single", "--n", str(n), "--threads", str(a.threads),
-                       "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--cache", str(a.cache)]
-                r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True,
-                                              preexec_fn=all_cores).stdout)
-                runs.append(r)
-                report(r, a.threads)
-    by_n = {}
+                for th in thread_counts:   # (with --scaling: 1 thread right after, in the same minutes)
+                    cmd = [sys.executable, __file__, "--single", "--n", str(n), "--threads", str(th),
+                           "--nwarm", str(a.nwarm), "--nsteps", str(a.nsteps), "--cache", str(a.cache)]
+                    r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True,
+                                                  preexec_fn=all_cores).stdout)
+                    runs.append(r)
+                    if th != a.threads:
+                        print(f"{'':9s} {'1 thread':>8s} {r['particle_steps_per_s']:10.3e}", flush=True)
+                    else:
+                        report(r, a.threads)
+    by_n, one = {}, {}
     for r in runs:
-        by_n.setdefault(r["n"], []).append(r)
+        (by_n if r["threads"] == a.threads else one).setdefault(r["n"], []).append(r)
     summary = {n: {"particle_steps_per_s": statistics.median(x["particle_steps_per_s"] for x in rs),
                    "bytes_per_particle": max(x["bytes_per_particle"] for x in rs),
                    "vm_hwm_per_particle": max(x["vm_hwm_per_particle"] for x in rs)} for n, rs in by_n.items()}
@@ -269,9 +280,15 @@ def main(argv=None) -> int:
               f"bytes/p, peak RSS {s['vm_hwm_per_particle']:.1f} bytes/p")
     if large != small:
         print(f"cost per particle-step, N = {large} vs N = {small}: {ratio:.2f} x")
+    speedup = {}
+    for n, rs in one.items():   # (--scaling) medians of the same rounds
+        s1 = statistics.median(x["particle_steps_per_s"] for x in rs)
+        speedup[n] = summary[n]["particle_steps_per_s"] / s1
+        print(f"{n:9d} 1 thread {s1:10.3e} p-steps/s: 1 -> {a.threads} threads {speedup[n]:.2f} x")
     if a.json:
         a.json.write_text(json.dumps({"runs": runs, "summary": {str(k): v for k, v in summary.items()},
-                                      "cost_ratio": ratio if large != small else None}, indent=1))
+                                      "cost_ratio": ratio if large != small else None,
+                                      "speedup": {str(k): v for k, v in speedup.items()} or None}, indent=1))
     return 0
 
 

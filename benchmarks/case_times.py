@@ -10,6 +10,10 @@ balls and the particle-steps per second of the cycling (balls x steps / cycling 
 validation case it shows the wall time only.
 
     python benchmarks/case_times.py [--threads 2] [--cap 2000] [--only goaf_quick,inrush] [--json F]
+    python benchmarks/case_times.py --only goaf_field --scaling   # and again with 1 thread
+
+With ``--scaling`` every simulation case runs a second time with one thread, right after, and
+the table adds the 1 -> ``--threads`` speed-up of its cycling (particle-steps per second).
 """
 from __future__ import annotations
 
@@ -56,8 +60,14 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--cap", type=int, default=2000, help="steps of the capped cases (default 2000)")
     ap.add_argument("--only", default=None, help="comma-separated case names (file stems)")
+    ap.add_argument("--scaling", action="store_true",
+                    help="run every simulation case again with 1 thread and print the speed-up")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
+    if a.threads < 1 or a.cap < 1:
+        ap.error(f"--threads {a.threads} / --cap {a.cap}: both must be >= 1")
+    if a.scaling and a.threads == 1:
+        ap.error("--scaling compares 1 thread with --threads: give --threads 2 or more")
     cases = sorted((ROOT / "cases").rglob("*.toml"))
     if a.only:
         want = set(a.only.split(","))
@@ -71,12 +81,21 @@ def main(argv=None) -> int:
                 print(f"{row['case']:45s} rc {row['rc']}  wall {row['wall_s']:8.1f} s  setup {row['setup_s']:7.1f} s  "
                       f"{row['balls']:7d} balls x {row['steps']:7d} steps{' (capped)' if row['capped'] else ''}  "
                       f"{row['pps']:.3e} particle-steps/s", flush=True)
+                if a.scaling:
+                    one = run_one(p, Path(tmp) / f"{p.stem}.1t", 1, a.cap)
+                    row["one_thread"] = one
+                    if one.get("kind") == "simulation" and one["pps"] > 0:
+                        row["speedup"] = row["pps"] / one["pps"]
+                        print(f"{'':45s} 1 thread: {one['pps']:.3e} particle-steps/s, 1 -> {a.threads} threads "
+                              f"{row['speedup']:.2f} x", flush=True)
+                    else:
+                        print(f"{'':45s} 1 thread: rc {one['rc']} {one.get('error', '')}", flush=True)
             else:
                 print(f"{row['case']:45s} rc {row['rc']}  wall {row['wall_s']:8.1f} s  {row.get('kind', '')} "
                       f"{row.get('error', '')}", flush=True)
     if a.json:
         Path(a.json).write_text(json.dumps({"threads": a.threads, "cap": a.cap, "rows": rows}, indent=2))
-    return 0 if all(r["rc"] == 0 for r in rows) else 1
+    return 0 if all(r["rc"] == 0 and r.get("one_thread", {}).get("rc", 0) == 0 for r in rows) else 1
 
 
 if __name__ == "__main__":
