@@ -4,6 +4,7 @@
 #include "common.hpp"
 
 #include <nanobind/stl/array.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 
 #include <algorithm>
@@ -278,6 +279,22 @@ void bind_engine(nb::module_& m) {
         .def("cycle", &Engine::cycle, nb::arg("n"), nb::call_guard<nb::gil_scoped_release>())
         .def("ensure_forces", &Engine::ensure_forces)
         .def("critical_timestep", &Engine::critical_timestep)
+        .def("sanity_scan", [](const Engine& e, double dt, std::optional<std::array<double, 3>> lo,
+                               std::optional<std::array<double, 3>> hi) {
+            if (lo.has_value() != hi.has_value()) throw nb::value_error("sanity_scan: give both lo and hi, or neither");
+            Vec3 l{0, 0, 0}, u{0, 0, 0};
+            if (lo) {
+                l = vec(*lo);
+                u = vec(*hi);
+            }
+            Engine::SanityScan s;
+            {
+                nb::gil_scoped_release release;
+                s = e.sanity_scan(dt, lo ? &l : nullptr, lo ? &u : nullptr);
+            }
+            return nb::make_tuple(s.nonfinite, s.fastest, s.fraction, s.outside);
+        }, nb::arg("dt"), nb::arg("lo").none() = nb::none(), nb::arg("hi").none() = nb::none(),
+           "(first non-finite ball, fastest ball, its |v| dt / r, first ball outside the widened box); -1: none")
         .def("contacts", [](Engine& e) {
             ContactRecords c = e.contacts();
             const size_t k = c.i1.size();

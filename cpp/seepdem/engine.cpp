@@ -1864,6 +1864,60 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
     return count;
 }
 
+Engine::SanityScan Engine::sanity_scan(double dt, const Vec3* lo, const Vec3* hi) const {
+    const std::int64_t n = balls.size();
+    const int nt = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(std::max(1, nthreads), n / 4096 + 1)));
+    std::vector<SanityScan> part(static_cast<std::size_t>(nt));
+    const double* x = balls.pos.data();
+    const double* v = balls.vel.data();
+    const double* r = balls.radius.data();
+    const bool box = lo != nullptr && hi != nullptr;
+    Vec3 blo{0, 0, 0}, bhi{0, 0, 0};   // the box widened by its size on each side
+    if (box) {
+        const Vec3 size = *hi - *lo;
+        blo = *lo - size;
+        bhi = *hi + size;
+    }
+#pragma omp parallel num_threads(nt)
+    {
+        const int t = thread_id();
+        SanityScan s;
+        bool any_fast = false;
+        for (std::int64_t i = n * t / nt; i < n * (t + 1) / nt; ++i) {
+            const double* xi = x + 3 * i;
+            const double* vi = v + 3 * i;
+            const bool finite = std::isfinite(xi[0]) && std::isfinite(xi[1]) && std::isfinite(xi[2]) &&
+                                std::isfinite(vi[0]) && std::isfinite(vi[1]) && std::isfinite(vi[2]);
+            if (!finite) {
+                if (s.nonfinite < 0) s.nonfinite = i;
+                continue;
+            }
+            const double f = std::sqrt(vi[0] * vi[0] + vi[1] * vi[1] + vi[2] * vi[2]) * dt / r[i];
+            if (!any_fast || f > s.fraction) {
+                s.fraction = f;
+                s.fastest = i;
+                any_fast = true;
+            }
+            if (box && s.outside < 0 &&
+                (xi[0] < blo.x || xi[0] > bhi.x || xi[1] < blo.y || xi[1] > bhi.y || xi[2] < blo.z || xi[2] > bhi.z))
+                s.outside = i;
+        }
+        part[static_cast<std::size_t>(t)] = s;
+    }
+    // in thread order (the blocks in ball order): the first ball of each kind, and the largest
+    // fraction at its first ball
+    SanityScan out;
+    for (const SanityScan& s : part) {
+        if (out.nonfinite < 0) out.nonfinite = s.nonfinite;
+        if (out.outside < 0) out.outside = s.outside;
+        if (s.fastest >= 0 && (out.fastest < 0 || s.fraction > out.fraction)) {
+            out.fastest = s.fastest;
+            out.fraction = s.fraction;
+        }
+    }
+    return out;
+}
+
 std::int64_t Engine::bonds_intact() const {
     std::int64_t c = bonds.size();
     if (nl.stride > kHistBond)

@@ -38,8 +38,11 @@ CHECKPOINT = "checkpoint.pkl"
 _FORMAT = 1
 #: a ball moving more than this fraction of its radius in one step is diverging
 MAX_STEP_FRACTION = 0.1
-#: seconds of wall time between in-memory snapshots (the state kept for a divergence)
+#: seconds of wall time between in-memory snapshots (the state kept for a divergence), at least;
+#: and at least SNAPSHOT_COST times the last snapshot's own time (a field-scale state takes
+#: about 0.1 s to pickle: the snapshots cost at most 1 % of the run)
 SNAPSHOT_SECONDS = 5.0
+SNAPSHOT_COST = 100.0
 
 
 class Interrupted(RuntimeError):
@@ -99,31 +102,27 @@ def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "",
 def check_divergence(m, box=None) -> str | None:
     """None if the balls look sane, else one line naming the first offending ball, the step
     and the likely cause.  ``box`` = (lo, hi) of the container: a ball further outside it
-    than the container's own size has left the domain."""
+    than the container's own size has left the domain.  One pass of the engine over the
+    balls, on its threads (the run loop calls this after every chunk)."""
     n = len(m.balls)
     if n == 0:
         return None
-    x, v, r = m.balls.position, m.balls.velocity, m.balls.radius
-    ids = m.balls.id
+    lo = hi = None
+    if box is not None:
+        lo, hi = (tuple(float(c) for c in np.asarray(b, float).reshape(3)) for b in box)
+    nonfinite, fastest, frac, outside = m._engine.sanity_scan(float(m.dt), lo, hi)
     cause = (f"likely cause: a time step too large for the contact stiffness (dt = {m.dt:.3g} s) or balls "
              f"starting with a large overlap; reduce dt or the stiffness")
-    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
-    if bad.any():
-        i = int(np.argmax(bad))
-        return f"ball id {int(ids[i])} has a non-finite position or velocity at step {m.step}; {cause}"
-    frac = np.sqrt(np.einsum("ij,ij->i", v, v)) * m.dt / r
-    i = int(np.argmax(frac))
-    if frac[i] > MAX_STEP_FRACTION:
-        return (f"ball id {int(ids[i])} moves {frac[i]:.3g} of its radius per step (speed "
-                f"{frac[i] * r[i] / m.dt:.3g} m/s) at step {m.step}; {cause}")
-    if box is not None:
-        lo, hi = np.asarray(box[0], float), np.asarray(box[1], float)
-        size = hi - lo
-        out = np.any((x < lo - size) | (x > hi + size), axis=1)
-        if out.any():
-            i = int(np.argmax(out))
-            return (f"ball id {int(ids[i])} left the domain (at {np.round(x[i], 6).tolist()} m, container "
-                    f"{lo.tolist()} .. {hi.tolist()} m) at step {m.step}; {cause}")
+    if nonfinite >= 0:
+        return f"ball id {int(m.balls.id[nonfinite])} has a non-finite position or velocity at step {m.step}; {cause}"
+    if frac > MAX_STEP_FRACTION:
+        i = fastest
+        return (f"ball id {int(m.balls.id[i])} moves {frac:.3g} of its radius per step (speed "
+                f"{frac * m.balls.radius[i] / m.dt:.3g} m/s) at step {m.step}; {cause}")
+    if outside >= 0:
+        x = m.balls.position[outside]
+        return (f"ball id {int(m.balls.id[outside])} left the domain (at {np.round(x, 6).tolist()} m, container "
+                f"{list(lo)} .. {list(hi)} m) at step {m.step}; {cause}")
     return None
 
 
@@ -310,7 +309,13 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
     bar = Progress(end - m.step, exact=state["exact"], interval=output["progress_interval"]) \
         if (progress if progress is not None else not quiet) else None
     first = m.step
-    snapshot, snap_step, t_snap = pickle.dumps(state, protocol=5), m.step, time.perf_counter()
+    def take_snapshot():
+        t = time.perf_counter()
+        blob = pickle.dumps(state, protocol=5)
+        now = time.perf_counter()
+        return blob, m.step, now, max(SNAPSHOT_SECONDS, SNAPSHOT_COST * (now - t))
+
+    snapshot, snap_step, t_snap, snap_every = take_snapshot()
     t_run = time.perf_counter()
 
     def partial_result(at_step):
@@ -363,8 +368,8 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
                     if crit(m) and (settle_from is None or m.step >= settle_from):
                         state["converged"] = True
                         break
-                if time.perf_counter() - t_snap > SNAPSHOT_SECONDS:
-                    snapshot, snap_step, t_snap = pickle.dumps(state, protocol=5), m.step, time.perf_counter()
+                if time.perf_counter() - t_snap > snap_every:
+                    snapshot, snap_step, t_snap, snap_every = take_snapshot()
                 if bar is not None and bar.due():
                     bar.update(m.step - first, _live_figures(m, outlets, crit, inner, run["criterion"], coupling))
             if m.step % rec.interval:
