@@ -83,6 +83,21 @@ void bind_engine(nb::module_& m) {
         .def_rw("sort_interval", &Engine::sort_interval)
         .def_rw("contact_batch", &Engine::contact_batch,
                 "1: plain (PFC linear) contacts through the batched, vectorised kernel; 0: the scalar loop")
+        .def_prop_rw(
+            "batch_lanes", [](const Engine& e) { return e.batch_lanes; },
+            [](Engine& e, int k) {
+                const int top = batch_lanes_max();
+                if (!(k == 1 || k == 8 || k == 16) || k > top)
+                    throw std::invalid_argument("batch_lanes = " + std::to_string(k) + ": must be one of " +
+                                                std::string(top >= 16 ? "1, 8, 16" : top >= 8 ? "1, 8" : "1") +
+                                                " (pairs a call of the batched kernel; this build's widest is " +
+                                                std::to_string(top) + ")");
+                e.batch_lanes = k;
+            },
+            "the most pairs a call of the batched kernel's lane arithmetic takes: 16 (AVX-512), 8 (AVX) or 1 "
+            "(the same numbers at every width; default the build's widest)")
+        .def_prop_ro_static("batch_lanes_max", [](nb::handle) { return batch_lanes_max(); },
+                            "the widest batch_lanes this build has")
         .def_rw("prefetch_from", &Engine::prefetch_from,
                 "balls from which the force pass prefetches its neighbours' state (beds larger than the caches)")
         .def_rw("premake_from", &Engine::premake_from,

@@ -775,6 +775,7 @@ void Engine::compute_forces_impl(bool advance) {
     const std::int32_t* wcb = nl.wc_ball.data();
     double* hist = nl.hist.data();
     const int H = nl.stride;
+    const int blanes = batch_lanes;   // (the batched kernel's widest call)
     const ContactParams* models = table.models.data();
     const std::int32_t* pair = table.pair.data();
     const int ng = table.ngroups;
@@ -1062,8 +1063,8 @@ void Engine::compute_forces_impl(bool advance) {
             ContactBatch& B = cbatch_[t];
             // the batch's nlanes lanes, of contact model bk (bbond: with the parallel bond)
             auto run_batch = [&](const int nlanes, const int bk, const bool bbond) {
-                if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h);
-                else plain_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h);
+                if (Bonds && bbond) bonded_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h, blanes);
+                else plain_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h, blanes);
                 // the block and the arrays in locals: the captured ones have escaped, and every
                 // store to a force array would reload them
                 double* const Fb = F, * const Tb = T;

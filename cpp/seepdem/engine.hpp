@@ -92,6 +92,9 @@ public:
     int nthreads = 1;
     int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
     int contact_batch = 1;            // plain contacts through the batched kernel (0: the scalar loop)
+    // the most pairs a call of the batched kernel's lane arithmetic takes: 16 (AVX-512), 8
+    // (AVX) or 1, at most batch_lanes_max() (contact/batch.hpp; the same numbers at any width)
+    int batch_lanes = batch_lanes_max();
     std::int64_t prefetch_from = 100000;   // balls from which the force pass prefetches the neighbours' lines
     // the batched gather's instance for one model and one density (no per-pair lookups of
     // group, model and mass); false: the general instance (the same numbers)

@@ -476,3 +476,42 @@ def test_the_flat_chunk_is_bounded(chunk):
         m._engine.flat_chunk = chunk
     m._engine.flat_chunk = 2**20
     assert m._engine.flat_chunk == 2**20
+
+
+WIDTHS = [w for w in (1, 8, 16) if w <= seepdem._core.Engine.batch_lanes_max]
+
+
+@pytest.mark.parametrize("kind", ["linear", "rrlinear", "pbond-linear", "pbond-rrlinear"])
+@pytest.mark.parametrize("dashpots", list(DASHPOTS))
+def test_every_width_of_the_batched_kernel_gives_the_same_bits(kind, dashpots):
+    """The lane arithmetic one pair a call (a loop the compiler vectorises), eight (AVX: two
+    vectors of four) and sixteen (AVX-512: two of eight), where the build has them: the same
+    IEEE operations lane by lane, so the same motion, forces, springs and bond states, bit for
+    bit, through touches, slip, separations and bond breaks (batches of every fill)."""
+    if len(WIDTHS) < 2:
+        pytest.skip("this build has one width of the batched kernel")
+    bond = ParallelBond(kn=3e6, ks=1.5e6, tensile_strength=5e3, cohesion=3e3, friction_angle=20.0,
+                        radius_multiplier=0.6) if kind.startswith("pbond") else None
+    runs = []
+    for width in WIDTHS:
+        m, ids = dense_bed(1, kind.endswith("rrlinear"), bond=bond, dashpots=dashpots)
+        m._engine.batch_lanes = width
+        m.cycle(300)
+        k = m.index_of(ids)
+        c = m.contacts()
+        runs.append([m.balls.position[k], m.balls.velocity[k], m.balls.angular_velocity[k], m.balls.force[k],
+                     m.balls.torque[k], c["fs"], c["torque1"]]
+                    + ([m.parallel_bonds()[q] for q in ("fn", "fs", "mt", "mb")] if bond is not None else []))
+        assert len(c["id1"]) > 500
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other):
+            assert a.shape == b.shape and np.array_equal(a, b)
+
+
+def test_the_batch_width_is_checked():
+    m = seepdem.Model()
+    top = seepdem._core.Engine.batch_lanes_max
+    assert m._engine.batch_lanes == top
+    for bad in (0, 4, 32, -8) + ((16,) if top < 16 else ()):
+        with pytest.raises(ValueError, match=rf"batch_lanes = {bad}: must be one of 1"):
+            m._engine.batch_lanes = bad

@@ -152,6 +152,116 @@ SEEPDEM_INLINE void st(double* p, const Wide<K>& a) {
 }
 #endif
 
+#if defined(__AVX512F__) && defined(__AVX512DQ__) && defined(SEEPDEM_WIDE_BATCH) && !defined(SEEPDEM_NO_WIDE512_BATCH)
+#define SEEPDEM_WIDE512_BATCH 1
+// Where the CPU has AVX-512 (F and DQ): Zmm<K>, 8 K pairs a call in K vectors of eight, the
+// same operations lane by lane as Wide<K> and double (the selects are mask blends): the same
+// numbers
+constexpr int kWide512 = 2;
+
+template <int K>
+struct Zmm {
+    __m512d v[K];
+    Zmm() = default;
+    explicit Zmm(double s) {
+        for (int k = 0; k < K; ++k) v[k] = _mm512_set1_pd(s);
+    }
+};
+template <int K>
+struct ZmmMask {
+    __mmask8 v[K];
+};
+#define SEEPDEM_ZMM_OP(op, fn)                                                                     \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE Zmm<K> operator op(const Zmm<K>& a, const Zmm<K>& b) {                         \
+        Zmm<K> r;                                                                                  \
+        for (int k = 0; k < K; ++k) r.v[k] = fn(a.v[k], b.v[k]);                                   \
+        return r;                                                                                  \
+    }                                                                                              \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE Zmm<K> operator op(double a, const Zmm<K>& b) { return Zmm<K>(a) op b; }      \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE Zmm<K> operator op(const Zmm<K>& a, double b) { return a op Zmm<K>(b); }
+SEEPDEM_ZMM_OP(+, _mm512_add_pd)
+SEEPDEM_ZMM_OP(-, _mm512_sub_pd)
+SEEPDEM_ZMM_OP(*, _mm512_mul_pd)
+SEEPDEM_ZMM_OP(/, _mm512_div_pd)
+#undef SEEPDEM_ZMM_OP
+template <int K>
+SEEPDEM_INLINE Zmm<K> operator-(const Zmm<K>& a) {   // a sign flip, as the scalar negation
+    Zmm<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm512_xor_pd(a.v[k], _mm512_set1_pd(-0.0));
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE Zmm<K> vsqrt(const Zmm<K>& a) {
+    Zmm<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm512_sqrt_pd(a.v[k]);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE Zmm<K> vabs(const Zmm<K>& a) {
+    Zmm<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm512_andnot_pd(_mm512_set1_pd(-0.0), a.v[k]);
+    return r;
+}
+// the comparisons of C++ (ordered, but != unordered: true for a NaN), as Wide's
+#define SEEPDEM_ZMM_CMP(name, pred)                                                                \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE ZmmMask<K> name(const Zmm<K>& a, const Zmm<K>& b) {                            \
+        ZmmMask<K> r;                                                                              \
+        for (int k = 0; k < K; ++k) r.v[k] = _mm512_cmp_pd_mask(a.v[k], b.v[k], pred);             \
+        return r;                                                                                  \
+    }                                                                                              \
+    template <int K>                                                                               \
+    SEEPDEM_INLINE ZmmMask<K> name(const Zmm<K>& a, double b) { return name(a, Zmm<K>(b)); }
+SEEPDEM_ZMM_CMP(lt, _CMP_LT_OQ)
+SEEPDEM_ZMM_CMP(gt, _CMP_GT_OQ)
+SEEPDEM_ZMM_CMP(eq, _CMP_EQ_OQ)
+SEEPDEM_ZMM_CMP(ne, _CMP_NEQ_UQ)
+#undef SEEPDEM_ZMM_CMP
+template <int K>
+SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, const Zmm<K>& a, const Zmm<K>& b) {
+    Zmm<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = _mm512_mask_blend_pd(m.v[k], b.v[k], a.v[k]);   // a where m is set
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, const Zmm<K>& a, double b) { return sel(m, a, Zmm<K>(b)); }
+template <int K>
+SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, double a, const Zmm<K>& b) { return sel(m, Zmm<K>(a), b); }
+template <int K>
+SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, double a, double b) { return sel(m, Zmm<K>(a), Zmm<K>(b)); }
+template <int K>
+SEEPDEM_INLINE ZmmMask<K> mand(const ZmmMask<K>& a, const ZmmMask<K>& b) {
+    ZmmMask<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = static_cast<__mmask8>(a.v[k] & b.v[k]);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE ZmmMask<K> mor(const ZmmMask<K>& a, const ZmmMask<K>& b) {
+    ZmmMask<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = static_cast<__mmask8>(a.v[k] | b.v[k]);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE ZmmMask<K> mnot(const ZmmMask<K>& a) {
+    ZmmMask<K> r;
+    for (int k = 0; k < K; ++k) r.v[k] = static_cast<__mmask8>(~a.v[k]);
+    return r;
+}
+template <>
+SEEPDEM_INLINE Zmm<kWide512> ldv<Zmm<kWide512>>(const double* p) {
+    Zmm<kWide512> r;
+    for (int k = 0; k < kWide512; ++k) r.v[k] = _mm512_loadu_pd(p + 8 * k);
+    return r;
+}
+template <int K>
+SEEPDEM_INLINE void st(double* p, const Zmm<K>& a) {
+    for (int k = 0; k < K; ++k) _mm512_storeu_pd(p + 8 * k, a.v[k]);
+}
+#endif
+
 // limit_vector, branch-free: (x, y, z) scaled to length `limit` when longer; returns whether it was.
 template <class V>
 SEEPDEM_INLINE auto limit_lane(V& x, V& y, V& z, const V& limit) {
@@ -375,18 +485,24 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     st(b.t2z + p, t2z);
 }
 
-// Lanes [0, n) of b: in Wide<kWide> calls while 4 kWide lanes remain, the rest one at a time
-// (a loop the compiler vectorises).
+// Lanes [0, n) of b: in Zmm<kWide512> calls while 8 kWide512 lanes remain (width permitting),
+// then in Wide<kWide> calls while 4 kWide remain, the rest one at a time (a loop the compiler
+// vectorises).
 template <bool Roll, bool Bond, bool Mod, int Dash>
-void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
+void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int width) {
     const BatchConsts c(pm, b.mcoef);
     // (R3, ContactBatch::mass_r3: an instance of its own, as a select on it made control flow
     // that stopped the vectoriser; bonded batches never have it)
     const auto run = [&](auto r3) {
         constexpr bool R3 = decltype(r3)::value;
         int p = 0;
+#if defined(SEEPDEM_WIDE512_BATCH)
+        if (width >= 8 * kWide512)
+            for (; p + 8 * kWide512 <= n; p += 8 * kWide512) lanes<Zmm<kWide512>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+#endif
 #if defined(SEEPDEM_WIDE_BATCH)
-        for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<kWide>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+        if (width >= 4 * kWide)
+            for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<kWide>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
 #endif
         for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
     };
@@ -403,35 +519,45 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt) {
 
 // the instance of batch_loop for the model's stiffness and dashpots (see there)
 template <bool Roll, bool Bond>
-void batch_for(ContactBatch& b, int n, const ContactParams& pm, double dt) {
+void batch_for(ContactBatch& b, int n, const ContactParams& pm, double dt, int width) {
     const bool visc = pm.damping == kDampViscous;
     const int dash = !visc ? 0 : (pm.beta_s > 0.0 ? 2 : (pm.beta_n > 0.0 ? 1 : 0));
     if (pm.from_modulus != 0) {
-        if (dash == 0) batch_loop<Roll, Bond, true, 0>(b, n, pm, dt);
-        else if (dash == 1) batch_loop<Roll, Bond, true, 1>(b, n, pm, dt);
-        else batch_loop<Roll, Bond, true, 2>(b, n, pm, dt);
+        if (dash == 0) batch_loop<Roll, Bond, true, 0>(b, n, pm, dt, width);
+        else if (dash == 1) batch_loop<Roll, Bond, true, 1>(b, n, pm, dt, width);
+        else batch_loop<Roll, Bond, true, 2>(b, n, pm, dt, width);
     } else {
-        if (dash == 0) batch_loop<Roll, Bond, false, 0>(b, n, pm, dt);
-        else if (dash == 1) batch_loop<Roll, Bond, false, 1>(b, n, pm, dt);
-        else batch_loop<Roll, Bond, false, 2>(b, n, pm, dt);
+        if (dash == 0) batch_loop<Roll, Bond, false, 0>(b, n, pm, dt, width);
+        else if (dash == 1) batch_loop<Roll, Bond, false, 1>(b, n, pm, dt, width);
+        else batch_loop<Roll, Bond, false, 2>(b, n, pm, dt, width);
     }
 }
 
-template <bool Rolling>
-void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    if (Rolling && pm.rolling == kRollRRLinear) batch_for<true, false>(b, n, pm, dt);
-    else batch_for<false, false>(b, n, pm, dt);
+int batch_lanes_max() {
+#if defined(SEEPDEM_WIDE512_BATCH)
+    return 8 * kWide512;
+#elif defined(SEEPDEM_WIDE_BATCH)
+    return 4 * kWide;
+#else
+    return 1;
+#endif
 }
 
 template <bool Rolling>
-void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt) {
-    if (Rolling && pm.rolling == kRollRRLinear) batch_for<true, true>(b, n, pm, dt);
-    else batch_for<false, true>(b, n, pm, dt);
+void plain_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt, int lanes) {
+    if (Rolling && pm.rolling == kRollRRLinear) batch_for<true, false>(b, n, pm, dt, lanes);
+    else batch_for<false, false>(b, n, pm, dt, lanes);
 }
 
-template void plain_contact_batch<false>(ContactBatch&, int, const ContactParams&, double);
-template void plain_contact_batch<true>(ContactBatch&, int, const ContactParams&, double);
-template void bonded_contact_batch<false>(ContactBatch&, int, const ContactParams&, double);
-template void bonded_contact_batch<true>(ContactBatch&, int, const ContactParams&, double);
+template <bool Rolling>
+void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt, int lanes) {
+    if (Rolling && pm.rolling == kRollRRLinear) batch_for<true, true>(b, n, pm, dt, lanes);
+    else batch_for<false, true>(b, n, pm, dt, lanes);
+}
+
+template void plain_contact_batch<false>(ContactBatch&, int, const ContactParams&, double, int);
+template void plain_contact_batch<true>(ContactBatch&, int, const ContactParams&, double, int);
+template void bonded_contact_batch<false>(ContactBatch&, int, const ContactParams&, double, int);
+template void bonded_contact_batch<true>(ContactBatch&, int, const ContactParams&, double, int);
 
 }  // namespace seepdem

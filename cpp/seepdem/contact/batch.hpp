@@ -4,7 +4,7 @@
 // pass of the engine (engine.cpp): the touching pairs of a run of rows are gathered into the
 // local arrays of a ContactBatch (structure of arrays), plain_contact_batch evaluates them
 // branch-free (both sides of every branch computed, one selected; vectorised by the compiler,
-// or with AVX two vectors of four pairs at a time, batch.cpp), and the engine scatters the
+// or with AVX two vectors of four pairs at a time, with AVX-512 two of eight, batch.cpp), and the engine scatters the
 // forces back in entry order.  A batch holds the pairs of one contact model (a pair of another
 // model closes it first), so the model's coefficients are the loop's constants.
 //
@@ -73,17 +73,23 @@ struct alignas(64) ContactBatch {
     }
 };
 
+// The most pairs one call of the lane arithmetic takes in this build: 16 (AVX-512: two vectors
+// of eight), 8 (AVX: two of four) or 1 (one pair a call, in a loop the compiler vectorises).
+// Every width gives the same numbers (the same IEEE operations lane by lane).
+int batch_lanes_max();
+
 // Evaluate lanes [0, n) of b, pairs that all touch and all have the contact model p, advancing
-// the springs by dt.  Rolling = false: kernel_mode(p) == kKernelPlain (the m arrays unused);
-// true: kernel_mode(p) <= kKernelRolling, the rrlinear moment (if p has it) in m.
+// the springs by dt, at most `lanes` pairs a call (16, 8 or 1, capped at batch_lanes_max()).
+// Rolling = false: kernel_mode(p) == kKernelPlain (the m arrays unused); true: kernel_mode(p)
+// <= kKernelRolling, the rrlinear moment (if p has it) in m.
 template <bool Rolling>
-void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt);
+void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes = 16);
 
 // The same with the parallel bond of p (p.bond == kBondParallel) on the lanes with hasb = 1,
 // added as the force pass adds parallel_bond_part to the contact (contact/evaluate.hpp), its
 // strengths tested (broke; a broken bond carries nothing and its state is zeroed).  Lanes
 // with touch = 0 are bonded gaps: the bond alone (their shear spring out is meaningless).
 template <bool Rolling>
-void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt);
+void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes = 16);
 
 }  // namespace seepdem
