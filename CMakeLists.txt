@@ -54,12 +54,11 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # branch-free drag-law loop vectorises; no FMA contraction, so that the vector and scalar
   # paths do the same IEEE operations (bit-identical results). None of the three changes a value.
   # The batched plain contact kernel (contact/batch.hpp): the same three, for the same reasons,
-  # and 512-bit vectors where the CPU has AVX-512 (a no-op elsewhere).  With AVX the batch runs
-  # in batch.cpp's Wide<2> (two 256-bit vectors side by side) and only a batch's last lanes, fewer
-  # than 8, go through the compiler-vectorised loop that the preference widens; on the Zen 5
-  # machines it once gave rrlinear beds about 25 % (8 lanes a vector instead of 4), before
-  # Wide<2>; not re-measured there since.  The lanes' operations are the same IEEE ones at any
-  # width (bit-identical results).
+  # and 512-bit vectors where the CPU has AVX-512 (a no-op elsewhere).  With AVX-512 the batch
+  # runs in batch.cpp's Zmm<2> (two 512-bit vectors side by side), with AVX in its Wide<2> (two
+  # 256-bit ones), and only a batch's last lanes, fewer than 8, go through the compiler-vectorised
+  # loop that the preference widens.  The lanes' operations are the same IEEE ones at any width
+  # (bit-identical results).
   set_source_files_properties(cpp/seepdem/contact/batch.cpp PROPERTIES
     COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off;-mprefer-vector-width=512")
   set_source_files_properties(cpp/seepdem/coupling/fluid_kernel.cpp PROPERTIES

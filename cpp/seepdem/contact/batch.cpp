@@ -20,7 +20,7 @@ namespace {
 // The lane arithmetic is written once (lanes<V>, below) over a lane type V: double, one pair
 // per call (the loop over pairs the compiler vectorises, as before), or, where the CPU has AVX,
 // Wide<K>: 4 K pairs per call in K vectors of four, every operation issued for the K vectors
-// side by side.  The kernel is a chain of six divisions and square roots a pair (the
+// side by side (and where it has AVX-512, Zmm<K>: 8 K pairs in K vectors of eight).  The kernel is a chain of six divisions and square roots a pair (the
 // distance, its inverse, the spring's turn, its Coulomb limit), and one vector of four pairs
 // at a time left the core waiting on it; K independent vectors in flight fill those waits.
 // Each lane does the same IEEE operations in the same order in either type (the selects are
