@@ -55,7 +55,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # paths do the same IEEE operations (bit-identical results). None of the three changes a value.
   # The batched plain contact kernel (contact/batch.hpp): the same three, for the same reasons,
   # and 512-bit vectors where the CPU has AVX-512 (a no-op elsewhere).  With AVX-512 the batch
-  # runs in batch.cpp's Zmm<2> (two 512-bit vectors side by side), with AVX in its Wide<2> (two
+  # runs in batch.cpp's Wide<Avx512, 2> (two 512-bit vectors side by side), with AVX in its Wide<Avx, 2> (two
   # 256-bit ones), and only a batch's last lanes, fewer than 8, go through the compiler-vectorised
   # loop that the preference widens.  The lanes' operations are the same IEEE ones at any width
   # (bit-identical results).

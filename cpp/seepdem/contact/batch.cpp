@@ -19,8 +19,9 @@ namespace {
 
 // The lane arithmetic is written once (lanes<V>, below) over a lane type V: double, one pair
 // per call (the loop over pairs the compiler vectorises, as before), or, where the CPU has AVX,
-// Wide<K>: 4 K pairs per call in K vectors of four, every operation issued for the K vectors
-// side by side (and where it has AVX-512, Zmm<K>: 8 K pairs in K vectors of eight).  The kernel is a chain of six divisions and square roots a pair (the
+// Wide<Avx, K>: 4 K pairs per call in K vectors of four, every operation issued for the K
+// vectors side by side (and where it has AVX-512, Wide<Avx512, K>: 8 K pairs in K vectors of
+// eight).  The kernel is a chain of six divisions and square roots a pair (the
 // distance, its inverse, the spring's turn, its Coulomb limit), and one vector of four pairs
 // at a time left the core waiting on it; K independent vectors in flight fill those waits.
 // Each lane does the same IEEE operations in the same order in either type (the selects are
@@ -39,226 +40,144 @@ SEEPDEM_INLINE bool mnot(bool a) { return !a; }
 template <class V>
 SEEPDEM_INLINE V splat(double s) { return V(s); }
 template <class V>
-SEEPDEM_INLINE V ldv(const double* p);   // lanes p[0 ..] of V
+SEEPDEM_INLINE V ldv(const double* p) { return V::load(p); }   // lanes p[0 ..] of V
 template <>
 SEEPDEM_INLINE double ldv<double>(const double* p) { return *p; }
 
 #if defined(__AVX__) && !defined(SEEPDEM_NO_WIDE_BATCH)
 #define SEEPDEM_WIDE_BATCH 1
+// The registers: a vector of doubles (R) and a mask (M), with the operations the lanes use, the
+// comparisons those of C++ (ordered, but != unordered: true for a NaN), sel(m, a, b) a where m.
+struct Avx {   // four doubles; the mask a vector of all-ones or zero lanes
+    using R = __m256d;
+    using M = __m256d;
+    static constexpr int width = 4;
+    static R set1(double s) { return _mm256_set1_pd(s); }
+    static R load(const double* p) { return _mm256_loadu_pd(p); }
+    static void store(double* p, R a) { _mm256_storeu_pd(p, a); }
+    static R add(R a, R b) { return _mm256_add_pd(a, b); }
+    static R sub(R a, R b) { return _mm256_sub_pd(a, b); }
+    static R mul(R a, R b) { return _mm256_mul_pd(a, b); }
+    static R div(R a, R b) { return _mm256_div_pd(a, b); }
+    static R sqrt(R a) { return _mm256_sqrt_pd(a); }
+    static R neg(R a) { return _mm256_xor_pd(a, _mm256_set1_pd(-0.0)); }   // a sign flip, as the scalar negation
+    static R abs(R a) { return _mm256_andnot_pd(_mm256_set1_pd(-0.0), a); }
+    template <int P>
+    static M cmp(R a, R b) { return _mm256_cmp_pd(a, b, P); }
+    static R sel(M m, R a, R b) { return _mm256_blendv_pd(b, a, m); }
+    static M mand(M a, M b) { return _mm256_and_pd(a, b); }
+    static M mor(M a, M b) { return _mm256_or_pd(a, b); }
+    static M mnot(M a) { return _mm256_xor_pd(a, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))); }
+};
 // vectors of four pairs a call: the kernel's share of the force pass on goaf_settled (1 thread,
 // perf) was 19.3 % with one, 17.1 % with two, 18.3 % with four (more spills)
 constexpr int kWide = 2;
 
-template <int K>
+#if defined(__AVX512F__) && defined(__AVX512DQ__) && !defined(SEEPDEM_NO_WIDE512_BATCH)
+#define SEEPDEM_WIDE512_BATCH 1
+struct Avx512 {   // eight doubles; the mask a bit per lane
+    using R = __m512d;
+    using M = __mmask8;
+    static constexpr int width = 8;
+    static R set1(double s) { return _mm512_set1_pd(s); }
+    static R load(const double* p) { return _mm512_loadu_pd(p); }
+    static void store(double* p, R a) { _mm512_storeu_pd(p, a); }
+    static R add(R a, R b) { return _mm512_add_pd(a, b); }
+    static R sub(R a, R b) { return _mm512_sub_pd(a, b); }
+    static R mul(R a, R b) { return _mm512_mul_pd(a, b); }
+    static R div(R a, R b) { return _mm512_div_pd(a, b); }
+    static R sqrt(R a) { return _mm512_sqrt_pd(a); }
+    static R neg(R a) { return _mm512_xor_pd(a, _mm512_set1_pd(-0.0)); }
+    static R abs(R a) { return _mm512_andnot_pd(_mm512_set1_pd(-0.0), a); }
+    template <int P>
+    static M cmp(R a, R b) { return _mm512_cmp_pd_mask(a, b, P); }
+    static R sel(M m, R a, R b) { return _mm512_mask_blend_pd(m, b, a); }
+    static M mand(M a, M b) { return static_cast<M>(a & b); }
+    static M mor(M a, M b) { return static_cast<M>(a | b); }
+    static M mnot(M a) { return static_cast<M>(~a); }
+};
+// (the same two vectors a call: the kernel's chain of divisions and square roots)
+constexpr int kWide512 = 2;
+#endif
+
+// Wide<T, K>: K registers T of pairs side by side, every operation issued for the K of them
+template <class T, int K>
 struct Wide {
-    __m256d v[K];
+    typename T::R v[K];
     Wide() = default;
     explicit Wide(double s) {
-        for (int k = 0; k < K; ++k) v[k] = _mm256_set1_pd(s);
+        for (int k = 0; k < K; ++k) v[k] = T::set1(s);
+    }
+    static Wide load(const double* p) {
+        Wide r;
+        for (int k = 0; k < K; ++k) r.v[k] = T::load(p + T::width * k);
+        return r;
     }
 };
-template <int K>
+template <class T, int K>
 struct WideMask {
-    __m256d v[K];
+    typename T::M v[K];
 };
+// (r, of the function's type, from an expression of k: the registers one by one)
+#define SEEPDEM_WIDE_MAP(...)                                                                      \
+    for (int k = 0; k < K; ++k) r.v[k] = __VA_ARGS__;                                              \
+    return r;
 #define SEEPDEM_WIDE_OP(op, fn)                                                                    \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE Wide<K> operator op(const Wide<K>& a, const Wide<K>& b) {                      \
-        Wide<K> r;                                                                                 \
-        for (int k = 0; k < K; ++k) r.v[k] = fn(a.v[k], b.v[k]);                                   \
-        return r;                                                                                  \
+    template <class T, int K>                                                                      \
+    SEEPDEM_INLINE Wide<T, K> operator op(const Wide<T, K>& a, const Wide<T, K>& b) {             \
+        Wide<T, K> r; SEEPDEM_WIDE_MAP(T::fn(a.v[k], b.v[k]))                                        \
     }                                                                                              \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE Wide<K> operator op(double a, const Wide<K>& b) { return Wide<K>(a) op b; }   \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE Wide<K> operator op(const Wide<K>& a, double b) { return a op Wide<K>(b); }
-SEEPDEM_WIDE_OP(+, _mm256_add_pd)
-SEEPDEM_WIDE_OP(-, _mm256_sub_pd)
-SEEPDEM_WIDE_OP(*, _mm256_mul_pd)
-SEEPDEM_WIDE_OP(/, _mm256_div_pd)
+    template <class T, int K>                                                                      \
+    SEEPDEM_INLINE Wide<T, K> operator op(double a, const Wide<T, K>& b) { return Wide<T, K>(a) op b; } \
+    template <class T, int K>                                                                      \
+    SEEPDEM_INLINE Wide<T, K> operator op(const Wide<T, K>& a, double b) { return a op Wide<T, K>(b); }
+SEEPDEM_WIDE_OP(+, add)
+SEEPDEM_WIDE_OP(-, sub)
+SEEPDEM_WIDE_OP(*, mul)
+SEEPDEM_WIDE_OP(/, div)
 #undef SEEPDEM_WIDE_OP
-template <int K>
-SEEPDEM_INLINE Wide<K> operator-(const Wide<K>& a) {   // a sign flip, as the scalar negation
-    Wide<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm256_xor_pd(a.v[k], _mm256_set1_pd(-0.0));
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE Wide<K> vsqrt(const Wide<K>& a) {
-    Wide<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm256_sqrt_pd(a.v[k]);
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE Wide<K> vabs(const Wide<K>& a) {
-    Wide<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm256_andnot_pd(_mm256_set1_pd(-0.0), a.v[k]);
-    return r;
-}
-// the comparisons of C++ (ordered, but != unordered: true for a NaN)
+template <class T, int K>
+SEEPDEM_INLINE Wide<T, K> operator-(const Wide<T, K>& a) { Wide<T, K> r; SEEPDEM_WIDE_MAP(T::neg(a.v[k])) }
+template <class T, int K>
+SEEPDEM_INLINE Wide<T, K> vsqrt(const Wide<T, K>& a) { Wide<T, K> r; SEEPDEM_WIDE_MAP(T::sqrt(a.v[k])) }
+template <class T, int K>
+SEEPDEM_INLINE Wide<T, K> vabs(const Wide<T, K>& a) { Wide<T, K> r; SEEPDEM_WIDE_MAP(T::abs(a.v[k])) }
 #define SEEPDEM_WIDE_CMP(name, pred)                                                               \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE WideMask<K> name(const Wide<K>& a, const Wide<K>& b) {                         \
-        WideMask<K> r;                                                                             \
-        for (int k = 0; k < K; ++k) r.v[k] = _mm256_cmp_pd(a.v[k], b.v[k], pred);                  \
-        return r;                                                                                  \
+    template <class T, int K>                                                                      \
+    SEEPDEM_INLINE WideMask<T, K> name(const Wide<T, K>& a, const Wide<T, K>& b) {                \
+        WideMask<T, K> r; SEEPDEM_WIDE_MAP(T::template cmp<pred>(a.v[k], b.v[k]))                    \
     }                                                                                              \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE WideMask<K> name(const Wide<K>& a, double b) { return name(a, Wide<K>(b)); }
+    template <class T, int K>                                                                      \
+    SEEPDEM_INLINE WideMask<T, K> name(const Wide<T, K>& a, double b) { return name(a, Wide<T, K>(b)); }
 SEEPDEM_WIDE_CMP(lt, _CMP_LT_OQ)
 SEEPDEM_WIDE_CMP(gt, _CMP_GT_OQ)
 SEEPDEM_WIDE_CMP(eq, _CMP_EQ_OQ)
 SEEPDEM_WIDE_CMP(ne, _CMP_NEQ_UQ)
 #undef SEEPDEM_WIDE_CMP
-template <int K>
-SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, const Wide<K>& a, const Wide<K>& b) {
-    Wide<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm256_blendv_pd(b.v[k], a.v[k], m.v[k]);
-    return r;
+template <class T, int K>
+SEEPDEM_INLINE Wide<T, K> sel(const WideMask<T, K>& m, const Wide<T, K>& a, const Wide<T, K>& b) {
+    Wide<T, K> r; SEEPDEM_WIDE_MAP(T::sel(m.v[k], a.v[k], b.v[k]))
 }
-template <int K>
-SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, const Wide<K>& a, double b) { return sel(m, a, Wide<K>(b)); }
-template <int K>
-SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, double a, const Wide<K>& b) { return sel(m, Wide<K>(a), b); }
-template <int K>
-SEEPDEM_INLINE Wide<K> sel(const WideMask<K>& m, double a, double b) { return sel(m, Wide<K>(a), Wide<K>(b)); }
-template <int K>
-SEEPDEM_INLINE WideMask<K> mand(const WideMask<K>& a, const WideMask<K>& b) {
-    WideMask<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm256_and_pd(a.v[k], b.v[k]);
-    return r;
+template <class T, int K>
+SEEPDEM_INLINE Wide<T, K> sel(const WideMask<T, K>& m, const Wide<T, K>& a, double b) { return sel(m, a, Wide<T, K>(b)); }
+template <class T, int K>
+SEEPDEM_INLINE Wide<T, K> sel(const WideMask<T, K>& m, double a, const Wide<T, K>& b) { return sel(m, Wide<T, K>(a), b); }
+template <class T, int K>
+SEEPDEM_INLINE Wide<T, K> sel(const WideMask<T, K>& m, double a, double b) { return sel(m, Wide<T, K>(a), Wide<T, K>(b)); }
+template <class T, int K>
+SEEPDEM_INLINE WideMask<T, K> mand(const WideMask<T, K>& a, const WideMask<T, K>& b) {
+    WideMask<T, K> r; SEEPDEM_WIDE_MAP(T::mand(a.v[k], b.v[k]))
 }
-template <int K>
-SEEPDEM_INLINE WideMask<K> mor(const WideMask<K>& a, const WideMask<K>& b) {
-    WideMask<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm256_or_pd(a.v[k], b.v[k]);
-    return r;
+template <class T, int K>
+SEEPDEM_INLINE WideMask<T, K> mor(const WideMask<T, K>& a, const WideMask<T, K>& b) {
+    WideMask<T, K> r; SEEPDEM_WIDE_MAP(T::mor(a.v[k], b.v[k]))
 }
-template <int K>
-SEEPDEM_INLINE WideMask<K> mnot(const WideMask<K>& a) {
-    WideMask<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm256_xor_pd(a.v[k], _mm256_castsi256_pd(_mm256_set1_epi64x(-1)));
-    return r;
-}
-template <>
-SEEPDEM_INLINE Wide<kWide> ldv<Wide<kWide>>(const double* p) {
-    Wide<kWide> r;
-    for (int k = 0; k < kWide; ++k) r.v[k] = _mm256_loadu_pd(p + 4 * k);
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE void st(double* p, const Wide<K>& a) {
-    for (int k = 0; k < K; ++k) _mm256_storeu_pd(p + 4 * k, a.v[k]);
-}
-#endif
-
-#if defined(__AVX512F__) && defined(__AVX512DQ__) && defined(SEEPDEM_WIDE_BATCH) && !defined(SEEPDEM_NO_WIDE512_BATCH)
-#define SEEPDEM_WIDE512_BATCH 1
-// Where the CPU has AVX-512 (F and DQ): Zmm<K>, 8 K pairs a call in K vectors of eight, the
-// same operations lane by lane as Wide<K> and double (the selects are mask blends): the same
-// numbers
-constexpr int kWide512 = 2;
-
-template <int K>
-struct Zmm {
-    __m512d v[K];
-    Zmm() = default;
-    explicit Zmm(double s) {
-        for (int k = 0; k < K; ++k) v[k] = _mm512_set1_pd(s);
-    }
-};
-template <int K>
-struct ZmmMask {
-    __mmask8 v[K];
-};
-#define SEEPDEM_ZMM_OP(op, fn)                                                                     \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE Zmm<K> operator op(const Zmm<K>& a, const Zmm<K>& b) {                         \
-        Zmm<K> r;                                                                                  \
-        for (int k = 0; k < K; ++k) r.v[k] = fn(a.v[k], b.v[k]);                                   \
-        return r;                                                                                  \
-    }                                                                                              \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE Zmm<K> operator op(double a, const Zmm<K>& b) { return Zmm<K>(a) op b; }      \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE Zmm<K> operator op(const Zmm<K>& a, double b) { return a op Zmm<K>(b); }
-SEEPDEM_ZMM_OP(+, _mm512_add_pd)
-SEEPDEM_ZMM_OP(-, _mm512_sub_pd)
-SEEPDEM_ZMM_OP(*, _mm512_mul_pd)
-SEEPDEM_ZMM_OP(/, _mm512_div_pd)
-#undef SEEPDEM_ZMM_OP
-template <int K>
-SEEPDEM_INLINE Zmm<K> operator-(const Zmm<K>& a) {   // a sign flip, as the scalar negation
-    Zmm<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm512_xor_pd(a.v[k], _mm512_set1_pd(-0.0));
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE Zmm<K> vsqrt(const Zmm<K>& a) {
-    Zmm<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm512_sqrt_pd(a.v[k]);
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE Zmm<K> vabs(const Zmm<K>& a) {
-    Zmm<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm512_andnot_pd(_mm512_set1_pd(-0.0), a.v[k]);
-    return r;
-}
-// the comparisons of C++ (ordered, but != unordered: true for a NaN), as Wide's
-#define SEEPDEM_ZMM_CMP(name, pred)                                                                \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE ZmmMask<K> name(const Zmm<K>& a, const Zmm<K>& b) {                            \
-        ZmmMask<K> r;                                                                              \
-        for (int k = 0; k < K; ++k) r.v[k] = _mm512_cmp_pd_mask(a.v[k], b.v[k], pred);             \
-        return r;                                                                                  \
-    }                                                                                              \
-    template <int K>                                                                               \
-    SEEPDEM_INLINE ZmmMask<K> name(const Zmm<K>& a, double b) { return name(a, Zmm<K>(b)); }
-SEEPDEM_ZMM_CMP(lt, _CMP_LT_OQ)
-SEEPDEM_ZMM_CMP(gt, _CMP_GT_OQ)
-SEEPDEM_ZMM_CMP(eq, _CMP_EQ_OQ)
-SEEPDEM_ZMM_CMP(ne, _CMP_NEQ_UQ)
-#undef SEEPDEM_ZMM_CMP
-template <int K>
-SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, const Zmm<K>& a, const Zmm<K>& b) {
-    Zmm<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = _mm512_mask_blend_pd(m.v[k], b.v[k], a.v[k]);   // a where m is set
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, const Zmm<K>& a, double b) { return sel(m, a, Zmm<K>(b)); }
-template <int K>
-SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, double a, const Zmm<K>& b) { return sel(m, Zmm<K>(a), b); }
-template <int K>
-SEEPDEM_INLINE Zmm<K> sel(const ZmmMask<K>& m, double a, double b) { return sel(m, Zmm<K>(a), Zmm<K>(b)); }
-template <int K>
-SEEPDEM_INLINE ZmmMask<K> mand(const ZmmMask<K>& a, const ZmmMask<K>& b) {
-    ZmmMask<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = static_cast<__mmask8>(a.v[k] & b.v[k]);
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE ZmmMask<K> mor(const ZmmMask<K>& a, const ZmmMask<K>& b) {
-    ZmmMask<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = static_cast<__mmask8>(a.v[k] | b.v[k]);
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE ZmmMask<K> mnot(const ZmmMask<K>& a) {
-    ZmmMask<K> r;
-    for (int k = 0; k < K; ++k) r.v[k] = static_cast<__mmask8>(~a.v[k]);
-    return r;
-}
-template <>
-SEEPDEM_INLINE Zmm<kWide512> ldv<Zmm<kWide512>>(const double* p) {
-    Zmm<kWide512> r;
-    for (int k = 0; k < kWide512; ++k) r.v[k] = _mm512_loadu_pd(p + 8 * k);
-    return r;
-}
-template <int K>
-SEEPDEM_INLINE void st(double* p, const Zmm<K>& a) {
-    for (int k = 0; k < K; ++k) _mm512_storeu_pd(p + 8 * k, a.v[k]);
+template <class T, int K>
+SEEPDEM_INLINE WideMask<T, K> mnot(const WideMask<T, K>& a) { WideMask<T, K> r; SEEPDEM_WIDE_MAP(T::mnot(a.v[k])) }
+#undef SEEPDEM_WIDE_MAP
+template <class T, int K>
+SEEPDEM_INLINE void st(double* p, const Wide<T, K>& a) {
+    for (int k = 0; k < K; ++k) T::store(p + T::width * k, a.v[k]);
 }
 #endif
 
@@ -288,7 +207,7 @@ struct BatchConsts {
           pbks(pm.pb_ks), pbten(pm.pb_ten), pbcoh(pm.pb_coh), pbtanfa(pm.pb_tanfa), pbmcf(pm.pb_mcf), mcoef(mc) {}
 };
 
-// Lanes p .. of b (one, or 4 K for Wide<K>).  Roll: the model has rrlinear rolling
+// Lanes p .. of b (one, or T::width K for Wide<T, K>).  Roll: the model has rrlinear rolling
 // resistance; Bond: a parallel bond on the lanes with hasb.  Mod: the stiffnesses come from
 // the modulus (from_modulus); Dash: the dashpots there are (0: none, 1: the normal one, 2:
 // any; viscous, batch_for).  Compiled once per case, as the compiler would not unswitch them:
@@ -485,8 +404,8 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     st(b.t2z + p, t2z);
 }
 
-// Lanes [0, n) of b: in Zmm<kWide512> calls while 8 kWide512 lanes remain (width permitting),
-// then in Wide<kWide> calls while 4 kWide remain, the rest one at a time (a loop the compiler
+// Lanes [0, n) of b: in Wide<Avx512, kWide512> calls while 8 kWide512 lanes remain (width
+// permitting), then in Wide<Avx, kWide> calls while 4 kWide remain, the rest one at a time (a loop the compiler
 // vectorises).
 template <bool Roll, bool Bond, bool Mod, int Dash>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int width) {
@@ -498,11 +417,11 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int 
         int p = 0;
 #if defined(SEEPDEM_WIDE512_BATCH)
         if (width >= 8 * kWide512)
-            for (; p + 8 * kWide512 <= n; p += 8 * kWide512) lanes<Zmm<kWide512>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+            for (; p + 8 * kWide512 <= n; p += 8 * kWide512) lanes<Wide<Avx512, kWide512>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
 #endif
 #if defined(SEEPDEM_WIDE_BATCH)
         if (width >= 4 * kWide)
-            for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<kWide>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+            for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<Avx, kWide>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
 #endif
         for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
     };
