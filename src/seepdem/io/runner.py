@@ -309,7 +309,9 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
     bar = Progress(end - m.step, exact=state["exact"], interval=output["progress_interval"]) \
         if (progress if progress is not None else not quiet) else None
     first = m.step
+
     def take_snapshot():
+        """The state pickled (the last sane state, for a divergence), and the seconds until the next."""
         t = time.perf_counter()
         blob = pickle.dumps(state, protocol=5)
         now = time.perf_counter()
