@@ -1867,8 +1867,9 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
 
 Engine::SanityScan Engine::sanity_scan(double dt, const Vec3* lo, const Vec3* hi) const {
     const std::int64_t n = balls.size();
-    const int nt = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(std::max(1, nthreads), n / 4096 + 1)));
-    std::vector<SanityScan> part(static_cast<std::size_t>(nt));
+    // (a thread for every 4096 balls at most: a small model is not worth the start of a team)
+    const int nt = static_cast<int>(std::clamp<std::int64_t>(n / 4096 + 1, 1, std::max(1, nthreads)));
+    std::vector<SanityScan> part(static_cast<std::size_t>(nt));   // each thread's, combined in thread order
     const double* x = balls.pos.data();
     const double* v = balls.vel.data();
     const double* r = balls.radius.data();

@@ -170,12 +170,12 @@ public:
     void ensure_forces();              // rebuild / re-evaluate if the state changed since
     double critical_timestep();
     // The run loop's check that the balls are sane (io/runner.py check_divergence), in one
-    // pass over the balls on the engine's threads, nothing allocated: the first ball with a
-    // non-finite position or velocity component, the ball that moves the largest fraction of
-    // its radius in a step of dt (|v| dt / r; the first of equal ones, among the finite balls)
-    // with that fraction, and, with a box (lo, hi), the first ball further outside it than the
-    // box's own size along some axis (-1 where there is none).  The first balls are the same
-    // with any thread count.
+    // pass over the balls on the engine's threads, without per-ball temporaries: the first
+    // ball with a non-finite position or velocity component, the ball that moves the largest
+    // fraction of its radius in a step of dt (|v| dt / r; the first of equal ones, among the
+    // finite balls) with that fraction, and, with a box (lo, hi), the first ball further
+    // outside it than the box's own size along some axis (-1 where there is none).  The first
+    // balls are the same with any thread count.
     struct SanityScan {
         std::int64_t nonfinite = -1, fastest = -1, outside = -1;
         double fraction = 0.0;

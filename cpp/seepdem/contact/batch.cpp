@@ -405,8 +405,8 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
 }
 
 // Lanes [0, n) of b: in Wide<Avx512, kWide512> calls while 8 kWide512 lanes remain (width
-// permitting), then in Wide<Avx, kWide> calls while 4 kWide remain, the rest one at a time (a loop the compiler
-// vectorises).
+// permitting), then in Wide<Avx, kWide> calls while 4 kWide remain, the rest one at a time
+// (a loop the compiler vectorises).
 template <bool Roll, bool Bond, bool Mod, int Dash>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int width) {
     const BatchConsts c(pm, b.mcoef);

@@ -83,13 +83,13 @@ int batch_lanes_max();
 // Rolling = false: kernel_mode(p) == kKernelPlain (the m arrays unused); true: kernel_mode(p)
 // <= kKernelRolling, the rrlinear moment (if p has it) in m.
 template <bool Rolling>
-void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes = 16);
+void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes);
 
 // The same with the parallel bond of p (p.bond == kBondParallel) on the lanes with hasb = 1,
 // added as the force pass adds parallel_bond_part to the contact (contact/evaluate.hpp), its
 // strengths tested (broke; a broken bond carries nothing and its state is zeroed).  Lanes
 // with touch = 0 are bonded gaps: the bond alone (their shear spring out is meaningless).
 template <bool Rolling>
-void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes = 16);
+void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes);
 
 }  // namespace seepdem
