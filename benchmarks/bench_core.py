@@ -9,7 +9,9 @@ see Model.skin).  For each specimen: nwarm untimed steps, then
 `nsteps` timed steps (twice: windows A and B, as the LIGGGHTS decks), printing
 particle-steps per second, ball-ball contacts per particle, engine bytes per particle and the
 share of the threads' time spent waiting at the barrier after the force pass's blocks (wait%:
-the imbalance of the threads' parts; 0 with one thread).
+the imbalance of the threads' parts; 0 with one thread), and that wait by thread (the share of
+each thread's time: one thread that always waits points at a partition, or a core, slower for
+the other).
 
     python benchmarks/bench_core.py                      # all three, all cores
     python benchmarks/bench_core.py goaf_settled --threads 1 --json out.json
@@ -113,6 +115,10 @@ def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repea
                 # the threads' time at the barrier after their blocks, summed over the threads
                 # (0 with one thread): the imbalance of the force pass
                 "wait_s": s1["force_wait"] - s0["force_wait"],
+                # the same by thread: one thread that always waits points at a partition (or a
+                # core) slower for the other
+                "wait_thread_s": [b - a for a, b in zip(s0["force_wait_thread"] or [0.0] * threads,
+                                                        s1["force_wait_thread"])],
                 "bytes_per_particle": m.memory_bytes() / len(rad),
             })
     pps = statistics.median(r["pps"] for r in runs)
@@ -139,7 +145,8 @@ def main(argv=None) -> int:
     print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, model {a.model}, "
           f"skin {a.skin}")
     print(f"{'specimen':14s} {'atoms':>7s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} "
-          f"{'builds':>6s} {'skin':>8s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'wait%':>6s} {'bytes/p':>8s}")
+          f"{'builds':>6s} {'skin':>8s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'wait%':>6s} {'bytes/p':>8s} "
+          f"{'wait% by thread':s}")
     for name in a.specimens:
         r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat, a.model, a.skin)
         results[name] = r
@@ -149,7 +156,8 @@ def main(argv=None) -> int:
                   f"{w['contacts_per_particle']:10.2f} {w['pairs_per_particle']:8.2f} {w['builds']:6d} {w['skin']:8.2e} "
                   f"{100 * w['build_s'] / tot:6.1f} {100 * w['force_s'] / tot:6.1f} "
                   f"{100 * w['integrate_s'] / tot:6.1f} {100 * w['wait_s'] / (a.threads * tot):6.1f} "
-                  f"{w['bytes_per_particle']:8.1f}")
+                  f"{w['bytes_per_particle']:8.1f} "
+                  f"{'/'.join(f'{100 * q / tot:.1f}' for q in w['wait_thread_s']) or '-'}")
         print(f"{name + ' median':14s} {r['atoms']:7d} {r['particle_steps_per_s']:10.3e}")
     print(f"peak RSS of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} MiB")
     if a.json:

@@ -6,6 +6,7 @@
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
 
 #include <algorithm>
 #include <stdexcept>
@@ -158,6 +159,7 @@ void bind_engine(nb::module_& m) {
             nb::dict d;
             d["build"] = e.t_build; d["force"] = e.t_force; d["integrate"] = e.t_integrate;
             d["force_wait"] = e.t_force_wait;
+            d["force_wait_thread"] = e.t_force_wait_thread;
             return d; })
         // --- set-up ---
         .def("set_groups", &Engine::set_groups, nb::arg("ngroups"))

@@ -803,6 +803,7 @@ void Engine::compute_forces_impl(bool advance) {
     const FluidField& ff = fluid;
 
     foreign_.resize(nt);
+    wait_by_thread_.assign(static_cast<std::size_t>(nt), 0.0);
     if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 &&
         static_cast<int>(cbatch_.size()) < nt)
         cbatch_.resize(static_cast<std::size_t>(nt));
@@ -887,6 +888,7 @@ void Engine::compute_forces_impl(bool advance) {
     // reloaded after every store that could alias them (the entry loop's hot loads)
     std::int64_t npend = 0;   // a re-evaluation's first touches (see fresh_pending_)
     std::int64_t merge_change = 0;   // (pmerge) the pass's records gained less those lost
+    bool merge_any = false;          // (pmerge) some block has separations or first touches
     double waited = 0.0;   // the threads' time at the barrier after their blocks (several threads)
 #pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend, waited) \
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
@@ -905,6 +907,7 @@ void Engine::compute_forces_impl(bool advance) {
         fresh_h.clear();
         // the block, its first record and attached bond (the marked entries before it), and its bonds
         std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt, rec = 0, bq = 0, nbq = nt == 1 ? nattached : 0;
+        bool stale = false;   // (ghosts) the copies' lists are not of this list and these blocks
         if (nseg > 0) {
 #pragma omp for schedule(static)
             for (int q = 0; q < nseg; ++q) {
@@ -949,11 +952,14 @@ void Engine::compute_forces_impl(bool advance) {
                 bq += bond_count_[q];
             }
             for (int q = s0; q < s1; ++q) nbq += bond_count_[q];
+            // (every thread finds the same from the bounds it computes itself, without waiting
+            // for the others' block_start_; none changes what they read before the next barrier)
+            if (ghosts) {
+                stale = ghost_builds_ != nl.builds || ghost_bounds_.size() != static_cast<std::size_t>(nt) + 1;
+                for (int q = 0; q <= nt && !stale; ++q) stale = ghost_bounds_[q] != n * bound(q) / nseg;
+            }
         }
         if (ghosts) {
-#pragma omp barrier
-            // (every thread finds the same; none changes what it reads before the next barrier)
-            const bool stale = ghost_builds_ != nl.builds || ghost_bounds_ != block_start_;
             if (stale) {
 #pragma omp barrier
                 // this block's foreign entries: the balls they name (sorted, once each: the
@@ -1330,10 +1336,19 @@ void Engine::compute_forces_impl(bool advance) {
             a[6] += c.kn; a[7] += 1.0;
             a[8] += c.fn_el * dot(g.n, wl.normal);
         }
+        // (the block merge's span: this block's records and their change, known to the others
+        // after the barrier)
+        if (pmerge)
+            merge_span_[t] = {rec_lo, rec - rec_lo,
+                              static_cast<std::int64_t>(fresh_at.size()) - static_cast<std::int64_t>(gone.size())};
         {
             const auto tw = nt > 1 ? Clock::now() : t0;
 #pragma omp barrier
-            if (nt > 1) waited += seconds_since(tw);
+            if (nt > 1) {
+                const double wt = seconds_since(tw);
+                waited += wt;
+                wait_by_thread_[t] = wt;
+            }
         }
         if (fmom) {
             if (fpart) {
@@ -1364,16 +1379,18 @@ void Engine::compute_forces_impl(bool advance) {
         // for the drag laws): per ball the same sum, in the same order, as when added in the loop above
         if (fl) add_fluid_forces(ff, i0, i1, fcell, x, v, r, F);
         if (pmerge) {
-            // this step's separations and first touches, each block's by its thread (the same
-            // records as merge_records; the blocks' ends through a stage, after a barrier)
-            merge_span_[t] = {rec_lo, rec - rec_lo,
-                              static_cast<std::int64_t>(fresh_at.size()) - static_cast<std::int64_t>(gone.size())};
-#pragma omp barrier
 #pragma omp single
             {
-                for (int q = 0; q < nt; ++q) merge_change += merge_span_[q][2];
+                for (int q = 0; q < nt; ++q) {
+                    merge_change += merge_span_[q][2];
+                    merge_any = merge_any || !gone_[q].empty() || !fresh_at_[q].empty();
+                }
                 if (merge_change > 0) nl.resize_records(nl.num_records() + merge_change);
             }   // (a barrier: the history has its room)
+        }
+        if (pmerge && merge_any) {
+            // this step's separations and first touches, each block's by its thread (the same
+            // records as merge_records; the blocks' ends through a stage, after a barrier)
             std::int64_t shift = 0;
             for (int q = 0; q < t; ++q) shift += merge_span_[q][2];
             nl.merge_block(merge_span_[t][0], merge_span_[t][1], shift, gone, fresh_at, fresh_h, merge_runs_[t],
@@ -1414,6 +1431,10 @@ void Engine::compute_forces_impl(bool advance) {
     forces_valid_ = true;
     t_force += seconds_since(t0);
     t_force_wait += waited;
+    if (nt > 1) {
+        if (t_force_wait_thread.size() < static_cast<std::size_t>(nt)) t_force_wait_thread.resize(nt, 0.0);
+        for (int q = 0; q < nt; ++q) t_force_wait_thread[q] += wait_by_thread_[q];
+    }
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
 }

@@ -226,6 +226,9 @@ public:
     // profiling counters [s]; t_force_wait: the time the threads waited for each other in the
     // force pass (at the barrier after their blocks), summed over the threads
     double t_build = 0.0, t_force = 0.0, t_integrate = 0.0, t_force_wait = 0.0;
+    // the same wait by thread (grown to the threads that ran): one thread that always waits
+    // points at a partition, or a core, slower for the other
+    std::vector<double> t_force_wait_thread;
 
 private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);
@@ -251,6 +254,7 @@ private:
         double f[3], t[3];
     };
     std::vector<std::vector<Foreign>> foreign_;
+    std::vector<double> wait_by_thread_;    // this pass's wait at the blocks' barrier, by thread
     std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
     // per thread, in entry order: the records of pairs that separated in the pass, and the
     // first touches (their place among the records, and the history they left); merged into

@@ -206,7 +206,8 @@ def test_thread_counts_agree_to_round_off():
 @pytest.mark.parametrize("threads", [1, 2])
 def test_the_force_pass_wait_timer(threads):
     """stats()["force_wait"]: the threads' time at the force pass's barrier, summed over the
-    threads; none with one thread, and with two at most both threads' share of the pass."""
+    threads; none with one thread, and with two at most both threads' share of the pass.
+    stats()["force_wait_thread"]: the same by thread (a list, empty with one thread)."""
     m = dense_elastic(threads=threads)
     m.dt = 0.2 * m.critical_timestep()
     s0 = m.stats()
@@ -216,8 +217,14 @@ def test_the_force_pass_wait_timer(threads):
     assert force > 0.0
     if threads == 1:
         assert wait == 0.0
+        assert s1["force_wait_thread"] == []
     else:
         assert 0.0 <= wait <= threads * force
+        # by thread: each at most the pass, and together the whole wait
+        by = [b - a for a, b in zip(s0["force_wait_thread"] or [0.0] * threads, s1["force_wait_thread"])]
+        assert len(s1["force_wait_thread"]) == threads
+        assert all(0.0 <= b <= force for b in by)
+        assert sum(by) == pytest.approx(wait, rel=1e-9, abs=1e-12)
 
 
 def test_critical_timestep_single_contact():
