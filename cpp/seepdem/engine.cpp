@@ -889,8 +889,7 @@ void Engine::compute_forces_impl(bool advance) {
     std::int64_t npend = 0;   // a re-evaluation's first touches (see fresh_pending_)
     std::int64_t merge_change = 0;   // (pmerge) the pass's records gained less those lost
     bool merge_any = false;          // (pmerge) some block has separations or first touches
-    double waited = 0.0;   // the threads' time at the barrier after their blocks (several threads)
-#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend, waited) \
+#pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend) \
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
@@ -1344,11 +1343,7 @@ void Engine::compute_forces_impl(bool advance) {
         {
             const auto tw = nt > 1 ? Clock::now() : t0;
 #pragma omp barrier
-            if (nt > 1) {
-                const double wt = seconds_since(tw);
-                waited += wt;
-                wait_by_thread_[t] = wt;
-            }
+            if (nt > 1) wait_by_thread_[t] = seconds_since(tw);
         }
         if (fmom) {
             if (fpart) {
@@ -1430,10 +1425,12 @@ void Engine::compute_forces_impl(bool advance) {
     if (!upd) fresh_pending_ = npend;
     forces_valid_ = true;
     t_force += seconds_since(t0);
-    t_force_wait += waited;
-    if (nt > 1) {
+    if (nt > 1) {   // (the wait summed over the threads in thread order, and by thread)
         if (t_force_wait_thread.size() < static_cast<std::size_t>(nt)) t_force_wait_thread.resize(nt, 0.0);
-        for (int q = 0; q < nt; ++q) t_force_wait_thread[q] += wait_by_thread_[q];
+        for (int q = 0; q < nt; ++q) {
+            t_force_wait += wait_by_thread_[q];
+            t_force_wait_thread[q] += wait_by_thread_[q];
+        }
     }
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
