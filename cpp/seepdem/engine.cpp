@@ -1074,6 +1074,7 @@ void Engine::compute_forces_impl(bool advance) {
                 // store to a force array would reload them
                 double* const Fb = F, * const Tb = T;
                 const std::int64_t lo = i0, hi = i1;
+                Foreign* op = owed.room(static_cast<std::size_t>(nlanes));   // (the lanes owed, in place)
                 for (int p = 0; p < nlanes; ++p) {
                     const std::int64_t i = B.i[p], j = B.j[p];
                     if (Bonds && bbond && B.hasb[p] != 0.0) {
@@ -1112,9 +1113,13 @@ void Engine::compute_forces_impl(bool advance) {
                         add3_packed(Fb, j, -f.x, -f.y, -f.z);
                         add3_packed(Tb, j, B.t2x[p], B.t2y[p], B.t2z[p]);
                     } else {
-                        owed.push_back({j, {-f.x, -f.y, -f.z}, {B.t2x[p], B.t2y[p], B.t2z[p]}});
+                        op->k = j;
+                        op->f[0] = -f.x; op->f[1] = -f.y; op->f[2] = -f.z;
+                        op->t[0] = B.t2x[p]; op->t[1] = B.t2y[p]; op->t[2] = B.t2z[p];
+                        ++op;
                     }
                 }
+                owed.n = static_cast<std::size_t>(op - owed.buf.data());
             };
             // The rows are gathered (gather_rows) in runs that stop where a batch must be
             // evaluated (full, or the next pair has another model); the batch runs between them
@@ -1264,7 +1269,7 @@ void Engine::compute_forces_impl(bool advance) {
                         add3(F, j, -c.f);
                         add3(T, j, c.t2);
                     } else {
-                        owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
+                        owed.push({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
                     }
                 }
             }
@@ -1296,7 +1301,7 @@ void Engine::compute_forces_impl(bool advance) {
                     add3(F, j, -c.f);
                     add3(T, j, c.t2);
                 } else {
-                    owed.push_back({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
+                    owed.push({j, {-c.f.x, -c.f.y, -c.f.z}, {c.t2.x, c.t2.y, c.t2.z}});
                 }
             }
         }
@@ -1359,15 +1364,16 @@ void Engine::compute_forces_impl(bool advance) {
 #pragma omp barrier
         }
         // what the other threads owe this block, in thread order; then the applied and the fluid
-        // forces (the weights came first)
+        // forces (the weights came first); its own list owes only the others' balls
         for (int q = 0; q < nt; ++q)
-            for (const Foreign& o : foreign_[q])
-                if (o.k >= i0 && o.k < i1) {
-                    for (int c = 0; c < 3; ++c) {
-                        F[3 * o.k + c] += o.f[c];
-                        T[3 * o.k + c] += o.t[c];
+            if (q != t)
+                for (const Foreign& o : foreign_[q])
+                    if (o.k >= i0 && o.k < i1) {
+                        for (int c = 0; c < 3; ++c) {
+                            F[3 * o.k + c] += o.f[c];
+                            T[3 * o.k + c] += o.t[c];
+                        }
                     }
-                }
         if (applied != nullptr)
             for (std::int64_t k = 3 * i0; k < 3 * i1; ++k) F[k] += applied[k];
         // the fluid force last, in its own pass (coupling/fluid_kernel.hpp: batched and vectorised
@@ -1413,7 +1419,10 @@ void Engine::compute_forces_impl(bool advance) {
     }
     // keep the per-thread buffers' memory in proportion to their use
     for (auto& f : foreign_)
-        if (f.capacity() > 4 * f.size() + 1024) std::vector<Foreign>(f).swap(f);
+        if (f.buf.size() > 4 * f.n + 1024) {
+            f.buf.resize(f.n);
+            f.buf.shrink_to_fit();
+        }
     // (+ 4096: the room for separations, kGatherRoomMin and more, stays from pass to pass)
     for (auto* lists : {&gone_, &fresh_at_})
         for (auto& f : *lists)
@@ -1960,7 +1969,7 @@ std::vector<double> Engine::fluid_forces() {
 std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     auto cap = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
     std::size_t foreign = 0;
-    for (const auto& f : foreign_) foreign += cap(f);
+    for (const auto& f : foreign_) foreign += cap(f.buf);
     for (const auto& f : gone_) foreign += cap(f);
     for (const auto& f : fresh_at_) foreign += cap(f);
     for (const auto& f : fresh_hist_) foreign += cap(f);

@@ -16,6 +16,7 @@
 // count is bit-identical every time.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <string>
@@ -253,7 +254,26 @@ private:
         std::int64_t k;
         double f[3], t[3];
     };
-    std::vector<std::vector<Foreign>> foreign_;
+    // A thread's owed list: entries [0, n) of buf, whose size is the room (grown, never
+    // cleared).  The batched scatter asks room for a batch and writes its entries in place,
+    // field by field: a push_back of a Foreign built on the stack stalled on the reload of
+    // that copy (a load spanning two stores is not forwarded), 2 % of a 2-thread pass.
+    struct OwedList {
+        std::vector<Foreign> buf;
+        std::size_t n = 0;
+        void clear() { n = 0; }
+        Foreign* room(std::size_t m) {   // room for m more entries from n (valid until the next call)
+            if (buf.size() < n + m) buf.resize(std::max(n + m, 2 * buf.size()));
+            return buf.data() + n;
+        }
+        void push(const Foreign& o) {
+            *room(1) = o;
+            ++n;
+        }
+        const Foreign* begin() const { return buf.data(); }
+        const Foreign* end() const { return buf.data() + n; }
+    };
+    std::vector<OwedList> foreign_;
     std::vector<double> wait_by_thread_;    // this pass's wait at the blocks' barrier, by thread
     std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
     // per thread, in entry order: the records of pairs that separated in the pass, and the
