@@ -367,7 +367,8 @@ void Engine::sort_now() {
     const std::int64_t n = balls.size();
     if (n == 0) return;
     double rmin = *std::min_element(balls.radius.begin(), balls.radius.end());
-    auto order = NeighborList::spatial_order(balls, 2.0 * rmin + nl.skin);
+    // (a slab per thread: the threads' blocks of the force pass meet at planes, spatial_order)
+    auto order = NeighborList::spatial_order(balls, 2.0 * rmin + nl.skin, std::max(1, nthreads));
     std::vector<std::int64_t> old_to_new(n);
     for (std::int64_t k = 0; k < n; ++k) old_to_new[order[k]] = k;
     balls.permute(order);

@@ -424,7 +424,8 @@ def test_ghost_copies_change_no_value(threads, rolling):
         m.cycle(300)
         runs.append((state(m, ids), m._engine.num_ghosts, m._engine.builds))
     (a, na, ba), (b, nb, _) = runs
-    assert na > 50 and nb == 0 and ba > 3   # copies made (and rebuilt), and none without
+    # copies made (and rebuilt), and none without (a slab a thread: the blocks meet at a plane)
+    assert na > 20 and nb == 0 and ba > 3
     for x, y in zip(a[:4], b[:4]):
         assert np.array_equal(x, y)
     for k in ("id1", "id2", "fs", "fn"):

@@ -114,6 +114,27 @@ def test_after_sort_and_delete(rng):
     assert engine_pairs(m) == expect
 
 
+@pytest.mark.parametrize("threads", [2, 3])
+def test_sort_puts_a_slab_per_thread(rng, threads):
+    """With several threads the spatial sort orders the balls by slab first: `threads` slabs of
+    equal counts across the longest extent (x here), each a contiguous run of the order, so the
+    threads' blocks meet at planes; within a slab, the cells' Morton order (not the coordinate)."""
+    m = build(rng, threads=threads)
+    m._engine.sort_now()
+    x = m.balls.position[:, 0]
+    n = len(x)
+    rank = np.argsort(np.argsort(x, kind="stable"), kind="stable")   # (no ties: uniform random)
+    for q in range(threads):
+        run = slice(n * q // threads, n * (q + 1) // threads)
+        assert sorted(rank[run]) == list(range(run.start, run.stop))   # the q-th slab, whole
+        assert not np.all(np.diff(x[run]) >= 0)                          # not sorted by x inside
+    # one thread: the plain Morton order, whose first half is not the lower half in x
+    m1 = build(rng, threads=1)
+    m1._engine.sort_now()
+    x1 = m1.balls.position[:, 0]
+    assert x1[: n // 2].max() > np.sort(x1)[n // 2]
+
+
 def test_wall_candidates(rng):
     m = build(rng, n=400)
     m.add_box_walls([0, 0, 0], [0.12, 0.08, 0.1])

@@ -526,13 +526,37 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     }
 }
 
-std::vector<std::int64_t> NeighborList::spatial_order(const Particles& p, double cell) {
+std::vector<std::int64_t> NeighborList::spatial_order(const Particles& p, double cell, int slabs) {
     const std::int64_t n = p.size();
     std::vector<std::int64_t> order(n);
     if (n == 0) return order;
-    double lo[3] = {p.pos[0], p.pos[1], p.pos[2]};
+    double lo[3] = {p.pos[0], p.pos[1], p.pos[2]}, hi[3] = {lo[0], lo[1], lo[2]};
     for (std::int64_t i = 0; i < n; ++i)
-        for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p.pos[3 * i + a]);
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], p.pos[3 * i + a]);
+            hi[a] = std::max(hi[a], p.pos[3 * i + a]);
+        }
+    // the slabs' bounds: the coordinates of rank n q / slabs along the longest extent (a ball
+    // at a bound is in the slab above it).  With a thread's block in each, the two dense 20k
+    // beds at 2 threads had 63 % and 34 % fewer balls named across the blocks' face (ghosts),
+    // and ran 1.01-1.11x as fast (windows alternated in one process): the Morton curve's first
+    // half is not the bed's lower half, and the face went up and down the curve's steps
+    slabs = static_cast<int>(std::min<std::int64_t>(std::max(slabs, 1), std::min<std::int64_t>(n, 16)));
+    int ax = 0;
+    for (int a = 1; a < 3; ++a)
+        if (hi[a] - lo[a] > hi[ax] - lo[ax]) ax = a;
+    std::vector<double> bounds;
+    if (slabs > 1) {
+        std::vector<double> c(static_cast<std::size_t>(n));
+        for (std::int64_t i = 0; i < n; ++i) c[i] = p.pos[3 * i + ax];
+        for (int q = 1; q < slabs; ++q) {
+            const auto at = c.begin() + n * q / slabs;
+            std::nth_element(c.begin(), at, c.end());
+            bounds.push_back(*at);
+        }
+    }   // (the copy freed before the keys: its peak and theirs do not add)
+    // (with slabs, 20 bits a coordinate, the slab in the 4 bits above the 60 of the code)
+    const double cmax = slabs > 1 ? 1048575.0 : 2097151.0;
     auto spread = [](std::uint64_t v) {   // 21 bits -> every third bit
         v &= 0x1fffff;
         v = (v | v << 32) & 0x1f00000000ffffULL;
@@ -547,9 +571,11 @@ std::vector<std::int64_t> NeighborList::spatial_order(const Particles& p, double
         std::uint64_t c[3];
         for (int a = 0; a < 3; ++a) {
             double q = std::floor((p.pos[3 * i + a] - lo[a]) / cell);
-            c[a] = static_cast<std::uint64_t>(std::min(q, 2097151.0));
+            c[a] = static_cast<std::uint64_t>(std::min(q, cmax));
         }
-        key[i] = {spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2, i};
+        std::uint64_t slab = 0;
+        while (slab < bounds.size() && p.pos[3 * i + ax] >= bounds[slab]) ++slab;
+        key[i] = {slab << 60 | spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2, i};
     }
     std::sort(key.begin(), key.end());
     for (std::int64_t i = 0; i < n; ++i) order[i] = key[i].second;

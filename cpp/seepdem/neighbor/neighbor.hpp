@@ -120,7 +120,10 @@ public:
 
     // Spatial order for cache locality: particles sorted by the Morton code of their cell in
     // a grid of the given cell size (ties by current index, so the order is deterministic).
-    static std::vector<std::int64_t> spatial_order(const Particles& p, double cell);
+    // slabs > 1: first by slab, `slabs` of equal counts across the longest extent of the
+    // positions (the engine's threads take contiguous runs of the order: so their blocks meet
+    // at planes across the bed, not along the Morton curve's staircase), then by Morton code.
+    static std::vector<std::int64_t> spatial_order(const Particles& p, double cell, int slabs = 1);
 };
 
 }  // namespace seepdem
