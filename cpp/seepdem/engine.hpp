@@ -257,7 +257,8 @@ private:
     // A thread's owed list: entries [0, n) of buf, whose size is the room (grown, never
     // cleared).  The batched scatter asks room for a batch and writes its entries in place,
     // field by field: a push_back of a Foreign built on the stack stalled on the reload of
-    // that copy (a load spanning two stores is not forwarded), 2 % of a 2-thread pass.
+    // that copy (a load spanning two stores is not forwarded; perf put 7 % of the force
+    // pass's own samples at 2 threads on it, though the speed-up was below the host's noise).
     struct OwedList {
         std::vector<Foreign> buf;
         std::size_t n = 0;
