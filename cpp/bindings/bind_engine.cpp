@@ -158,7 +158,9 @@ void bind_engine(nb::module_& m) {
         .def_prop_ro("timers", [](const Engine& e) {
             nb::dict d;
             d["build"] = e.t_build; d["force"] = e.t_force; d["integrate"] = e.t_integrate;
-            d["force_wait"] = e.t_force_wait;
+            double wait = 0.0;   // (summed over the threads, in thread order)
+            for (const double q : e.t_force_wait_thread) wait += q;
+            d["force_wait"] = wait;
             d["force_wait_thread"] = e.t_force_wait_thread;
             return d; })
         // --- set-up ---

@@ -1435,12 +1435,9 @@ void Engine::compute_forces_impl(bool advance) {
     if (!upd) fresh_pending_ = npend;
     forces_valid_ = true;
     t_force += seconds_since(t0);
-    if (nt > 1) {   // (the wait summed over the threads in thread order, and by thread)
+    if (nt > 1) {   // (the wait by thread)
         if (t_force_wait_thread.size() < static_cast<std::size_t>(nt)) t_force_wait_thread.resize(nt, 0.0);
-        for (int q = 0; q < nt; ++q) {
-            t_force_wait += wait_by_thread_[q];
-            t_force_wait_thread[q] += wait_by_thread_[q];
-        }
+        for (int q = 0; q < nt; ++q) t_force_wait_thread[q] += wait_by_thread_[q];
     }
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");

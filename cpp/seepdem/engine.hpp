@@ -224,11 +224,11 @@ public:
     // Fluid force on every ball at the current state (no side effects), (N, 3).
     std::vector<double> fluid_forces();
 
-    // profiling counters [s]; t_force_wait: the time the threads waited for each other in the
-    // force pass (at the barrier after their blocks), summed over the threads
-    double t_build = 0.0, t_force = 0.0, t_integrate = 0.0, t_force_wait = 0.0;
-    // the same wait by thread (grown to the threads that ran): one thread that always waits
-    // points at a partition, or a core, slower for the other
+    // profiling counters [s]
+    double t_build = 0.0, t_force = 0.0, t_integrate = 0.0;
+    // the time each thread waited for the others in the force pass (at the barrier after their
+    // blocks; grown to the threads that ran; their sum is stats()'s force_wait): one thread
+    // that always waits points at a partition, or a core, slower for the other
     std::vector<double> t_force_wait_thread;
 
 private:

@@ -541,7 +541,7 @@ std::vector<std::int64_t> NeighborList::spatial_order(const Particles& p, double
     // beds at 2 threads had 63 % and 34 % fewer balls named across the blocks' face (ghosts),
     // and ran 1.01-1.11x as fast (windows alternated in one process): the Morton curve's first
     // half is not the bed's lower half, and the face went up and down the curve's steps
-    slabs = static_cast<int>(std::min<std::int64_t>(std::max(slabs, 1), std::min<std::int64_t>(n, 16)));
+    slabs = static_cast<int>(std::clamp<std::int64_t>(slabs, 1, std::min<std::int64_t>(n, 16)));
     int ax = 0;
     for (int a = 1; a < 3; ++a)
         if (hi[a] - lo[a] > hi[ax] - lo[ax]) ax = a;
