@@ -5,6 +5,7 @@
 #include "batch.hpp"
 
 #include <cmath>
+#include <type_traits>
 
 #if defined(__AVX__)
 #include <immintrin.h>
@@ -68,6 +69,7 @@ struct Avx {   // four doubles; the mask a vector of all-ones or zero lanes
     static M mand(M a, M b) { return _mm256_and_pd(a, b); }
     static M mor(M a, M b) { return _mm256_or_pd(a, b); }
     static M mnot(M a) { return _mm256_xor_pd(a, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))); }
+    static bool none(M a) { return _mm256_movemask_pd(a) == 0; }   // no lane set
 };
 // vectors of four pairs a call: the kernel's share of the force pass on goaf_settled (1 thread,
 // perf) was 19.3 % with one, 17.1 % with two, 18.3 % with four (more spills)
@@ -95,6 +97,7 @@ struct Avx512 {   // eight doubles; the mask a bit per lane
     static M mand(M a, M b) { return static_cast<M>(a & b); }
     static M mor(M a, M b) { return static_cast<M>(a | b); }
     static M mnot(M a) { return static_cast<M>(~a); }
+    static bool none(M a) { return a == 0; }   // no lane set
 };
 // (the same two vectors a call: the kernel's chain of divisions and square roots)
 constexpr int kWide512 = 2;
@@ -176,16 +179,34 @@ template <class T, int K>
 SEEPDEM_INLINE WideMask<T, K> mnot(const WideMask<T, K>& a) { WideMask<T, K> r; SEEPDEM_WIDE_MAP(T::mnot(a.v[k])) }
 #undef SEEPDEM_WIDE_MAP
 template <class T, int K>
+SEEPDEM_INLINE bool none(const WideMask<T, K>& a) {   // no lane of the K registers set
+    bool r = true;
+    for (int k = 0; k < K; ++k) r = r && T::none(a.v[k]);
+    return r;
+}
+template <class T, int K>
 SEEPDEM_INLINE void st(double* p, const Wide<T, K>& a) {
     for (int k = 0; k < K; ++k) T::store(p + T::width * k, a.v[k]);
 }
 #endif
 
 // limit_vector, branch-free: (x, y, z) scaled to length `limit` when longer; returns whether it was.
+// The registers of Wide<T, K> skip the scaling's division and square root when no lane of
+// theirs is over the limit (the selects would keep every lane as it is: the same numbers).  In a
+// settled bed most pairs stick.  Groups of 16 consecutive contacts after 1,000 steps with no lane
+// at the limit: mono_settled 70 % of the shear springs (linear), with rrlinear 87 % of the
+// springs and 75 % of the rolling moments; goaf_settled (wider graded) 5 %, 14 % and 2 %.  Of a
+// pair's six divisions and square roots (nine with rolling resistance) that spares two (four).
+// Measured on mono_settled, in-process alternation: 1.5-3 % more particle-steps/s; perf put
+// 10-13 % fewer samples on the kernel (rrlinear, 1 thread).  (The scalar instance, the loop over
+// a batch's last lanes that the compiler vectorises, keeps no branch.)
 template <class V>
 SEEPDEM_INLINE auto limit_lane(V& x, V& y, V& z, const V& limit) {
     const V s2 = x * x + y * y + z * z;
     const auto slip = gt(s2, limit * limit);
+    if constexpr (!std::is_same_v<V, double>) {
+        if (none(slip)) return slip;
+    }
     const V ls = limit / vsqrt(sel(gt(s2, 0.0), s2, 1.0));
     x = sel(slip, ls * x, x);
     y = sel(slip, ls * y, y);
