@@ -69,14 +69,23 @@ inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, doub
                              const double* __restrict gacc, const float* __restrict ref, double alpha,
                              double dt, double maxd2) {
     double im[3 * kLeapfrogBlock], ii[3 * kLeapfrogBlock], dd[3 * kLeapfrogBlock], wt[3 * kLeapfrogBlock];
-    for (int p = 0; p < nb; ++p) {
-        const double ri = r[i0 + p];
+    double mb[kLeapfrogBlock], ia[kLeapfrogBlock], ib[kLeapfrogBlock];
+    for (int p = 0; p < nb; ++p) {   // the masses (a lookup of the group's coefficient) and weights
         const std::int32_t g = masses.grp[i0 + p];
-        const double m = masses.of(i0 + p, g, ri);
-        const double a = 1.0 / m, b = 1.0 / Particles::inertia(m, ri);
+        mb[p] = masses.of(i0 + p, g, r[i0 + p]);
+        preload_weight(wt, p, mb[p], gacc + 3 * g);
+    }
+    // the divisions in a loop of their own, which vectorises (with the lookup in it, GCC divided
+    // one ball at a time, and the law of motion waited on the divider: perf put a third of its
+    // samples there on the loose goaf, where it is 40 % of the step)
+    for (int p = 0; p < nb; ++p) {
+        ia[p] = 1.0 / mb[p];
+        ib[p] = 1.0 / Particles::inertia(mb[p], r[i0 + p]);
+    }
+    for (int p = 0; p < nb; ++p) {
+        const double a = ia[p], b = ib[p];
         im[3 * p] = a; im[3 * p + 1] = a; im[3 * p + 2] = a;
         ii[3 * p] = b; ii[3 * p + 1] = b; ii[3 * p + 2] = b;
-        preload_weight(wt, p, m, gacc + 3 * g);
     }
     const std::int64_t k0 = 3 * i0;
     for (int q = 0; q < 3 * nb; ++q) {
