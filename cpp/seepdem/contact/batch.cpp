@@ -190,8 +190,8 @@ SEEPDEM_INLINE void st(double* p, const Wide<T, K>& a) {
 }
 #endif
 
-// limit_vector, branch-free: (x, y, z) scaled to length `limit` when longer; returns whether it was.
-// The registers of Wide<T, K> skip the scaling's division and square root when no lane of
+// limit_vector, branch-free per lane: (x, y, z) scaled to length `limit` when longer; returns
+// whether it was.  The registers of Wide<T, K> skip the scaling's division and square root when no lane of
 // theirs is over the limit (the selects would keep every lane as it is: the same numbers).  In a
 // settled bed most pairs stick.  Groups of 16 consecutive contacts after 1,000 steps with no lane
 // at the limit: mono_settled 70 % of the shear springs (linear), with rrlinear 87 % of the

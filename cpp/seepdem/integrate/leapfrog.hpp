@@ -76,8 +76,9 @@ inline double leapfrog_block(std::int64_t i0, int nb, double* __restrict x, doub
         preload_weight(wt, p, mb[p], gacc + 3 * g);
     }
     // the divisions in a loop of their own, which vectorises (with the lookup in it, GCC divided
-    // one ball at a time, and the law of motion waited on the divider: perf put a third of its
-    // samples there on the loose goaf, where it is 40 % of the step)
+    // one ball at a time: perf put about a third of the law of motion's samples on that loop on
+    // the loose goaf, where the law of motion is 40 % of the step; split, its samples fell by
+    // 9-14 %)
     for (int p = 0; p < nb; ++p) {
         ia[p] = 1.0 / mb[p];
         ib[p] = 1.0 / Particles::inertia(mb[p], r[i0 + p]);
