@@ -673,6 +673,25 @@ def _overlap_pairs(x: np.ndarray, r: np.ndarray, lo, hi, max_cells: int = 1 << 2
     return np.concatenate(out) if out else np.zeros((0, 2), dtype=np.int64)
 
 
+def _touching_overlaps(x: np.ndarray, r: np.ndarray, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The overlap r_i + r_j - d_ij of every touching pair (d_ij < r_i + r_j) and the smaller
+    radius of each, found by the engine's neighbour search (a Model of the balls alone, with a
+    contact model whose constants do not matter: only the geometry is read).  The band grids of
+    ``_overlap_pairs`` take the same pairs, but their numpy temporaries grow with the cells a
+    coarse ball's reach spans in a fine band: a 247,000-ball goaf slab took 25 s and 850 MB
+    there, against about half a second here."""
+    from .contact import LinearContact
+    from .model import Model
+    m = Model(threads=threads)
+    m.add_balls(x, r, density=1000.0)
+    m.set_contact(LinearContact(kn=1.0, friction=0.0))
+    c = m.contacts()
+    rr = np.asarray(m.balls.radius)
+    i1, i2 = np.asarray(c["i1"]), np.asarray(c["i2"])
+    ball = i2 >= 0          # (no walls: every contact is between two balls)
+    return np.asarray(c["overlap"])[ball], np.minimum(rr[i1[ball]], rr[i2[ball]])
+
+
 def max_overlap(positions, radii, container: Container | None = None) -> tuple[float, float]:
     """Largest ball-ball overlap r_i + r_j - d_ij, or penetration of the container [m], and
     the largest overlap divided by the smaller radius involved [-]; (0, 0) when nothing
@@ -682,11 +701,10 @@ def max_overlap(positions, radii, container: Container | None = None) -> tuple[f
     if len(r) == 0:
         return 0.0, 0.0
     worst, ratio = 0.0, 0.0
-    p = _overlap_pairs(x, r, x.min(axis=0) - r.max(), x.max(axis=0) + r.max())
-    if len(p):
-        ov = r[p[:, 0]] + r[p[:, 1]] - np.linalg.norm(x[p[:, 0]] - x[p[:, 1]], axis=1)
+    ov, rmin = _touching_overlaps(x, r)
+    if len(ov):
         worst = float(ov.max())
-        ratio = float((ov / np.minimum(r[p[:, 0]], r[p[:, 1]])).max())
+        ratio = float((ov / rmin).max())
     if container is not None:
         pen = container.penetration(x, r)
         worst = max(worst, float(pen.max()))
@@ -893,6 +911,7 @@ def _expand(container, radii, rng, *, max_overlap_ratio, stages, stage_steps, ma
         steps += done
         # back in the original order (the engine re-sorts balls): ids are 0..N-1 in input order
         pos = np.array(m.balls.position[m.index_of(np.arange(len(radii)))])
+        m = None            # (before the next stage's model: not two engines at once)
     if ratio > max_overlap_ratio:
         raise ValueError(
             f"porosity = {porosity!r}: after radius expansion and {steps} relaxation steps the largest "

@@ -79,6 +79,22 @@ def test_max_overlap_against_brute_force(rng):
     assert G.max_overlap(x[:1], r[:1]) == (0.0, 0.0)
 
 
+def test_max_overlap_of_a_wide_grading_against_brute_force(rng):
+    # radii 0.1 .. 2 mm (ratio 20): the engine's size levels see every pair, fine and coarse,
+    # and the pairs are those of the band grids
+    x = rng.uniform(0, 0.02, (600, 3))
+    r = np.exp(rng.uniform(np.log(1e-4), np.log(2e-3), 600))
+    ov, ratio = G.max_overlap(x, r)
+    assert ov == pytest.approx(brute_max_overlap(x, r), rel=1e-12)
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+    rel = (r[:, None] + r[None] - d) / np.minimum(r[:, None], r[None])
+    np.fill_diagonal(rel, -np.inf)
+    assert ratio == pytest.approx(rel.max(), rel=1e-12)
+    over, _ = G._touching_overlaps(x, r)
+    pairs = G._overlap_pairs(x, r, x.min(axis=0) - r.max(), x.max(axis=0) + r.max())
+    assert len(over) == len(pairs) == int(np.count_nonzero(np.triu(rel > 0, 1))) > 50
+
+
 def test_expansion_reaches_dense_porosity():
     groups = [G.SizeGroup.uniform("a", 1.0e-3, 1.3e-3, 0.6), G.SizeGroup.fixed("b", 1.5e-3, 0.4)]
     box = G.Box((0, 0, 0), (0.016, 0.016, 0.016))
