@@ -6,8 +6,11 @@ Each case runs through ``seepdem run`` in a subprocess with its own output folde
 take hours (goaf_reservoir, goaf_field) run for a capped number of steps (``--cap``), which
 gives their speed but not their full run time; the table says which. For a simulation case the
 table shows the set-up time (specimen generation included), the cycling time, the steps, the
-balls and the particle-steps per second of the cycling (balls x steps / cycling time). For a
-validation case it shows the wall time only.
+balls and the particle-steps per second of the cycling (balls x steps / cycling time), and,
+at the run's end, the ball-ball contacts per ball, the engine's bytes per ball and the process's
+peak resident set per ball (the run sidecar's ``performance``; the peak includes the interpreter,
+the specimen's generation and, in a coupled case, the flow solver). For a validation case it
+shows the wall time only.
 
     python benchmarks/case_times.py [--threads 2] [--cap 2000] [--only goaf_quick,inrush] [--json F]
     python benchmarks/case_times.py --only goaf_field --scaling   # and again with 1 thread
@@ -52,7 +55,14 @@ def run_one(path: Path, out: Path, threads: int, cap: int) -> dict:
     row.update(kind="simulation", balls=meta["balls"], steps=meta["steps"], setup_s=meta["setup_seconds"],
                cycling_s=cyc, pps=meta["balls"] * meta["steps"] / cyc if cyc > 0 else float("nan"),
                converged=meta.get("converged"))
+    perf = meta.get("performance") or {}   # (the run's end: contacts, engine bytes, peak RSS per ball)
+    row.update({k: perf.get(k) for k in ("contacts_per_ball", "pairs_per_ball", "engine_bytes_per_ball",
+                                         "peak_rss_bytes", "peak_rss_bytes_per_ball")})
     return row
+
+
+def _fig(v, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
 
 
 def main(argv=None) -> int:
@@ -80,7 +90,10 @@ def main(argv=None) -> int:
             if row.get("kind") == "simulation":
                 print(f"{row['case']:45s} rc {row['rc']}  wall {row['wall_s']:8.1f} s  setup {row['setup_s']:7.1f} s  "
                       f"{row['balls']:7d} balls x {row['steps']:7d} steps{' (capped)' if row['capped'] else ''}  "
-                      f"{row['pps']:.3e} particle-steps/s", flush=True)
+                      f"{row['pps']:.3e} particle-steps/s  contacts/p {_fig(row['contacts_per_ball'], '.2f')}  "
+                      f"bytes/p {_fig(row['engine_bytes_per_ball'], '.1f')}  "
+                      f"peak RSS {_fig(row['peak_rss_bytes'] and row['peak_rss_bytes'] / 2**20, '.0f')} MB "
+                      f"({_fig(row['peak_rss_bytes_per_ball'], '.0f')} B/p)", flush=True)
                 if a.scaling:
                     one = run_one(p, Path(tmp) / f"{p.stem}.1t", 1, a.cap)
                     row["one_thread"] = one

@@ -1470,7 +1470,9 @@ def schema_markdown() -> str:
            "A case file is TOML (read with Python's `tomllib`). `seepdem check CASE.toml` validates it and "
            "prints a summary; `seepdem run CASE.toml [--out DIR] [--set key=value ...] [--threads N] "
            "[--quiet]` runs it and writes a CSV time series with a JSON sidecar (the resolved case, the "
-           "seepdem version and the seed).", "",
+           "seepdem version and the seed; the steps, wall and set-up seconds; and, under `performance`, "
+           "the run's end figures: ball-ball contacts, neighbour pairs and engine bytes per ball, the "
+           "process's peak resident set and the neighbour builds).", "",
            "**Units are SI throughout**: lengths m, times s, stresses Pa, densities kg/m^3, "
            "velocities m/s. The unit of every key is listed below.", "",
            "Validation happens before anything runs. Every error is one line on stderr that names the key, "

@@ -30,7 +30,8 @@ import numpy as np
 
 from .atomic import atomic_write, read_pickle, write_pickle
 
-__all__ = ["CHECKPOINT", "Diverged", "Interrupted", "check_divergence", "resume_run", "run_case", "summary_table"]
+__all__ = ["CHECKPOINT", "Diverged", "Interrupted", "check_divergence", "peak_rss_bytes", "performance_figures",
+           "resume_run", "run_case", "summary_table"]
 
 #: checkpoint file name inside the output folder
 CHECKPOINT = "checkpoint.pkl"
@@ -97,6 +98,35 @@ def _live_figures(m, outlets: bool, criterion=None, inner=None, name: str = "",
         if criterion is not inner and getattr(criterion, "value", None) is not None:
             out["servo error"] = f"{criterion.value:.3g}"
     return out
+
+
+def peak_rss_bytes() -> int | None:
+    """The process's peak resident set size from the OS (``getrusage``), in bytes; None where
+    the platform has no such figure."""
+    try:
+        import resource
+    except ImportError:          # (Windows)
+        return None
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(peak) if sys.platform == "darwin" else int(peak) * 1024   # (Linux: kB)
+
+
+def performance_figures(m) -> dict:
+    """What a run's sidecar keeps of its cost at its end, counted as ``benchmarks/bench_core.py``
+    counts them: ball-ball contacts per ball (two per contact, one for each ball), neighbour pairs
+    per ball, the engine's bytes per ball (state, neighbour list, history, walls, buffers:
+    ``Model.memory_bytes``), the process's peak resident set (read before the contact list is
+    made for the count: that list is output, not the run) and the neighbour builds so far."""
+    n = len(m.balls)
+    peak = peak_rss_bytes()
+    c = m.contacts()
+    bb = int(np.count_nonzero(np.asarray(c["i2"]) >= 0))
+    del c
+    per = (lambda v: v / n) if n > 0 else (lambda v: None)   # (every ball gone through an outlet)
+    return {"balls": n, "contacts_per_ball": per(2.0 * bb), "pairs_per_ball": per(float(m._engine.num_pairs)),
+            "engine_bytes_per_ball": per(float(m.memory_bytes())),
+            "peak_rss_bytes": peak, "peak_rss_bytes_per_ball": None if peak is None else per(float(peak)),
+            "builds": int(m._engine.builds)}
 
 
 def check_divergence(m, box=None) -> str | None:
@@ -396,7 +426,8 @@ def _loop(state: dict, out_dir: Path, quiet: bool, progress, stop_at) -> dict:
     wall = state["wall_seconds"] + time.perf_counter() - t_run
     converged = state["converged"]
     meta.update({"steps": m.step, "time": m.time, "converged": converged, "wall_seconds": wall,
-                 "setup_seconds": state["setup_seconds"], "resumed": state["resumed"]})
+                 "setup_seconds": state["setup_seconds"], "resumed": state["resumed"],
+                 "performance": performance_figures(m)})
     if coupling is not None:
         meta["fluid"].update({"solves": len(coupling.solves), "timers": dict(coupling.timers),
                               "fluid_share": coupling.fluid_share})
