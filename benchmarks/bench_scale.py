@@ -41,7 +41,8 @@ and seepdem), the input arrays and the transients of the neighbour builds; beds 
 run: particle-steps per second, ball-ball contacts and neighbour pairs per particle, engine
 bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
 and the cost ratio (time per particle-step, medians over all runs) of the largest bed to the
-smallest.  A small bed's timed window is a fraction of a second, so in every round a bed runs
+smallest, with the time of a particle-step by part (neighbour builds, the force pass with its
+walls and barrier waits, the law of motion, the rest) and each part's ratio.  A small bed's timed window is a fraction of a second, so in every round a bed runs
 in as many fresh processes as its windows need to add up to ``--min-particle-steps`` (2e7: four
 runs of the 20k bed, one of the 2M bed).  With ``--scaling`` every run is followed by the same
 bed with one thread, and the 1 -> ``--threads`` speed-up of each size (medians) is printed.
@@ -280,6 +281,19 @@ def main(argv=None) -> int:
               f"bytes/p, peak RSS {s['vm_hwm_per_particle']:.1f} bytes/p")
     if large != small:
         print(f"cost per particle-step, N = {large} vs N = {small}: {ratio:.2f} x")
+    # where the time of a particle-step goes (medians of the engine's timers; the force pass
+    # includes the walls and its threads' barrier waits), and each part's ratio
+    parts = {}
+    for n, rs in by_n.items():
+        per = lambda key: statistics.median(x[key] / (x["n"] * x["nsteps"]) for x in rs) * 1e9
+        tot = statistics.median(x["seconds"] / (x["n"] * x["nsteps"]) for x in rs) * 1e9
+        b, f, i = per("build_s"), per("force_s"), per("integrate_s")
+        parts[n] = {"build": b, "force": f, "integrate": i, "rest": max(tot - b - f - i, 0.0), "total": tot}
+    for n, p in parts.items():
+        print(f"{n:9d} ns a particle-step: " + ", ".join(f"{k} {v:.1f}" for k, v in p.items()))
+    if large != small:
+        print("ratio by part: " + ", ".join(f"{k} {parts[large][k] / parts[small][k]:.2f}"
+                                           for k in parts[small] if parts[small][k] > 0))
     speedup = {}
     for n, rs in one.items():   # (--scaling) medians of the same rounds
         s1 = statistics.median(x["particle_steps_per_s"] for x in rs)
@@ -288,6 +302,7 @@ def main(argv=None) -> int:
     if a.json:
         a.json.write_text(json.dumps({"runs": runs, "summary": {str(k): v for k, v in summary.items()},
                                       "cost_ratio": ratio if large != small else None,
+                                      "ns_per_particle_step": {str(k): v for k, v in parts.items()},
                                       "speedup": {str(k): v for k, v in speedup.items()} or None}, indent=1))
     return 0
 
