@@ -67,15 +67,21 @@ def test_goaf_grading_hits_its_targets():
     assert spec.report.max_overlap == 0.0
 
 
-def test_max_overlap_against_brute_force(rng):
-    x = rng.uniform(0, 0.01, (300, 3))
-    r = rng.uniform(2e-4, 8e-4, 300)
+def check_max_overlap_against_brute_force(x, r):
+    """max_overlap against every pair; returns each pair's overlap over its smaller radius."""
     ov, ratio = G.max_overlap(x, r)
     assert ov == pytest.approx(brute_max_overlap(x, r), rel=1e-12)
     d = np.linalg.norm(x[:, None] - x[None], axis=2)
     rel = (r[:, None] + r[None] - d) / np.minimum(r[:, None], r[None])
     np.fill_diagonal(rel, -np.inf)
     assert ratio == pytest.approx(rel.max(), rel=1e-12)
+    return rel
+
+
+def test_max_overlap_against_brute_force(rng):
+    x = rng.uniform(0, 0.01, (300, 3))
+    r = rng.uniform(2e-4, 8e-4, 300)
+    check_max_overlap_against_brute_force(x, r)
     assert G.max_overlap(x[:1], r[:1]) == (0.0, 0.0)
 
 
@@ -84,12 +90,7 @@ def test_max_overlap_of_a_wide_grading_against_brute_force(rng):
     # and the pairs are those of the band grids
     x = rng.uniform(0, 0.02, (600, 3))
     r = np.exp(rng.uniform(np.log(1e-4), np.log(2e-3), 600))
-    ov, ratio = G.max_overlap(x, r)
-    assert ov == pytest.approx(brute_max_overlap(x, r), rel=1e-12)
-    d = np.linalg.norm(x[:, None] - x[None], axis=2)
-    rel = (r[:, None] + r[None] - d) / np.minimum(r[:, None], r[None])
-    np.fill_diagonal(rel, -np.inf)
-    assert ratio == pytest.approx(rel.max(), rel=1e-12)
+    rel = check_max_overlap_against_brute_force(x, r)
     over, _ = G._touching_overlaps(x, r)
     pairs = G._overlap_pairs(x, r, x.min(axis=0) - r.max(), x.max(axis=0) + r.max())
     assert len(over) == len(pairs) == int(np.count_nonzero(np.triu(rel > 0, 1))) > 50
