@@ -42,9 +42,10 @@ run: particle-steps per second, ball-ball contacts and neighbour pairs per parti
 bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
 and the cost ratio (time per particle-step, medians over all runs) of the largest bed to the
 smallest, with the time of a particle-step by part (neighbour builds, the force pass with its
-walls and barrier waits, the law of motion, the rest) and each part's ratio.  A small bed's timed window is a fraction of a second, so in every round a bed runs
-in as many fresh processes as its windows need to add up to ``--min-particle-steps`` (2e7: four
-runs of the 20k bed, one of the 2M bed).  With ``--scaling`` every run is followed by the same
+walls and barrier waits, the law of motion, the rest) and each part's ratio.  A small bed's
+timed window is a fraction of a second, so in every round a bed runs in as many fresh
+processes as its windows need to add up to ``--min-particle-steps`` (2e7: four runs of the 20k
+bed, one of the 2M bed).  With ``--scaling`` every run is followed by the same
 bed with one thread, and the 1 -> ``--threads`` speed-up of each size (medians) is printed.
 
     python benchmarks/bench_scale.py                        # 20k and 2M, 2 rounds
