@@ -673,7 +673,7 @@ def _overlap_pairs(x: np.ndarray, r: np.ndarray, lo, hi, max_cells: int = 1 << 2
     return np.concatenate(out) if out else np.zeros((0, 2), dtype=np.int64)
 
 
-def _touching_overlaps(x: np.ndarray, r: np.ndarray, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _touching_overlaps(x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The overlap r_i + r_j - d_ij of every touching pair (d_ij < r_i + r_j) and the smaller
     radius of each, found by the engine's neighbour search (a Model of the balls alone, with a
     contact model whose constants do not matter: only the geometry is read).  The band grids of
@@ -682,7 +682,7 @@ def _touching_overlaps(x: np.ndarray, r: np.ndarray, threads: int | None = None)
     there, against about half a second here."""
     from .contact import LinearContact
     from .model import Model
-    m = Model(threads=threads)
+    m = Model()
     m.add_balls(x, r, density=1000.0)
     m.set_contact(LinearContact(kn=1.0, friction=0.0))
     c = m.contacts()

@@ -112,21 +112,21 @@ def peak_rss_bytes() -> int | None:
 
 
 def performance_figures(m) -> dict:
-    """What a run's sidecar keeps of its cost at its end, counted as ``benchmarks/bench_core.py``
-    counts them: ball-ball contacts per ball (two per contact, one for each ball), neighbour pairs
-    per ball, the engine's bytes per ball (state, neighbour list, history, walls, buffers:
-    ``Model.memory_bytes``), the process's peak resident set (read before the contact list is
-    made for the count: that list is output, not the run) and the neighbour builds so far."""
+    """What a run's sidecar keeps of its cost at its end: ball-ball contacts per ball (the
+    coordination number, two ends a contact, as ``benchmarks/bench_core.py`` counts them),
+    neighbour pairs per ball, the engine's bytes per ball (state, neighbour list, history, walls,
+    buffers: ``Model.memory_bytes``), the process's peak resident set (read before the contact
+    list is made for the count: that list is output, not the run) and the neighbour builds so far."""
+    from ..measure import coordination_number
     n = len(m.balls)
     peak = peak_rss_bytes()
-    c = m.contacts()
-    bb = int(np.count_nonzero(np.asarray(c["i2"]) >= 0))
-    del c
+    z = coordination_number(m) if n > 0 else None
+    s = m.stats()   # (after the count, which builds the list of a model that has none yet)
     per = (lambda v: v / n) if n > 0 else (lambda v: None)   # (every ball gone through an outlet)
-    return {"balls": n, "contacts_per_ball": per(2.0 * bb), "pairs_per_ball": per(float(m._engine.num_pairs)),
-            "engine_bytes_per_ball": per(float(m.memory_bytes())),
+    return {"balls": n, "contacts_per_ball": z,
+            "pairs_per_ball": per(float(s["pairs"])), "engine_bytes_per_ball": per(float(m.memory_bytes())),
             "peak_rss_bytes": peak, "peak_rss_bytes_per_ball": None if peak is None else per(float(peak)),
-            "builds": int(m._engine.builds)}
+            "builds": int(s["builds"])}
 
 
 def check_divergence(m, box=None) -> str | None:
