@@ -36,7 +36,8 @@ spatial sort and the first touches), then ``--nsteps`` timed steps.
 Every bed runs in a subprocess of its own, so that the peak resident set size (VmHWM from
 /proc/self/status, read after the timed steps and before the contact list is made for the
 contact count) belongs to that bed alone: it includes the interpreter (about 45 MB with numpy
-and seepdem), the input arrays and the transients of the neighbour builds; beds of several sizes are run interleaved
+and seepdem), the input arrays and the transients of the neighbour builds and of one spatial
+sort (made after the timed steps: a run sorts every 20 builds, past the timed window); beds of several sizes are run interleaved
 (``--repeat`` rounds of all sizes), so that a loaded machine slows them alike.  Printed per
 run: particle-steps per second, ball-ball contacts and neighbour pairs per particle, engine
 bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
@@ -196,6 +197,9 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
     s1 = m.stats()
     e = m._engine
     mem = {k: v / n for k, v in e.memory.items()}
+    # one spatial sort, as a run makes every Model.sort_interval builds (20: about every 1,000
+    # steps of this bed, past the timed window), so that the peak covers its transients too
+    e.sort_now()
     vm = vm_status()   # before contacts(): its records (about 180 bytes a contact) are output, not the run
     records = getattr(e, "num_history_records", -1)   # -1: a seepdem without it (comparisons)
     c = m.contacts()

@@ -129,7 +129,8 @@ void bind_engine(nb::module_& m) {
         .def_ro("records_premade", &Engine::records_premade, "records made in place so far (premake_from)")
         .def_prop_rw("carry_in_place", [](const Engine& e) { return e.nl.carry_in_place; },
                      [](Engine& e, bool on) { e.nl.carry_in_place = on; },
-                     "rebuilds carry the history in place where the balls keep their order (false: a second array)")
+                     "rebuilds carry the history in its own array: row by row where the balls keep their order, "
+                     "else permuted in place (false: into a second array)")
         .def_prop_rw("skin", &Engine::skin, &Engine::set_skin)
         .def_rw("auto_skin", &Engine::auto_skin, "the skin follows the measured drift (Engine::auto_skin)")
         .def_rw("skin_lo", &Engine::skin_lo)

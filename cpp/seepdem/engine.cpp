@@ -229,6 +229,7 @@ void Engine::remove_indices(const std::vector<std::int64_t>& idx) {
         }
     balls.permute(order);
     std::vector<std::int64_t>().swap(order);   // (not held through the build's peak)
+    release_heap(static_cast<std::size_t>(n) * 24);   // the old arrays and the order
     rebuild(&old_to_new);
     forces_valid_ = false;
 }
@@ -369,10 +370,15 @@ void Engine::sort_now() {
     double rmin = *std::min_element(balls.radius.begin(), balls.radius.end());
     // (a slab per thread: the threads' blocks of the force pass meet at planes, spatial_order)
     auto order = NeighborList::spatial_order(balls, 2.0 * rmin + nl.skin, std::max(1, nthreads));
+    // the keys (16 bytes a ball) were freed; below glibc's mmap threshold they stay resident
+    // in the heap, under the copies of the permutation and the build (on the 2,000,000-ball
+    // bench_scale bed the sort's peak was the copy of the positions on top of them)
+    release_heap(static_cast<std::size_t>(n) * 16);
     std::vector<std::int64_t> old_to_new(n);
     for (std::int64_t k = 0; k < n; ++k) old_to_new[order[k]] = k;
     balls.permute(order);
     std::vector<std::int64_t>().swap(order);   // (not held through the build's peak)
+    release_heap(static_cast<std::size_t>(n) * 24);   // the old arrays and the order
     rebuild(&old_to_new);
     std::vector<std::int64_t>().swap(old_to_new);
     release_heap(static_cast<std::size_t>(n) * 48);   // the sort's keys, order and copies

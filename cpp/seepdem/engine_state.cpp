@@ -31,8 +31,9 @@ struct Writer {
         static_assert(std::is_trivially_copyable<T>::value, "raw write needs a trivially copyable type");
         out.append(reinterpret_cast<const char*>(&v), sizeof(T));
     }
-    template <class T>
-    void vec(const std::vector<T>& v) {
+    template <class V>   // a std::vector or a Buffer
+    void vec(const V& v) {
+        using T = typename V::value_type;
         static_assert(std::is_trivially_copyable<T>::value, "raw write needs a trivially copyable type");
         pod<std::uint64_t>(v.size());
         if (!v.empty()) out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
@@ -51,8 +52,9 @@ struct Reader {
         std::memcpy(&v, in.data() + at, sizeof(T));
         at += sizeof(T);
     }
-    template <class T>
-    void vec(std::vector<T>& v) {
+    template <class V>   // a std::vector or a Buffer
+    void vec(V& v) {
+        using T = typename V::value_type;
         std::uint64_t n = 0;
         pod(n);
         if (n > (in.size() - at) / sizeof(T)) throw std::runtime_error("engine state: truncated or corrupt");

@@ -221,3 +221,32 @@ def test_records_merged_by_block_are_those_of_one_merge(threads):
     assert [n for n, _ in a] == [n for n, _ in b]
     assert all(x == y for (_, x), (_, y) in zip(a, b))
     assert np.array_equal(pa, pb) and np.array_equal(va, vb)
+
+
+def test_history_gives_back_the_room_of_parted_records():
+    """The history's room follows its records down (NeighborList::resize_records, in place):
+    a jammed lattice let go flies apart, most of its contacts part, and at every step the room
+    stays within the growth margin of the records left (a 32nd and 64 records, then an eighth
+    before it shrinks), rebuilds and sorts included."""
+    m = jammed_lattice(1, seepdem.Linear(kn=1e6, ks=5e5), seepdem.LinearSpring(0.5))
+    m.sort_interval = 2
+    m.cycle(1)
+    e = m._engine
+    S = e.history_stride
+
+    def room():   # bytes, and the most the records now held allow
+        need = e.num_history_records * S
+        return e.memory["contact_history"], 8 * 1.125 * (need + need / 32 + 64 * S) + 8
+
+    start = e.num_history_records
+    assert start > 3000 and room()[0] <= room()[1]
+    m.free(m.balls.id)
+    c = m.balls.position.mean(axis=0)
+    m.balls.velocity = 300.0 * (m.balls.position - c)   # apart, 1.2 m/s between neighbours
+    builds = e.builds
+    for _ in range(40):
+        m.cycle(25)
+        have, allowed = room()
+        assert have <= allowed
+    assert e.builds > builds + 4
+    assert e.num_history_records < 0.2 * start and room()[0] < 0.3 * 8 * S * start

@@ -6,6 +6,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -38,9 +39,9 @@ bool any_nonzero(const double* h, int n) {
 }  // namespace
 
 void NeighborList::set_history_layout(int nslots, const std::vector<double>& sign) {
-    auto remap = [&](std::vector<double>& h) {
+    auto remap = [&](auto& h) {
         const std::size_t records = h.size() / static_cast<std::size_t>(stride);
-        std::vector<double> out(records * nslots, 0.0);
+        std::decay_t<decltype(h)> out(records * nslots, 0.0);
         const int keep = std::min(stride, nslots);
         for (std::size_t e = 0; e < records; ++e)
             for (int s = 0; s < keep; ++s) out[e * nslots + s] = h[e * stride + s];
@@ -151,6 +152,13 @@ void NeighborList::resize_records(std::int64_t records) {
     const std::size_t S = static_cast<std::size_t>(stride), need = static_cast<std::size_t>(records) * S;
     if (need > hist.capacity()) hist.reserve(std::max(need, hist.size() + hist.size() / 32 + 64 * S));
     hist.resize(need);
+    // A history that lost more than an eighth of its room gives the rest back (in place:
+    // Buffer).  The first steps of a packed bed make records for its first touches, and about
+    // a third of them part again (the 2,000,000-ball bench_scale bed: 1.86 records a ball after
+    // the first step, 1.23 after 60): their room stayed resident, and every later build's
+    // transients came on top of it.
+    const std::size_t want = need + need / 32 + 64 * S;
+    if (hist.capacity() > want + want / 8) hist.shrink_to(want);
 }
 
 void NeighborList::merge_block(std::int64_t rec_begin, std::int64_t count, std::int64_t shift,
@@ -223,7 +231,8 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     ++builds;
 
     std::vector<std::int32_t> old_start, old_nbr, old_wc_ball, old_wc_wall;
-    std::vector<double> old_hist, old_wc_hist;
+    Buffer<double> old_hist;
+    std::vector<double> old_wc_hist;
     old_start.swap(row_start);
     old_nbr.swap(nbr);
     old_hist.swap(hist);
@@ -481,6 +490,61 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             next += row.size() / static_cast<std::size_t>(stride);
         }
         hist.resize(next * stride);
+    } else if (carry_in_place && !inherit.empty()) {
+        // After a sort, or where a record changes row: the records are permuted in place, in
+        // the old array (a second one beside it raised the run's peak after every sort by the
+        // history's size).  New record k (the k-th marked entry) is old record src[k] =
+        // inherit >> 1 (its ends swapped: inherit & 1), and carried <= old records, so every
+        // place k is an old record's place too.  A place is written once its old record has
+        // moved or is not carried: a chain k <- src[k] <- src[src[k]] ... from a place whose
+        // old record nobody takes runs until it reaches a place beyond the new records; what is
+        // left are cycles, each run with its first record held aside.
+        for (std::size_t f = 0; f < inherit.size(); ++f) {   // src per new record, over inherit
+            const std::int32_t m = inherit[f];
+            if (m < 0) continue;
+            inherit[next++] = m;
+            nbr[f] |= kRecord;
+        }
+        inherit.resize(next);
+        const std::size_t S = static_cast<std::size_t>(stride), nnew = next;
+        std::vector<std::uint8_t> taken(static_cast<std::size_t>(old_records), 0), done(nnew, 0);
+        for (std::size_t k = 0; k < nnew; ++k) taken[static_cast<std::size_t>(inherit[k] >> 1)] = 1;
+        hist.swap(old_hist);
+        // place k from record `from` (the sign of the vector slots flips where the ends swapped)
+        const auto fill = [&](std::size_t k, const double* from) {
+            double* out = &hist[k * S];
+            if (inherit[k] & 1) {
+                for (std::size_t q = 0; q < S; ++q) out[q] = hist_sign[q] * from[q];
+            } else if (out != from) {
+                std::copy(from, from + S, out);
+            }
+            done[k] = 1;
+        };
+        for (std::size_t k0 = 0; k0 < nnew; ++k0) {   // the chains
+            if (taken[k0] || done[k0]) continue;
+            for (std::size_t k = k0; k < nnew && !done[k];) {
+                const std::size_t from = static_cast<std::size_t>(inherit[k] >> 1);
+                fill(k, &hist[from * S]);
+                k = from;
+            }
+        }
+        std::vector<double> first(S);
+        for (std::size_t k0 = 0; k0 < nnew; ++k0) {   // the cycles
+            if (done[k0]) continue;
+            std::copy(&hist[k0 * S], &hist[k0 * S] + S, first.begin());
+            std::size_t k = k0;
+            for (;;) {
+                const std::size_t from = static_cast<std::size_t>(inherit[k] >> 1);
+                if (from == k0) {
+                    fill(k, first.data());
+                    break;
+                }
+                fill(k, &hist[from * S]);
+                k = from;
+            }
+        }
+        hist.resize(next * stride);
+        in_place = true;   // (the records lie in the old array: its room is trimmed below)
     } else {
         hist.reserve(room(static_cast<std::size_t>(carried)));
         hist.resize(static_cast<std::size_t>(carried) * stride);
@@ -512,18 +576,11 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             }
         }
     }
-    // A history carried in place that shrank by more than an eighth moves into an array of its
-    // size, once the build's own transients are gone (their peak and this copy's do not add).
+    // A history carried in the old array that shrank by more than an eighth gives the rest of its
+    // room back, in place (Buffer: a std::vector's copy into an array of its size had both arrays
+    // resident at once, the peak of the 2,000,000-ball bed's run).
     const std::size_t want = room(next);
-    if (in_place && hist.capacity() > want + want / 8) {
-        std::vector<std::int32_t>().swap(inherit);
-        std::vector<std::int32_t>().swap(old_start);
-        std::vector<double>().swap(old_wc_hist);
-        std::vector<double> h2;
-        h2.reserve(want);
-        h2.assign(hist.begin(), hist.end());
-        hist.swap(h2);
-    }
+    if (in_place && hist.capacity() > want + want / 8) hist.shrink_to(want);
 }
 
 std::vector<std::int64_t> NeighborList::spatial_order(const Particles& p, double cell, int slabs) {
