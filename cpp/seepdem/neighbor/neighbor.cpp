@@ -507,8 +507,8 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         }
         inherit.resize(next);
         const std::size_t S = static_cast<std::size_t>(stride), nnew = next;
-        std::vector<std::uint8_t> taken(static_cast<std::size_t>(old_records), 0), done(nnew, 0);
-        for (std::size_t k = 0; k < nnew; ++k) taken[static_cast<std::size_t>(inherit[k] >> 1)] = 1;
+        std::vector<bool> taken(static_cast<std::size_t>(old_records), false), done(nnew, false);   // (bits)
+        for (std::size_t k = 0; k < nnew; ++k) taken[static_cast<std::size_t>(inherit[k] >> 1)] = true;
         hist.swap(old_hist);
         // place k from record `from` (the sign of the vector slots flips where the ends swapped)
         const auto fill = [&](std::size_t k, const double* from) {
@@ -518,7 +518,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             } else if (out != from) {
                 std::copy(from, from + S, out);
             }
-            done[k] = 1;
+            done[k] = true;
         };
         for (std::size_t k0 = 0; k0 < nnew; ++k0) {   // the chains
             if (taken[k0] || done[k0]) continue;
