@@ -35,9 +35,10 @@ spatial sort and the first touches), then ``--nsteps`` timed steps.
 
 Every bed runs in a subprocess of its own, so that the peak resident set size (VmHWM from
 /proc/self/status, read after the timed steps and before the contact list is made for the
-contact count) belongs to that bed alone: it includes the interpreter (about 45 MB with numpy
-and seepdem), the input arrays and the transients of the neighbour builds and of one spatial
-sort (made after the timed steps: a run sorts every 20 builds, past the timed window); beds of several sizes are run interleaved
+contact count) belongs to that bed alone.  It includes the interpreter (with numpy and seepdem
+about 32 MiB before the bed: the summary also gives the peak above that), the input arrays and
+the transients of the neighbour builds and of one spatial sort (made after the timed steps: a
+run sorts every 20 builds, past the timed window).  Beds of several sizes are run interleaved
 (``--repeat`` rounds of all sizes), so that a loaded machine slows them alike.  Printed per
 run: particle-steps per second, ball-ball contacts and neighbour pairs per particle, engine
 bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
@@ -175,6 +176,7 @@ def vm_status() -> dict:
 
 
 def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -> dict:
+    start = vm_status().get("VmRSS", 0)   # the interpreter with numpy and seepdem, before the bed
     tile_pos, tile_r, info = make_tile(cache, threads)
     pos, rad, tiles = bed(n_target, tile_pos, tile_r)
     n = len(rad)
@@ -214,7 +216,8 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
             "force_s": s1["force"] - s0["force"], "integrate_s": s1["integrate"] - s0["integrate"],
             "bytes_per_particle": m.memory_bytes() / n, "memory_per_particle": mem,
             "vm_hwm_per_particle": vm.get("VmHWM", 0) / n, "vm_rss_per_particle": vm.get("VmRSS", 0) / n,
-            "vm_hwm_bytes": vm.get("VmHWM", 0), "tile": info}
+            "vm_hwm_bytes": vm.get("VmHWM", 0), "vm_start_bytes": start,
+            "vm_hwm_above_start_per_particle": (vm.get("VmHWM", 0) - start) / n, "tile": info}
 
 
 def report(r: dict, threads: int) -> None:
@@ -278,12 +281,15 @@ def main(argv=None) -> int:
         (by_n if r["threads"] == a.threads else one).setdefault(r["n"], []).append(r)
     summary = {n: {"particle_steps_per_s": statistics.median(x["particle_steps_per_s"] for x in rs),
                    "bytes_per_particle": max(x["bytes_per_particle"] for x in rs),
-                   "vm_hwm_per_particle": max(x["vm_hwm_per_particle"] for x in rs)} for n, rs in by_n.items()}
+                   "vm_hwm_per_particle": max(x["vm_hwm_per_particle"] for x in rs),
+                   "vm_hwm_above_start_per_particle": max(x.get("vm_hwm_above_start_per_particle", 0.0) for x in rs),
+                   "vm_start_bytes": max(x.get("vm_start_bytes", 0) for x in rs)} for n, rs in by_n.items()}
     small, large = min(summary), max(summary)
     ratio = summary[small]["particle_steps_per_s"] / summary[large]["particle_steps_per_s"]
     for n, s in summary.items():
         print(f"{n:9d} median {s['particle_steps_per_s']:10.3e} p-steps/s, {s['bytes_per_particle']:.1f} engine "
-              f"bytes/p, peak RSS {s['vm_hwm_per_particle']:.1f} bytes/p")
+              f"bytes/p, peak RSS {s['vm_hwm_per_particle']:.1f} bytes/p ({s['vm_hwm_above_start_per_particle']:.1f} "
+              f"above the {s['vm_start_bytes'] / 2**20:.0f} MiB the process held before the bed)")
     if large != small:
         print(f"cost per particle-step, N = {large} vs N = {small}: {ratio:.2f} x")
     # where the time of a particle-step goes (medians of the engine's timers; the force pass
