@@ -250,3 +250,25 @@ def test_history_gives_back_the_room_of_parted_records():
         assert have <= allowed
     assert e.builds > builds + 4
     assert e.num_history_records < 0.2 * start and room()[0] < 0.3 * 8 * S * start
+
+
+def test_sorted_carry_permuted_in_place_equals_a_second_array():
+    """A sort's carry permutes thousands of records in place (chains and cycles, ends swapped
+    where a pair changes row): with a sort at every build of a jammed lattice flying apart, the
+    whole state equals that of rebuilds that fill a second array."""
+    blobs = []
+    for in_place in (True, False):
+        m = jammed_lattice(2, seepdem.Linear(kn=1e6, ks=5e5), seepdem.LinearSpring(0.5))
+        m.sort_interval = 1
+        m._engine.carry_in_place = in_place
+        m.cycle(1)
+        m.free(m.balls.id)
+        rng = np.random.default_rng(4)
+        m.balls.velocity = rng.normal(0.0, 3.0, (len(m.balls), 3))
+        records = []
+        for _ in range(24):
+            m.cycle(25)
+            records.append(m._engine.num_history_records)
+        assert m._engine.builds > 12 and max(records) > 3000 and min(records) > 1000
+        blobs.append(history_blob(m))
+    assert blobs[0] == blobs[1]
