@@ -199,6 +199,7 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
     s1 = m.stats()
     e = m._engine
     mem = {k: v / n for k, v in e.memory.items()}
+    engine_bytes = m.memory_bytes()   # (the run's, before the sort below)
     # one spatial sort, as a run makes every Model.sort_interval builds (20: about every 1,000
     # steps of this bed, past the timed window), so that the peak covers its transients too
     e.sort_now()
@@ -214,7 +215,7 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
             "pairs_per_particle": s1["pairs"] / n, "history_records_per_particle": records / n,
             "builds": s1["builds"] - s0["builds"], "build_s": s1["build"] - s0["build"],
             "force_s": s1["force"] - s0["force"], "integrate_s": s1["integrate"] - s0["integrate"],
-            "bytes_per_particle": m.memory_bytes() / n, "memory_per_particle": mem,
+            "bytes_per_particle": engine_bytes / n, "memory_per_particle": mem,
             "vm_hwm_per_particle": vm.get("VmHWM", 0) / n, "vm_rss_per_particle": vm.get("VmRSS", 0) / n,
             "vm_hwm_bytes": vm.get("VmHWM", 0), "vm_start_bytes": start,
             "vm_hwm_above_start_per_particle": (vm.get("VmHWM", 0) - start) / n, "tile": info}
@@ -282,8 +283,8 @@ def main(argv=None) -> int:
     summary = {n: {"particle_steps_per_s": statistics.median(x["particle_steps_per_s"] for x in rs),
                    "bytes_per_particle": max(x["bytes_per_particle"] for x in rs),
                    "vm_hwm_per_particle": max(x["vm_hwm_per_particle"] for x in rs),
-                   "vm_hwm_above_start_per_particle": max(x.get("vm_hwm_above_start_per_particle", 0.0) for x in rs),
-                   "vm_start_bytes": max(x.get("vm_start_bytes", 0) for x in rs)} for n, rs in by_n.items()}
+                   "vm_hwm_above_start_per_particle": max(x["vm_hwm_above_start_per_particle"] for x in rs),
+                   "vm_start_bytes": max(x["vm_start_bytes"] for x in rs)} for n, rs in by_n.items()}
     small, large = min(summary), max(summary)
     ratio = summary[small]["particle_steps_per_s"] / summary[large]["particle_steps_per_s"]
     for n, s in summary.items():

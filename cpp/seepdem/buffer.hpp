@@ -59,7 +59,6 @@ public:
     T& operator[](std::size_t k) { return p_[k]; }
     const T& operator[](std::size_t k) const { return p_[k]; }
 
-    void clear() { n_ = 0; }
     void swap(Buffer& o) noexcept {
         std::swap(p_, o.p_);
         std::swap(n_, o.n_);
@@ -86,7 +85,6 @@ public:
         if (c < n_) c = n_;
         if (c < cap_) set_capacity(c);
     }
-    void shrink_to_fit() { shrink_to(n_); }
 
 private:
     void set_capacity(std::size_t c) {

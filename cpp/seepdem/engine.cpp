@@ -381,7 +381,7 @@ void Engine::sort_now() {
     release_heap(static_cast<std::size_t>(n) * 24);   // the old arrays and the order
     rebuild(&old_to_new);
     std::vector<std::int64_t>().swap(old_to_new);
-    release_heap(static_cast<std::size_t>(n) * 48);   // the sort's keys, order and copies
+    release_heap(static_cast<std::size_t>(n) * 8);   // the old -> new map (the rest went before)
     forces_valid_ = false;
     unsorted_ = false;
 }

@@ -157,7 +157,7 @@ void NeighborList::resize_records(std::int64_t records) {
     // a third of them part again (the 2,000,000-ball bench_scale bed: 1.86 records a ball after
     // the first step, 1.23 after 60): their room stayed resident, and every later build's
     // transients came on top of it.
-    const std::size_t want = need + need / 32 + 64 * S;
+    const std::size_t want = room(static_cast<std::size_t>(records));
     if (hist.capacity() > want + want / 8) hist.shrink_to(want);
 }
 
@@ -471,8 +471,6 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         }
     }
     std::vector<std::int32_t>().swap(old_nbr);
-    // room for k records and the contacts that start before the next build, without doubling
-    const auto room = [this](std::size_t k) { return (k + k / 32 + 64) * static_cast<std::size_t>(stride); };
     std::size_t next = 0;
     if (in_place) {
         hist.swap(old_hist);

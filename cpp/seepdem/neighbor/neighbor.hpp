@@ -113,6 +113,9 @@ public:
     // `hist` sized for `records` records: grown by at least a 32nd where it must (no doubling);
     // more than 2^31 - 1 records throw std::length_error
     void resize_records(std::int64_t records);
+    // the room (doubles) `hist` keeps for k records: them, and the contacts that start before
+    // the next build, without doubling
+    std::size_t room(std::size_t k) const { return (k + k / 32 + 64) * static_cast<std::size_t>(stride); }
 
 private:
     std::vector<MergeRun> merge_runs_;   // merge_records' scratch (kept: no allocation a step)
