@@ -112,6 +112,9 @@ def run(bench_dir: Path, name: str, threads: int, nwarm: int, nsteps: int, repea
                 "builds": s1["builds"] - s0["builds"], "skin": m.skin,
                 "build_s": s1["build"] - s0["build"], "force_s": s1["force"] - s0["force"],
                 "integrate_s": s1["integrate"] - s0["integrate"],
+                # the ball-wall candidates, a part of the force pass: the threads' time on them,
+                # over the threads (their mean, so a share of the pass's wall-clock time)
+                "walls_s": (s1.get("force_walls", 0.0) - s0.get("force_walls", 0.0)) / threads,
                 # the threads' time at the barrier after their blocks, summed over the threads
                 # (0 with one thread): the imbalance of the force pass
                 "wait_s": s1["force_wait"] - s0["force_wait"],
@@ -145,7 +148,7 @@ def main(argv=None) -> int:
     print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, model {a.model}, "
           f"skin {a.skin}")
     print(f"{'specimen':14s} {'atoms':>7s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} "
-          f"{'builds':>6s} {'skin':>8s} {'build%':>6s} {'force%':>6s} {'integ%':>6s} {'wait%':>6s} {'bytes/p':>8s} "
+          f"{'builds':>6s} {'skin':>8s} {'build%':>6s} {'force%':>6s} {'walls%':>6s} {'integ%':>6s} {'wait%':>6s} {'bytes/p':>8s} "
           f"{'wait% by thread':s}")
     for name in a.specimens:
         r = run(a.bench_dir, name, a.threads, a.nwarm, a.nsteps, a.repeat, a.model, a.skin)
@@ -154,7 +157,7 @@ def main(argv=None) -> int:
             tot = w["seconds"]
             print(f"{name + ' ' + w['window']:14s} {r['atoms']:7d} {w['pps']:10.3e} "
                   f"{w['contacts_per_particle']:10.2f} {w['pairs_per_particle']:8.2f} {w['builds']:6d} {w['skin']:8.2e} "
-                  f"{100 * w['build_s'] / tot:6.1f} {100 * w['force_s'] / tot:6.1f} "
+                  f"{100 * w['build_s'] / tot:6.1f} {100 * w['force_s'] / tot:6.1f} {100 * w['walls_s'] / tot:6.1f} "
                   f"{100 * w['integrate_s'] / tot:6.1f} {100 * w['wait_s'] / (a.threads * tot):6.1f} "
                   f"{w['bytes_per_particle']:8.1f} "
                   f"{'/'.join(f'{100 * q / tot:.1f}' for q in w['wait_thread_s']) or '-'}")

@@ -163,6 +163,10 @@ void bind_engine(nb::module_& m) {
             for (const double q : e.t_force_wait_thread) wait += q;
             d["force_wait"] = wait;
             d["force_wait_thread"] = e.t_force_wait_thread;
+            double walls = 0.0;   // (the same for the ball-wall candidates, a part of force)
+            for (const double q : e.t_force_walls_thread) walls += q;
+            d["force_walls"] = walls;
+            d["force_walls_thread"] = e.t_force_walls_thread;
             return d; })
         // --- set-up ---
         .def("set_groups", &Engine::set_groups, nb::arg("ngroups"))

@@ -811,6 +811,7 @@ void Engine::compute_forces_impl(bool advance) {
 
     foreign_.resize(nt);
     wait_by_thread_.assign(static_cast<std::size_t>(nt), 0.0);
+    walls_by_thread_.assign(static_cast<std::size_t>(nt), 0.0);
     if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 &&
         static_cast<int>(cbatch_.size()) < nt)
         cbatch_.resize(static_cast<std::size_t>(nt));
@@ -1313,6 +1314,7 @@ void Engine::compute_forces_impl(bool advance) {
             }
         }
         // ball-wall candidates of the balls of this block (the list is sorted by ball)
+        const auto twc = Clock::now();
         double* wb = wbuf_.data() + static_cast<std::size_t>(t) * wstride;
         const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
         const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
@@ -1347,6 +1349,7 @@ void Engine::compute_forces_impl(bool advance) {
             a[6] += c.kn; a[7] += 1.0;
             a[8] += c.fn_el * dot(g.n, wl.normal);
         }
+        walls_by_thread_[t] = seconds_since(twc);
         // (the block merge's span: this block's records and their change, known to the others
         // after the barrier)
         if (pmerge)
@@ -1445,6 +1448,8 @@ void Engine::compute_forces_impl(bool advance) {
         if (t_force_wait_thread.size() < static_cast<std::size_t>(nt)) t_force_wait_thread.resize(nt, 0.0);
         for (int q = 0; q < nt; ++q) t_force_wait_thread[q] += wait_by_thread_[q];
     }
+    if (t_force_walls_thread.size() < static_cast<std::size_t>(nt)) t_force_walls_thread.resize(nt, 0.0);
+    for (int q = 0; q < nt; ++q) t_force_walls_thread[q] += walls_by_thread_[q];
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
 }

@@ -230,6 +230,9 @@ public:
     // blocks; grown to the threads that ran; their sum is stats()'s force_wait): one thread
     // that always waits points at a partition, or a core, slower for the other
     std::vector<double> t_force_wait_thread;
+    // the time each thread spent on its block's ball-wall candidates in the force pass (grown
+    // to the threads that ran; their sum is stats()'s force_walls)
+    std::vector<double> t_force_walls_thread;
 
 private:
     void rebuild(const std::vector<std::int64_t>* old_to_new);
@@ -276,6 +279,7 @@ private:
     };
     std::vector<OwedList> foreign_;
     std::vector<double> wait_by_thread_;    // this pass's wait at the blocks' barrier, by thread
+    std::vector<double> walls_by_thread_;   // this pass's time on the ball-wall candidates, by thread
     std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
     // per thread, in entry order: the records of pairs that separated in the pass, and the
     // first touches (their place among the records, and the history they left); merged into

@@ -227,6 +227,25 @@ def test_the_force_pass_wait_timer(threads):
         assert sum(by) == pytest.approx(wait, rel=1e-9, abs=1e-12)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_force_pass_walls_timer(threads):
+    """stats()["force_walls"]: the threads' time on their ball-wall candidates in the force
+    pass, summed over the threads (a part of the pass: with the box's walls more than none, at
+    most every thread's share of it); stats()["force_walls_thread"]: the same by thread."""
+    m = dense_elastic(threads=threads)
+    m.dt = 0.2 * m.critical_timestep()
+    s0 = m.stats()
+    m.cycle(200)
+    s1 = m.stats()
+    assert s1["wall_candidates"] > 0
+    walls, force = s1["force_walls"] - s0["force_walls"], s1["force"] - s0["force"]
+    assert 0.0 < walls <= threads * force
+    by = [b - a for a, b in zip(s0["force_walls_thread"] or [0.0] * threads, s1["force_walls_thread"])]
+    assert len(s1["force_walls_thread"]) == threads
+    assert all(0.0 <= b <= force for b in by)
+    assert sum(by) == pytest.approx(walls, rel=1e-9, abs=1e-12)
+
+
 def test_critical_timestep_single_contact():
     m = seepdem.Model(threads=1)
     m.add_wall("floor", [0, 0, 0], [0, 0, 1])
