@@ -811,7 +811,8 @@ void Engine::compute_forces_impl(bool advance) {
 
     foreign_.resize(nt);
     wait_by_thread_.assign(static_cast<std::size_t>(nt), 0.0);
-    walls_by_thread_.assign(static_cast<std::size_t>(nt), 0.0);
+    // (each thread adds its time on the wall candidates to its own slot)
+    if (t_force_walls_thread.size() < static_cast<std::size_t>(nt)) t_force_walls_thread.resize(nt, 0.0);
     if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 &&
         static_cast<int>(cbatch_.size()) < nt)
         cbatch_.resize(static_cast<std::size_t>(nt));
@@ -1349,7 +1350,7 @@ void Engine::compute_forces_impl(bool advance) {
             a[6] += c.kn; a[7] += 1.0;
             a[8] += c.fn_el * dot(g.n, wl.normal);
         }
-        walls_by_thread_[t] = seconds_since(twc);
+        t_force_walls_thread[t] += seconds_since(twc);
         // (the block merge's span: this block's records and their change, known to the others
         // after the barrier)
         if (pmerge)
@@ -1448,8 +1449,6 @@ void Engine::compute_forces_impl(bool advance) {
         if (t_force_wait_thread.size() < static_cast<std::size_t>(nt)) t_force_wait_thread.resize(nt, 0.0);
         for (int q = 0; q < nt; ++q) t_force_wait_thread[q] += wait_by_thread_[q];
     }
-    if (t_force_walls_thread.size() < static_cast<std::size_t>(nt)) t_force_walls_thread.resize(nt, 0.0);
-    for (int q = 0; q < nt; ++q) t_force_walls_thread[q] += walls_by_thread_[q];
     if (missing_model)
         throw std::runtime_error("two groups touch that have no contact model between them: call set_contact");
 }

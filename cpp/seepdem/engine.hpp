@@ -279,7 +279,6 @@ private:
     };
     std::vector<OwedList> foreign_;
     std::vector<double> wait_by_thread_;    // this pass's wait at the blocks' barrier, by thread
-    std::vector<double> walls_by_thread_;   // this pass's time on the ball-wall candidates, by thread
     std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
     // per thread, in entry order: the records of pairs that separated in the pass, and the
     // first touches (their place among the records, and the history they left); merged into
