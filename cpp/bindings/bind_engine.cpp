@@ -104,6 +104,10 @@ void bind_engine(nb::module_& m) {
         .def_rw("premake_from", &Engine::premake_from,
                 "first touches from which an advancing pass makes their records in place beforehand "
                 "(the peak memory of a new bed's first step; the same results either way)")
+        .def_rw("wall_batch", &Engine::wall_batch,
+                "with contact_batch, the touching ball-wall contacts through the batched kernel too "
+                "(false: the scalar loop; the same numbers to round-off)")
+        .def_ro("wall_batch_passes", &Engine::wall_batch_passes, "force passes that batched the wall contacts so far (wall_batch)")
         .def_rw("ghost_copies", &Engine::ghost_copies,
                 "several threads: other blocks' balls read from packed copies (false: from the arrays; the same numbers)")
         .def_rw("block_merge", &Engine::block_merge,

@@ -1319,7 +1319,91 @@ void Engine::compute_forces_impl(bool advance) {
         double* wb = wbuf_.data() + static_cast<std::size_t>(t) * wstride;
         const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
         const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
-        for (std::int64_t e = e0; e < e1; ++e) {
+        // a wall's sums of one contact (its force and moment about its point, stiffness, count and
+        // elastic push along its normal): the contact point is xi - cr1 n
+        const auto wall_sums = [](double* a, const Wall& wl, Vec3 xi, Vec3 nrm, double cr1, Vec3 f, Vec3 t2, double kn,
+                                  double fn_el) {
+            const Vec3 cp = xi - cr1 * nrm;
+            const Vec3 mw = cross(cp - wl.pos, -f) + t2;
+            a[0] -= f.x; a[1] -= f.y; a[2] -= f.z;
+            a[3] += mw.x; a[4] += mw.y; a[5] += mw.z;
+            a[6] += kn; a[7] += 1.0;
+            a[8] += fn_el * dot(nrm, wl.normal);
+        };
+        const bool wbatched = batched && wall_batch;
+        if constexpr (Lean) if (wbatched) {
+            // The touching candidates through the batched kernel (wall_contact_batch), in batches
+            // of one contact model, scattered back in candidate order: every force array and
+            // wall sum sees the same additions in the same order as in the loop below.  (The
+            // balls' arrays and the list's in locals, as in run_batch: through the captures every
+            // store would reload them.)
+            ContactBatch& B = cbatch_[t];
+            B.mass_r3 = false;
+            if (t == 0) ++wall_batch_passes;
+            double* const wch = nl.wc_hist.data();
+            const std::int32_t* const wcw = nl.wc_wall.data();
+            const Wall* const wall0 = walls.data();
+            auto run_walls = [&](const int nlanes, const int bk) {
+                wall_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h, blanes);
+                double* const Fb = F, * const Tb = T;
+                for (int p = 0; p < nlanes; ++p) {
+                    const std::int64_t i = B.i[p];
+                    const int iw = B.j[p];
+                    double* he = B.rec[p];
+                    he[0] = B.hx[p]; he[1] = B.hy[p]; he[2] = B.hz[p];
+                    if (Hc == 6) {
+                        he[3] = B.mx[p]; he[4] = B.my[p]; he[5] = B.mz[p];
+                    }
+                    const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
+                    add3_packed(Fb, i, f.x, f.y, f.z);
+                    add3_packed(Tb, i, B.t1x[p], B.t1y[p], B.t1z[p]);
+                    wall_sums(wb + iw * 9, wall0[iw], load3(x, i), {B.dx[p], B.dy[p], B.dz[p]}, B.r1[p] - 0.5 * B.ov[p],
+                              f, {B.t2x[p], B.t2y[p], B.t2z[p]}, B.kn[p], B.fne[p]);
+                }
+            };
+            int nlane = 0, bk = -1;
+            for (std::int64_t e = e0; e < e1; ++e) {
+                const std::int64_t i = wcb[e];
+                const int iw = wcw[e];
+                const Wall& wl = wall0[iw];
+                double* he = wch + e * H;
+                const double ri = r[i];
+                const Vec3 xi = load3(x, i);
+                Vec3 nrm;
+                double ov;
+                if (!wall_contact(wl, xi, ri, 0.0, nrm, ov)) {
+                    clear_history(he, Hc);
+                    continue;
+                }
+                const int k = pair[grp[i] * ng + 0];
+                if (k < 0) {
+                    missing_model = true;
+                    continue;
+                }
+                if (nlane > 0 && (k != bk || nlane == kContactBatch)) {
+                    run_walls(nlane, bk);
+                    nlane = 0;
+                }
+                bk = k;
+                const Vec3 vi = load3(v, i) - wl.vel, wi = load3(w, i);
+                const int q = nlane++;
+                B.dx[q] = nrm.x; B.dy[q] = nrm.y; B.dz[q] = nrm.z;
+                B.ov[q] = ov;
+                B.r1[q] = ri;
+                B.m1[q] = m(i);
+                B.vx[q] = vi.x; B.vy[q] = vi.y; B.vz[q] = vi.z;
+                B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
+                B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
+                if (Hc == 6) {
+                    B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
+                }
+                B.i[q] = static_cast<std::int32_t>(i);
+                B.j[q] = iw;
+                B.rec[q] = he;
+            }
+            if (nlane > 0) run_walls(nlane, bk);
+        }
+        if (!wbatched) for (std::int64_t e = e0; e < e1; ++e) {
             const std::int64_t i = wcb[e];
             const int iw = nl.wc_wall[e];
             const Wall& wl = walls[iw];
@@ -1342,13 +1426,7 @@ void Engine::compute_forces_impl(bool advance) {
             const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
             add3(F, i, c.f);
             add3(T, i, c.t1);
-            const Vec3 cp = load3(x, i) - g.cr1 * g.n;
-            const Vec3 mw = cross(cp - wl.pos, -c.f) + c.t2;
-            double* a = wb + iw * 9;
-            a[0] -= c.f.x; a[1] -= c.f.y; a[2] -= c.f.z;
-            a[3] += mw.x; a[4] += mw.y; a[5] += mw.z;
-            a[6] += c.kn; a[7] += 1.0;
-            a[8] += c.fn_el * dot(g.n, wl.normal);
+            wall_sums(wb + iw * 9, wl, load3(x, i), g.n, g.cr1, c.f, c.t2, c.kn, c.fn_el);
         }
         t_force_walls_thread[t] += seconds_since(twc);
         // (the block merge's span: this block's records and their change, known to the others

@@ -93,6 +93,10 @@ public:
     int nthreads = 1;
     int sort_interval = 20;           // neighbour builds between spatial sorts (0: never)
     int contact_batch = 1;            // plain contacts through the batched kernel (0: the scalar loop)
+    // with contact_batch, the touching ball-wall candidates too (wall_contact_batch); false:
+    // the scalar loop for them (the same numbers to round-off)
+    bool wall_batch = true;
+    std::int64_t wall_batch_passes = 0;   // force passes that batched the wall contacts (not saved: a counter of this process)
     // the most pairs a call of the batched kernel's lane arithmetic takes: 16 (AVX-512), 8
     // (AVX) or 1, at most batch_lanes_max() (contact/batch.hpp; the same numbers at any width)
     int batch_lanes = batch_lanes_max();

@@ -516,3 +516,90 @@ def test_the_batch_width_is_checked():
     for bad in (0, 4, 32, -8) + ((16,) if top < 16 else ()):
         with pytest.raises(ValueError, match=rf"batch_lanes = {bad}: must be one of 1"):
             m._engine.batch_lanes = bad
+
+
+# the walls' models: given springs with both dashpots, springs from the modulus with the normal
+# dashpot or none (the batched kernel's loops of a wall)
+WALL_MODELS = {"given-viscous": dict(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2)),
+               "modulus-normal": dict(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.2, 0.0)),
+               "modulus-none": dict(normal=Linear(emod=5e3, kratio=2.0))}
+
+
+def walled_bed(wall_batch: bool, rolling: bool, wall: str, seed: int = 5):
+    """Balls of two densities, spinning and sliding in an off-origin cylinder (ends: rims) onto
+    a tilted floor with a round hole, under a servo lid: every kind of wall contact (a plane, a
+    plane's opening rim, a cylinder's side and rim), some slipping, with the wall model `wall`
+    (WALL_MODELS; rrlinear with `rolling`) and its own group's ball-ball model."""
+    rng = np.random.default_rng(seed)
+    m = seepdem.Model(threads=1)
+    m._engine.wall_batch = wall_batch
+    n = 700
+    c0 = np.array([3.1, -2.7, 5.3])
+    ang, rad = rng.uniform(0, 2 * np.pi, n), 0.018 * np.sqrt(rng.random(n))
+    pos = c0 + np.stack([rad * np.cos(ang), rad * np.sin(ang), rng.uniform(0.002, 0.05, n)], -1)
+    r = rng.uniform(0.0015, 0.0025, n)
+    heavy = rng.random(n) < 0.5
+    ids = np.concatenate([m.add_balls(pos[heavy], r[heavy], density=2600.0, group="heavy", velocity=rng.normal(0, 0.05, (heavy.sum(), 3))),
+                          m.add_balls(pos[~heavy], r[~heavy], density=1500.0, group="light", velocity=rng.normal(0, 0.05, ((~heavy).sum(), 3)))])
+    m.balls.angular_velocity = rng.normal(0, 30.0, (n, 3))
+    m.add_cylinder_wall("cylinder", c0, 0.02, zmax=0.045)
+    m.add_wall("floor", c0, [0.05, 0.03, 1.0], hole_radius=0.004, hole_center=c0 + [0.008, 0.0, -0.0004])
+    lid = m.add_wall("lid", c0 + [0, 0, 0.055], [0, 0, -1])
+    lid.servo(20.0, area=np.pi * 0.02 ** 2, max_velocity=0.05)
+    roll = {"rolling": RRLinear(0.2)} if rolling else {}
+    m.set_contact(ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3), **roll))
+    m.set_contact(ContactModel(tangential=LinearSpring(0.4), **WALL_MODELS[wall], **roll), between=("heavy", "wall"))
+    m.set_contact(ContactModel(tangential=LinearSpring(0.2), **WALL_MODELS[wall], **roll), between=("light", "wall"))
+    m.gravity = (0, 0, -9.81)
+    m.dt = 0.2 * m.critical_timestep()
+    return m, ids
+
+
+@pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
+@pytest.mark.parametrize("wall", list(WALL_MODELS))
+def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall):
+    """The touching ball-wall contacts through the batched kernel (wall_batch) against the
+    scalar loop: the balls' forces and moments, the walls' force, moment, stiffness and count
+    (the servo's sums) to round-off after a step; after a run with touches, slip and a moving
+    servo lid, the same motion, walls and springs."""
+    a, ids = walled_bed(False, rolling, wall)
+    b, _ = walled_bed(True, rolling, wall)
+
+    def walls(m):
+        return {k: (w.force, w.moment, w.stiffness, w.num_contacts, w.velocity) for k, w in m.walls.items()}
+
+    def check(tol_f, tol_x):
+        ka, kb = a.index_of(ids), b.index_of(ids)
+        for arr in ("force", "torque", "position", "velocity", "angular_velocity"):
+            va, vb = getattr(a.balls, arr)[ka], getattr(b.balls, arr)[kb]
+            tol = tol_x if arr == "position" else tol_f * np.abs(va).max()
+            np.testing.assert_allclose(vb, va, rtol=0, atol=tol, err_msg=arr)
+        wa, wb = walls(a), walls(b)
+        for k in wa:
+            for qa, qb in zip(wa[k], wb[k]):
+                np.testing.assert_allclose(qb, qa, rtol=tol_f, atol=tol_f * np.abs(wa[k][0]).max(), err_msg=k)
+        return wa
+
+    a.cycle(1)
+    b.cycle(1)
+    assert a._engine.wall_batch_passes == 0 and b._engine.wall_batch_passes == 1
+    wa = check(1e-12, 1e-15)
+    assert all(wa[k][3] > 0 for k in ("cylinder", "floor"))
+    seen, slipped = set(), False
+    for _ in range(6):
+        a.cycle(100)
+        b.cycle(100)
+        wa = check(1e-8, 1e-11)
+        ca, cb = a.contacts(), b.contacts()
+        on = ca["id2"] < 0
+        seen |= set(int(w) for w in ca["id2"][on])
+        fn = np.linalg.norm(ca["fn"][on], axis=1)
+        slipped = slipped or bool(np.any(np.linalg.norm(ca["fs"][on], axis=1) >= 0.2 * fn * (1 - 1e-9)))
+        key = lambda c: {(int(i), int(j)): tuple(fs) for i, j, fs in zip(c["id1"], c["id2"], c["fs"]) if j < 0}
+        sa, sb = key(ca), key(cb)
+        assert sa.keys() == sb.keys()
+        scale = max(np.abs(np.asarray(list(sa.values()))).max(), 1e-30)
+        assert max(np.abs(np.subtract(sa[k], sb[k])).max() for k in sa) <= 1e-9 * scale
+    assert seen == {-1, -2, -3}    # every wall carried balls
+    assert slipped                 # some wall contact slid at its Coulomb limit
+    assert wa["lid"][4][2] != 0.0  # the servo moved the lid

@@ -1,6 +1,6 @@
-// plain_contact_batch and bonded_contact_batch (contact/batch.hpp): ball_pair_geom +
-// evaluate_contact<kKernelPlain or kKernelRolling> (+ parallel_bond_part), update path, per
-// lane and branch-free.  Compiled with -fno-math-errno -fno-trapping-math
+// plain_contact_batch, bonded_contact_batch and wall_contact_batch (contact/batch.hpp):
+// ball_pair_geom (or ball_wall_geom) + evaluate_contact<kKernelPlain or kKernelRolling>
+// (+ parallel_bond_part), update path, per lane and branch-free.  Compiled with -fno-math-errno -fno-trapping-math
 // -ffp-contract=off (CMakeLists.txt): the sqrt and the selects vectorise, no value changes.
 #include "batch.hpp"
 
@@ -229,27 +229,42 @@ struct BatchConsts {
 };
 
 // Lanes p .. of b (one, or T::width K for Wide<T, K>).  Roll: the model has rrlinear rolling
-// resistance; Bond: a parallel bond on the lanes with hasb.  Mod: the stiffnesses come from
+// resistance; Bond: a parallel bond on the lanes with hasb; Wall: ball-wall lanes
+// (ContactBatch::ov: the normal and overlap given, body 2 without radius, mass or spin, the
+// stiffness and the elastic force out; never with Bond).  Mod: the stiffnesses come from
 // the modulus (from_modulus); Dash: the dashpots there are (0: none, 1: the normal one, 2:
 // any; viscous, batch_for).  Compiled once per case, as the compiler would not unswitch them:
 // it computed both sides and selected one, two divisions and a square root a lane (of five
 // and five) spent on a stiffness and a dashpot that the model does not have.
-template <class V, bool Roll, bool Bond, bool Mod, int Dash, bool R3>
+template <class V, bool Roll, bool Bond, bool Mod, int Dash, bool R3, bool Wall>
 SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double dt) {
+    static_assert(!(Wall && (Bond || R3)), "a wall lane has no bond, and its masses are given");
     const auto L = [p](const double* a) { return ldv<V>(a + p); };
-    // --- geometry (ball_pair_geom) ---
-    const V dx = L(b.dx), dy = L(b.dy), dz = L(b.dz);
-    const V r1 = L(b.r1), r2 = L(b.r2);
-    const V dist = vsqrt(dx * dx + dy * dy + dz * dz);
-    const V inv = 1.0 / dist;
-    const V nx = inv * dx, ny = inv * dy, nz = inv * dz;
-    const V ov = r1 + r2 - dist;
-    const V cr1 = r1 - 0.5 * ov, cr2 = r2 - 0.5 * ov;
+    // --- geometry (ball_pair_geom; a wall's from ball_wall_geom: vrel = v1 - v_wall - (cr1 w1) x n) ---
+    const V r1 = L(b.r1);
+    V r2, nx, ny, nz, ov, cr2, ax, ay, az, w2x, w2y, w2z;
     const V w1x = L(b.w1x), w1y = L(b.w1y), w1z = L(b.w1z);
-    const V w2x = L(b.w2x), w2y = L(b.w2y), w2z = L(b.w2z);
-    const V ax = cr1 * w1x + cr2 * w2x;
-    const V ay = cr1 * w1y + cr2 * w2y;
-    const V az = cr1 * w1z + cr2 * w2z;
+    if constexpr (Wall) {
+        nx = L(b.dx); ny = L(b.dy); nz = L(b.dz);
+        ov = L(b.ov);
+    } else {
+        const V dx = L(b.dx), dy = L(b.dy), dz = L(b.dz);
+        r2 = L(b.r2);
+        const V dist = vsqrt(dx * dx + dy * dy + dz * dz);
+        const V inv = 1.0 / dist;
+        nx = inv * dx; ny = inv * dy; nz = inv * dz;
+        ov = r1 + r2 - dist;
+    }
+    const V cr1 = r1 - 0.5 * ov;
+    if constexpr (Wall) {
+        ax = cr1 * w1x; ay = cr1 * w1y; az = cr1 * w1z;
+    } else {
+        cr2 = r2 - 0.5 * ov;
+        w2x = L(b.w2x); w2y = L(b.w2y); w2z = L(b.w2z);
+        ax = cr1 * w1x + cr2 * w2x;
+        ay = cr1 * w1y + cr2 * w2y;
+        az = cr1 * w1z + cr2 * w2z;
+    }
     const V vrx = L(b.vx) - (ay * nz - az * ny);
     const V vry = L(b.vy) - (az * nx - ax * nz);
     const V vrz = L(b.vz) - (ax * ny - ay * nx);
@@ -258,8 +273,12 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     const V vtx = vrx - vn * nx, vty = vry - vn * ny, vtz = vrz - vn * nz;
     V kn = splat<V>(c.pkn), ks = splat<V>(c.pks);
     if constexpr (Mod) {
-        const V rmin = sel(lt(r1, r2), r1, r2);
-        kn = kPi * rmin * rmin * c.emod / (r1 + r2);
+        if constexpr (Wall) {
+            kn = kPi * r1 * r1 * c.emod / r1;   // (linear_stiffness: r2 <= 0)
+        } else {
+            const V rmin = sel(lt(r1, r2), r1, r2);
+            kn = kPi * rmin * rmin * c.emod / (r1 + r2);
+        }
         ks = kn / c.kratio;
     }
     const V fn_el = kn * ov;
@@ -272,15 +291,20 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     constexpr bool ds = Dash >= 2;
     const bool dn = Dash == 1 || (Dash == 2 && c.beta_n > 0.0);
     if constexpr (Dash >= 1) {
-        V m1, m2;
-        if constexpr (R3) {   // (ContactBatch::mass_r3: the product of Particles::Masses, the same masses)
-            m1 = c.mcoef * (r1 * r1 * r1);
-            m2 = c.mcoef * (r2 * r2 * r2);
+        V mc;
+        if constexpr (Wall) {
+            mc = L(b.m1);   // (evaluate_contact: m2 <= 0)
         } else {
-            m1 = L(b.m1);
-            m2 = L(b.m2);
+            V m1, m2;
+            if constexpr (R3) {   // (ContactBatch::mass_r3: the product of Particles::Masses, the same masses)
+                m1 = c.mcoef * (r1 * r1 * r1);
+                m2 = c.mcoef * (r2 * r2 * r2);
+            } else {
+                m1 = L(b.m1);
+                m2 = L(b.m2);
+            }
+            mc = m1 * m2 / (m1 + m2);
         }
-        const V mc = m1 * m2 / (m1 + m2);
         if constexpr (one) cn = dn ? 2.0 * c.beta_n * vsqrt(mc * kn) : 0.0;
         else if (dn) cn = 2.0 * c.beta_n * vsqrt(mc * kn);
         if constexpr (ds) cs = 2.0 * c.beta_s * vsqrt(mc * ks);
@@ -318,16 +342,28 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     // --- force on ball 1 and the moments of the shear force ---
     const V cx = ny * fsz - nz * fsy, cy = nz * fsx - nx * fsz, cz = nx * fsy - ny * fsx;
     V t1x = -cr1 * cx, t1y = -cr1 * cy, t1z = -cr1 * cz;
-    V t2x = -cr2 * cx, t2y = -cr2 * cy, t2z = -cr2 * cz;
+    V t2x, t2y, t2z;   // (a wall's lever arm is zero)
+    if constexpr (Wall) {
+        t2x = splat<V>(0.0); t2y = splat<V>(0.0); t2z = splat<V>(0.0);
+    } else {
+        t2x = -cr2 * cx; t2y = -cr2 * cy; t2z = -cr2 * cz;
+    }
     if constexpr (Roll) {
-        // rrlinear: Mr <- P (Mr - kr dt w_rel), kr = ks R^2, |Mr| <= mu_r R fn_el
-        const V reff = r1 * r2 / (r1 + r2);
+        // rrlinear: Mr <- P (Mr - kr dt w_rel), kr = ks R^2, |Mr| <= mu_r R fn_el (a wall's R: r1)
+        V reff, wrx, wry, wrz;
+        if constexpr (Wall) {
+            reff = r1;
+            wrx = w1x; wry = w1y; wrz = w1z;
+        } else {
+            reff = r1 * r2 / (r1 + r2);
+            wrx = w1x - w2x; wry = w1y - w2y; wrz = w1z - w2z;
+        }
         const V rlimit = c.rfric * reff * fn_pos;
         const V kr = ks * reff * reff;
         const V krdt = kr * dt;
-        const V ux = L(b.mx) - krdt * (w1x - w2x);
-        const V uy = L(b.my) - krdt * (w1y - w2y);
-        const V uz = L(b.mz) - krdt * (w1z - w2z);
+        const V ux = L(b.mx) - krdt * wrx;
+        const V uy = L(b.my) - krdt * wry;
+        const V uz = L(b.mz) - krdt * wrz;
         const V un = ux * nx + uy * ny + uz * nz;
         V mx = ux - un * nx, my = uy - un * ny, mz = uz - un * nz;
         limit_lane(mx, my, mz, rlimit);
@@ -341,6 +377,10 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
         st(b.fx + p, fn * nx + fsx);
         st(b.fy + p, fn * ny + fsy);
         st(b.fz + p, fn * nz + fsz);
+        if constexpr (Wall) {
+            st(b.kn + p, kn);
+            st(b.fne + p, fn_el);
+        }
     } else {
         // --- the parallel bond (parallel_bond_part, update path, branch-free) ---
         const V rb = c.pbr * sel(lt(r1, r2), r1, r2);
@@ -428,25 +468,25 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
 // Lanes [0, n) of b: in Wide<Avx512, kWide512> calls while 8 kWide512 lanes remain (width
 // permitting), then in Wide<Avx, kWide> calls while 4 kWide remain, the rest one at a time
 // (a loop the compiler vectorises).
-template <bool Roll, bool Bond, bool Mod, int Dash>
+template <bool Roll, bool Bond, bool Mod, int Dash, bool Wall>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int width) {
     const BatchConsts c(pm, b.mcoef);
     // (R3, ContactBatch::mass_r3: an instance of its own, as a select on it made control flow
-    // that stopped the vectoriser; bonded batches never have it)
+    // that stopped the vectoriser; bonded and wall batches never have it)
     const auto run = [&](auto r3) {
         constexpr bool R3 = decltype(r3)::value;
         int p = 0;
 #if defined(SEEPDEM_WIDE512_BATCH)
         if (width >= 8 * kWide512)
-            for (; p + 8 * kWide512 <= n; p += 8 * kWide512) lanes<Wide<Avx512, kWide512>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+            for (; p + 8 * kWide512 <= n; p += 8 * kWide512) lanes<Wide<Avx512, kWide512>, Roll, Bond, Mod, Dash, R3, Wall>(b, p, c, dt);
 #endif
 #if defined(SEEPDEM_WIDE_BATCH)
         if (width >= 4 * kWide)
-            for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<Avx, kWide>, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+            for (; p + 4 * kWide <= n; p += 4 * kWide) lanes<Wide<Avx, kWide>, Roll, Bond, Mod, Dash, R3, Wall>(b, p, c, dt);
 #endif
-        for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash, R3>(b, p, c, dt);
+        for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash, R3, Wall>(b, p, c, dt);
     };
-    if constexpr (!Bond && Dash >= 1) {
+    if constexpr (!Bond && !Wall && Dash >= 1) {
         if (b.mass_r3) {
             run(std::true_type{});
             return;
@@ -458,18 +498,18 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int 
 }  // namespace
 
 // the instance of batch_loop for the model's stiffness and dashpots (see there)
-template <bool Roll, bool Bond>
+template <bool Roll, bool Bond, bool Wall = false>
 void batch_for(ContactBatch& b, int n, const ContactParams& pm, double dt, int width) {
     const bool visc = pm.damping == kDampViscous;
     const int dash = !visc ? 0 : (pm.beta_s > 0.0 ? 2 : (pm.beta_n > 0.0 ? 1 : 0));
     if (pm.from_modulus != 0) {
-        if (dash == 0) batch_loop<Roll, Bond, true, 0>(b, n, pm, dt, width);
-        else if (dash == 1) batch_loop<Roll, Bond, true, 1>(b, n, pm, dt, width);
-        else batch_loop<Roll, Bond, true, 2>(b, n, pm, dt, width);
+        if (dash == 0) batch_loop<Roll, Bond, true, 0, Wall>(b, n, pm, dt, width);
+        else if (dash == 1) batch_loop<Roll, Bond, true, 1, Wall>(b, n, pm, dt, width);
+        else batch_loop<Roll, Bond, true, 2, Wall>(b, n, pm, dt, width);
     } else {
-        if (dash == 0) batch_loop<Roll, Bond, false, 0>(b, n, pm, dt, width);
-        else if (dash == 1) batch_loop<Roll, Bond, false, 1>(b, n, pm, dt, width);
-        else batch_loop<Roll, Bond, false, 2>(b, n, pm, dt, width);
+        if (dash == 0) batch_loop<Roll, Bond, false, 0, Wall>(b, n, pm, dt, width);
+        else if (dash == 1) batch_loop<Roll, Bond, false, 1, Wall>(b, n, pm, dt, width);
+        else batch_loop<Roll, Bond, false, 2, Wall>(b, n, pm, dt, width);
     }
 }
 
@@ -495,9 +535,17 @@ void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& pm, doubl
     else batch_for<false, true>(b, n, pm, dt, lanes);
 }
 
+template <bool Rolling>
+void wall_contact_batch(ContactBatch& b, int n, const ContactParams& pm, double dt, int lanes) {
+    if (Rolling && pm.rolling == kRollRRLinear) batch_for<true, false, true>(b, n, pm, dt, lanes);
+    else batch_for<false, false, true>(b, n, pm, dt, lanes);
+}
+
 template void plain_contact_batch<false>(ContactBatch&, int, const ContactParams&, double, int);
 template void plain_contact_batch<true>(ContactBatch&, int, const ContactParams&, double, int);
 template void bonded_contact_batch<false>(ContactBatch&, int, const ContactParams&, double, int);
 template void bonded_contact_batch<true>(ContactBatch&, int, const ContactParams&, double, int);
+template void wall_contact_batch<false>(ContactBatch&, int, const ContactParams&, double, int);
+template void wall_contact_batch<true>(ContactBatch&, int, const ContactParams&, double, int);
 
 }  // namespace seepdem

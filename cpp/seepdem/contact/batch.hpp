@@ -46,6 +46,10 @@ struct alignas(64) ContactBatch {
     double fx[kContactBatch], fy[kContactBatch], fz[kContactBatch];
     double t1x[kContactBatch], t1y[kContactBatch], t1z[kContactBatch];
     double t2x[kContactBatch], t2y[kContactBatch], t2z[kContactBatch];
+    // ball-wall lanes (wall_contact_batch): in, the overlap (dx, dy, dz then hold the unit normal
+    // from the wall to the ball, vx, vy, vz the ball's velocity less the wall's, r2, m2 and the
+    // w2 unused); out, the normal stiffness and the elastic normal force (the servo's sums)
+    double ov[kContactBatch], kn[kContactBatch], fne[kContactBatch];
     // book-keeping of the engine (not read by the kernel)
     std::int32_t i[kContactBatch], j[kContactBatch];
     // the lane's entry and records before it: set for a first touch (rec nullptr), whose new
@@ -91,5 +95,13 @@ void plain_contact_batch(ContactBatch& b, int n, const ContactParams& p, double 
 // with touch = 0 are bonded gaps: the bond alone (their shear spring out is meaningless).
 template <bool Rolling>
 void bonded_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes);
+
+// The same for ball-wall contacts (lanes laid out as ContactBatch::ov says, every one touching,
+// with the contact model p): the formulas of ball_wall_geom + evaluate_contact (the wall has no
+// radius, mass or spin: the stiffness from the modulus is pi r1 E, the effective mass m1, the
+// rolling radius r1); kn and fne out besides the force and the moments (the wall's, t2, about
+// the contact point).
+template <bool Rolling>
+void wall_contact_batch(ContactBatch& b, int n, const ContactParams& p, double dt, int lanes);
 
 }  // namespace seepdem
