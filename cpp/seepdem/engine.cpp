@@ -107,6 +107,33 @@ inline bool any_set(const double* he, int n) {
     return false;
 }
 
+// A wall's sums of its contacts in a force pass (Engine::compute_forces_impl, each thread its
+// own): the balls' force on it, their moment about its point, the contacts' normal stiffness,
+// their count and their elastic push along its normal.  Loaded from a thread's slots, added to
+// contact by contact, stored back: held across a run of contacts with one wall, the same sums
+// in the same order as through memory, without a store and a reload between two of them.
+struct WallSums {
+    double a[9];
+    SEEPDEM_INLINE void load(const double* p) {
+        for (int c = 0; c < 9; ++c) a[c] = p[c];
+    }
+    SEEPDEM_INLINE void store(double* p) const {
+        for (int c = 0; c < 9; ++c) p[c] = a[c];
+    }
+    // a contact of ball (centre xi) on wall (point pos, unit normal wn): normal nrm from the wall
+    // to the ball, lever arm cr1 (the contact point xi - cr1 nrm), force f on the ball, moment t2
+    // on the wall about the contact point, normal stiffness kn, elastic normal force fn_el
+    SEEPDEM_INLINE void add(Vec3 pos, Vec3 wn, Vec3 xi, Vec3 nrm, double cr1, Vec3 f, Vec3 t2, double kn,
+                            double fn_el) {
+        const Vec3 cp = xi - cr1 * nrm;
+        const Vec3 mw = cross(cp - pos, -f) + t2;
+        a[0] -= f.x; a[1] -= f.y; a[2] -= f.z;
+        a[3] += mw.x; a[4] += mw.y; a[5] += mw.z;
+        a[6] += kn; a[7] += 1.0;
+        a[8] += fn_el * dot(nrm, wn);
+    }
+};
+
 // Zero a separated pair's history (writing only when something is set, to spare the cache).
 inline void clear_history(double* he, int n) {
     bool set = false;
@@ -469,6 +496,9 @@ struct GatherRun {
 };
 constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3, kGatherChunk = 4;
 constexpr std::int64_t kGatherRoomMin = 1024;   // entries of room for separations a run starts with, at least
+// the batched force pass takes the ball-wall candidates of every kWallRows rows it has done
+// (gather_walls), while their balls are in the caches
+constexpr std::int64_t kWallRows = 256;
 
 // Lane q of B for the pair (i, j): the offset d = xi - xj, the radii, the relative velocity dv,
 // the spins, and the shear spring (and with Hc = 6 the rolling moment) from the pair's record
@@ -758,6 +788,99 @@ SEEPDEM_NOINLINE int gather_flat(GatherRun& g, ContactBatch& B) {
     }
 }
 
+// The gather of the batched force pass's ball-wall candidates (compute_forces_impl): the
+// touching candidates from g.e on, of the balls below g.iend, into the lanes of B (a batch of
+// one contact model; ContactBatch::ov says what its lanes hold).  Every candidate fills the
+// next lane, which counts only if it touches (an infinite plane without a hole or a screen,
+// most of them, is tested without a branch; a separated candidate's spring is zeroed by a
+// select): no branch to mispredict on the touches.  Returns kGatherFull (the batch is full, or
+// candidate g.e has another model: the batch runs first) or kGatherDone (no candidate left
+// below g.iend); a function of its own for the pointers in registers, as gather_rows.
+struct WallRun {
+    // in
+    const double* x, * v, * w, * r;
+    const std::int32_t* grp, * pair, * wcb, * wcw;
+    double* wch;   // the candidates' history (stride H)
+    const Wall* walls;
+    Particles::Masses m;
+    int ng;
+    std::int64_t H, e1, iend;
+    // in and out: the next candidate, the batch's lanes and model, a touch without a model
+    std::int64_t e;
+    int nlane, bk;
+    bool missing;
+};
+
+template <int Hc>
+SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
+    const double* const x = g.x, * const v = g.v, * const w = g.w, * const r = g.r;
+    const std::int32_t* const grp = g.grp, * const pair = g.pair, * const wcb = g.wcb, * const wcw = g.wcw;
+    double* const wch = g.wch;
+    const Wall* const walls = g.walls;
+    const Particles::Masses m = g.m;
+    const int ng = g.ng;
+    const std::int64_t H = g.H, e1 = g.e1, iend = g.iend;
+    std::int64_t e = g.e;
+    int nlane = g.nlane, bk = g.bk;
+    bool missing = g.missing;
+    int status = kGatherDone;
+    for (; e < e1; ++e) {
+        const std::int64_t i = wcb[e];
+        if (i >= iend) break;
+        const int iw = wcw[e];
+        const Wall& wl = walls[iw];
+        const int k = pair[grp[i] * ng + 0];
+        // a batch that is full, or another model's (a candidate of another model that does not
+        // touch closes it too: rare, and harmless)
+        if (nlane == kContactBatch || (k >= 0 && k != bk && nlane > 0)) {
+            status = kGatherFull;
+            break;
+        }
+        bk = k >= 0 ? k : bk;
+        double* const he = wch + e * H;
+        const double ri = r[i];
+        const Vec3 xi = load3(x, i);
+        Vec3 nrm{0.0, 0.0, 0.0};
+        double ov = 0.0;
+        bool touch;
+        if (wl.kind == WallKind::Plane && wl.hole == HoleKind::None && !(ri < wl.screen)) {
+            // (plane_contact without its branch)
+            const double dn = dot(xi - wl.pos, wl.normal);
+            touch = !(dn >= ri) & !(dn <= -ri);
+            nrm = wl.normal;
+            ov = ri - dn;
+        } else {
+            touch = wall_contact(wl, xi, ri, 0.0, nrm, ov);
+        }
+        missing |= touch & (k < 0);
+        const Vec3 vi = load3(v, i) - wl.vel, wi = load3(w, i);
+        const int q = nlane;
+        B.dx[q] = nrm.x; B.dy[q] = nrm.y; B.dz[q] = nrm.z;
+        B.ov[q] = ov;
+        B.r1[q] = ri;
+        B.m1[q] = m(i);
+        B.vx[q] = vi.x; B.vy[q] = vi.y; B.vz[q] = vi.z;
+        B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
+        const double h0 = he[0], h1 = he[1], h2 = he[2];
+        B.hx[q] = h0; B.hy[q] = h1; B.hz[q] = h2;
+        he[0] = touch ? h0 : 0.0; he[1] = touch ? h1 : 0.0; he[2] = touch ? h2 : 0.0;
+        if (Hc == 6) {
+            const double h3 = he[3], h4 = he[4], h5 = he[5];
+            B.mx[q] = h3; B.my[q] = h4; B.mz[q] = h5;
+            he[3] = touch ? h3 : 0.0; he[4] = touch ? h4 : 0.0; he[5] = touch ? h5 : 0.0;
+        }
+        B.i[q] = static_cast<std::int32_t>(i);
+        B.j[q] = iw;
+        B.rec[q] = he;
+        nlane += (touch & (k >= 0)) ? 1 : 0;
+    }
+    g.e = e;
+    g.nlane = nlane;
+    g.bk = bk;
+    g.missing = missing;
+    return status;
+}
+
 template <int Mode, bool Bonds>
 void Engine::compute_forces_impl(bool advance) {
     constexpr bool General = Mode == kKernelGeneral;
@@ -816,6 +939,9 @@ void Engine::compute_forces_impl(bool advance) {
     if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 &&
         static_cast<int>(cbatch_.size()) < nt)
         cbatch_.resize(static_cast<std::size_t>(nt));
+    if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 && wall_batch &&
+        static_cast<int>(wbatch_.size()) < nt)
+        wbatch_.resize(static_cast<std::size_t>(nt));
     tbreaks_.resize(nt);
     gone_.resize(nt);
     fresh_at_.resize(nt);
@@ -1070,6 +1196,12 @@ void Engine::compute_forces_impl(bool advance) {
         bool batched = false;
         constexpr bool Lean = Mode == kKernelPlain || Mode == kKernelRolling;
         if constexpr (Lean) batched = upd && contact_batch != 0;
+        // the ball-wall candidates of the block (the list is sorted by ball) and this thread's
+        // slots of the walls' sums; wbatched: the batched pass takes them as it goes
+        double* const wb = wbuf_.data() + static_cast<std::size_t>(t) * wstride;
+        const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
+        const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
+        const bool wbatched = batched && wall_batch;
         if constexpr (Lean) if (batched) {
             // The touching (or bonded) pairs of the block's rows, gathered into batches for the
             // vectorised plain kernel (contact/batch.hpp), then scattered back in entry order:
@@ -1165,6 +1297,63 @@ void Engine::compute_forces_impl(bool advance) {
             g.fgchunk = false;
             g.gentry = ghosts ? ghost_entry_[t].data() : nullptr;
             g.nforeign = ghosts ? static_cast<std::int64_t>(ghost_entry_[t].size()) : 0;
+            // wbatched: the block's ball-wall candidates through the batched kernel
+            // (wall_contact_batch), taken as the pass goes: each time the batches have finished
+            // kWallRows more rows, the candidates of those rows' balls go into batch W
+            // (gather_walls) while the balls' lines are still in the caches (taken after the
+            // block, they came from its last level), and each batch is scattered in candidate
+            // order, to the ball and to its wall's sums
+            ContactBatch& W = wbatch_[t];
+            WallRun wr{x, v, w, r, grp, pair, wcb, nl.wc_wall.data(), nl.wc_hist.data(), walls.data(), m, ng,
+                       H, e1, i0, e0, 0, -1, false};
+            if (wbatched) {
+                W.mass_r3 = false;
+                if (t == 0) ++wall_batch_passes;
+            }
+            std::int64_t wnext = i0 + kWallRows;   // (the rows done before the next take)
+            auto run_walls = [&]() {
+                wall_contact_batch<Mode == kKernelRolling>(W, wr.nlane, models[wr.bk], h, blanes);
+                // (the arrays in locals, as in run_batch)
+                double* const Fb = F, * const Tb = T;
+                const double* const xb = x;
+                const Wall* const w0 = walls.data();
+                const int nlanes = wr.nlane;
+                // the sums of the wall of the run of lanes (WallSums: the same additions)
+                int cw = W.j[0];
+                WallSums ws;
+                ws.load(wb + cw * 9);
+                Vec3 wpos = w0[cw].pos, wn = w0[cw].normal;
+                for (int p = 0; p < nlanes; ++p) {
+                    const std::int64_t i = W.i[p];
+                    if (const int iw = W.j[p]; iw != cw) {
+                        ws.store(wb + cw * 9);
+                        cw = iw;
+                        ws.load(wb + cw * 9);
+                        wpos = w0[cw].pos;
+                        wn = w0[cw].normal;
+                    }
+                    double* he = W.rec[p];
+                    he[0] = W.hx[p]; he[1] = W.hy[p]; he[2] = W.hz[p];
+                    if (Hc == 6) {
+                        he[3] = W.mx[p]; he[4] = W.my[p]; he[5] = W.mz[p];
+                    }
+                    const Vec3 f{W.fx[p], W.fy[p], W.fz[p]};
+                    add3_packed(Fb, i, f.x, f.y, f.z);
+                    add3_packed(Tb, i, W.t1x[p], W.t1y[p], W.t1z[p]);
+                    ws.add(wpos, wn, load3(xb, i), {W.dx[p], W.dy[p], W.dz[p]}, W.r1[p] - 0.5 * W.ov[p], f,
+                           {W.t2x[p], W.t2y[p], W.t2z[p]}, W.kn[p], W.fne[p]);
+                }
+                ws.store(wb + cw * 9);
+                wr.nlane = 0;
+            };
+            // the candidates of the balls below iend (all: flush the last batch too), timed
+            auto walls_upto = [&](const std::int64_t iend, const bool all) {
+                const auto tw = Clock::now();
+                wr.iend = iend;
+                while (gather_walls<Hc>(wr, W) == kGatherFull) run_walls();
+                if (all && wr.nlane > 0) run_walls();
+                t_force_walls_thread[t] += seconds_since(tw);
+            };
             for (;;) {
                 const int st =
                     flat ? (ghosts ? (prefetch ? gather_flat<Hc, true, true>(g, B) : gather_flat<Hc, false, true>(g, B))
@@ -1204,11 +1393,24 @@ void Engine::compute_forces_impl(bool advance) {
                     g.bk = g.nk;
                     g.bbond = g.nkb;
                 }
+                if (wbatched) {
+                    // the rows before the next lane are done: in a flat chunk, before the row of
+                    // its next touching entry (or the chunk's end); row by row, before g.i
+                    const std::int64_t done = flat && g.fc < g.fn ? fc.item[2 * g.fc] >> 32 : g.i;
+                    if (done >= wnext) {
+                        walls_upto(done, false);
+                        wnext = done + kWallRows;
+                    }
+                }
             }
             missing_model = missing_model || g.missing_model;
             gone.resize(static_cast<std::size_t>(g.ngone));
             rec = g.rec;
             if (g.nlane > 0) run_batch(g.nlane, g.bk, g.bbond);
+            if (wbatched) {
+                walls_upto(i1, true);
+                missing_model = missing_model || wr.missing;
+            }
         }
         if (!batched) {
             for (std::int64_t i = i0; i < i1; ++i) {
@@ -1314,95 +1516,9 @@ void Engine::compute_forces_impl(bool advance) {
                 }
             }
         }
-        // ball-wall candidates of the balls of this block (the list is sorted by ball)
+        // ball-wall candidates of the balls of this block, unless the batched pass took them as
+        // it went (walls_upto)
         const auto twc = Clock::now();
-        double* wb = wbuf_.data() + static_cast<std::size_t>(t) * wstride;
-        const std::int64_t e0 = std::lower_bound(wcb, wcb + nwc, i0) - wcb;
-        const std::int64_t e1 = std::lower_bound(wcb, wcb + nwc, i1) - wcb;
-        // a wall's sums of one contact (its force and moment about its point, stiffness, count and
-        // elastic push along its normal): the contact point is xi - cr1 n
-        const auto wall_sums = [](double* a, const Wall& wl, Vec3 xi, Vec3 nrm, double cr1, Vec3 f, Vec3 t2, double kn,
-                                  double fn_el) {
-            const Vec3 cp = xi - cr1 * nrm;
-            const Vec3 mw = cross(cp - wl.pos, -f) + t2;
-            a[0] -= f.x; a[1] -= f.y; a[2] -= f.z;
-            a[3] += mw.x; a[4] += mw.y; a[5] += mw.z;
-            a[6] += kn; a[7] += 1.0;
-            a[8] += fn_el * dot(nrm, wl.normal);
-        };
-        const bool wbatched = batched && wall_batch;
-        if constexpr (Lean) if (wbatched) {
-            // The touching candidates through the batched kernel (wall_contact_batch), in batches
-            // of one contact model, scattered back in candidate order: every force array and
-            // wall sum sees the same additions in the same order as in the loop below.  (The
-            // balls' arrays and the list's in locals, as in run_batch: through the captures every
-            // store would reload them.)
-            ContactBatch& B = cbatch_[t];
-            B.mass_r3 = false;
-            if (t == 0) ++wall_batch_passes;
-            double* const wch = nl.wc_hist.data();
-            const std::int32_t* const wcw = nl.wc_wall.data();
-            const Wall* const wall0 = walls.data();
-            auto run_walls = [&](const int nlanes, const int bk) {
-                wall_contact_batch<Mode == kKernelRolling>(B, nlanes, models[bk], h, blanes);
-                double* const Fb = F, * const Tb = T;
-                for (int p = 0; p < nlanes; ++p) {
-                    const std::int64_t i = B.i[p];
-                    const int iw = B.j[p];
-                    double* he = B.rec[p];
-                    he[0] = B.hx[p]; he[1] = B.hy[p]; he[2] = B.hz[p];
-                    if (Hc == 6) {
-                        he[3] = B.mx[p]; he[4] = B.my[p]; he[5] = B.mz[p];
-                    }
-                    const Vec3 f{B.fx[p], B.fy[p], B.fz[p]};
-                    add3_packed(Fb, i, f.x, f.y, f.z);
-                    add3_packed(Tb, i, B.t1x[p], B.t1y[p], B.t1z[p]);
-                    wall_sums(wb + iw * 9, wall0[iw], load3(x, i), {B.dx[p], B.dy[p], B.dz[p]}, B.r1[p] - 0.5 * B.ov[p],
-                              f, {B.t2x[p], B.t2y[p], B.t2z[p]}, B.kn[p], B.fne[p]);
-                }
-            };
-            int nlane = 0, bk = -1;
-            for (std::int64_t e = e0; e < e1; ++e) {
-                const std::int64_t i = wcb[e];
-                const int iw = wcw[e];
-                const Wall& wl = wall0[iw];
-                double* he = wch + e * H;
-                const double ri = r[i];
-                const Vec3 xi = load3(x, i);
-                Vec3 nrm;
-                double ov;
-                if (!wall_contact(wl, xi, ri, 0.0, nrm, ov)) {
-                    clear_history(he, Hc);
-                    continue;
-                }
-                const int k = pair[grp[i] * ng + 0];
-                if (k < 0) {
-                    missing_model = true;
-                    continue;
-                }
-                if (nlane > 0 && (k != bk || nlane == kContactBatch)) {
-                    run_walls(nlane, bk);
-                    nlane = 0;
-                }
-                bk = k;
-                const Vec3 vi = load3(v, i) - wl.vel, wi = load3(w, i);
-                const int q = nlane++;
-                B.dx[q] = nrm.x; B.dy[q] = nrm.y; B.dz[q] = nrm.z;
-                B.ov[q] = ov;
-                B.r1[q] = ri;
-                B.m1[q] = m(i);
-                B.vx[q] = vi.x; B.vy[q] = vi.y; B.vz[q] = vi.z;
-                B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
-                B.hx[q] = he[0]; B.hy[q] = he[1]; B.hz[q] = he[2];
-                if (Hc == 6) {
-                    B.mx[q] = he[3]; B.my[q] = he[4]; B.mz[q] = he[5];
-                }
-                B.i[q] = static_cast<std::int32_t>(i);
-                B.j[q] = iw;
-                B.rec[q] = he;
-            }
-            if (nlane > 0) run_walls(nlane, bk);
-        }
         if (!wbatched) for (std::int64_t e = e0; e < e1; ++e) {
             const std::int64_t i = wcb[e];
             const int iw = nl.wc_wall[e];
@@ -1426,9 +1542,12 @@ void Engine::compute_forces_impl(bool advance) {
             const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
             add3(F, i, c.f);
             add3(T, i, c.t1);
-            wall_sums(wb + iw * 9, wl, load3(x, i), g.n, g.cr1, c.f, c.t2, c.kn, c.fn_el);
+            WallSums ws;
+            ws.load(wb + iw * 9);
+            ws.add(wl.pos, wl.normal, load3(x, i), g.n, g.cr1, c.f, c.t2, c.kn, c.fn_el);
+            ws.store(wb + iw * 9);
         }
-        t_force_walls_thread[t] += seconds_since(twc);
+        if (!wbatched) t_force_walls_thread[t] += seconds_since(twc);
         // (the block merge's span: this block's records and their change, known to the others
         // after the barrier)
         if (pmerge)
@@ -2066,7 +2185,7 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     for (const auto& f : merge_runs_) foreign += cap(f);
     for (const auto& f : merge_stage_at_) foreign += cap(f);
     for (const auto& f : merge_stage_) foreign += cap(f);
-    foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(gacc_) + cap(flat_);
+    foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(wbatch_) + cap(gacc_) + cap(flat_);
     for (const auto& f : flat_) foreign += f.bytes();
     return {
         {"state", cap(balls.pos) + cap(balls.vel) + cap(balls.omega) + cap(balls.force) + cap(balls.torque) +

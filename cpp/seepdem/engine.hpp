@@ -312,6 +312,7 @@ private:
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (group_accel)
     std::vector<ContactBatch> cbatch_;      // per thread: the plain kernel's batch (contact/batch.hpp)
+    std::vector<ContactBatch> wbatch_;      // per thread: the batch of the ball-wall contacts (wall_batch)
     // per thread: the flat gather's chunk (engine.cpp, gather_flat): the row ends as marks, and
     // the touching entries' items (two numbers each: ball << 32 | entry, and the record, or ~
     // the records before it without one) and packed copies (nullptr: none)

@@ -525,13 +525,13 @@ WALL_MODELS = {"given-viscous": dict(normal=Linear(kn=30.0, ks=15.0), damping=Vi
                "modulus-none": dict(normal=Linear(emod=5e3, kratio=2.0))}
 
 
-def walled_bed(wall_batch: bool, rolling: bool, wall: str, seed: int = 5):
+def walled_bed(wall_batch: bool, rolling: bool, wall: str, threads: int = 1, seed: int = 5):
     """Balls of two densities, spinning and sliding in an off-origin cylinder (ends: rims) onto
     a tilted floor with a round hole, under a servo lid: every kind of wall contact (a plane, a
     plane's opening rim, a cylinder's side and rim), some slipping, with the wall model `wall`
     (WALL_MODELS; rrlinear with `rolling`) and its own group's ball-ball model."""
     rng = np.random.default_rng(seed)
-    m = seepdem.Model(threads=1)
+    m = seepdem.Model(threads=threads)
     m._engine.wall_batch = wall_batch
     n = 700
     c0 = np.array([3.1, -2.7, 5.3])
@@ -555,15 +555,16 @@ def walled_bed(wall_batch: bool, rolling: bool, wall: str, seed: int = 5):
     return m, ids
 
 
+@pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
 @pytest.mark.parametrize("wall", list(WALL_MODELS))
-def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall):
-    """The touching ball-wall contacts through the batched kernel (wall_batch) against the
-    scalar loop: the balls' forces and moments, the walls' force, moment, stiffness and count
-    (the servo's sums) to round-off after a step; after a run with touches, slip and a moving
-    servo lid, the same motion, walls and springs."""
-    a, ids = walled_bed(False, rolling, wall)
-    b, _ = walled_bed(True, rolling, wall)
+def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall, threads):
+    """The touching ball-wall contacts through the batched kernel (wall_batch), taken as the
+    pass goes, against the scalar loop after the pass: the balls' forces and moments, the
+    walls' force, moment, stiffness and count (the servo's sums) to round-off after a step;
+    after a run with touches, slip and a moving servo lid, the same motion, walls and springs."""
+    a, ids = walled_bed(False, rolling, wall, threads)
+    b, _ = walled_bed(True, rolling, wall, threads)
 
     def walls(m):
         return {k: (w.force, w.moment, w.stiffness, w.num_contacts, w.velocity) for k, w in m.walls.items()}
