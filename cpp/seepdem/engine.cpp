@@ -937,11 +937,10 @@ void Engine::compute_forces_impl(bool advance) {
     // (each thread adds its time on the wall candidates to its own slot)
     if (t_force_walls_thread.size() < static_cast<std::size_t>(nt)) t_force_walls_thread.resize(nt, 0.0);
     if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 &&
-        static_cast<int>(cbatch_.size()) < nt)
+        static_cast<int>(cbatch_.size()) < nt) {
         cbatch_.resize(static_cast<std::size_t>(nt));
-    if ((Mode == kKernelPlain || Mode == kKernelRolling) && contact_batch != 0 && wall_batch &&
-        static_cast<int>(wbatch_.size()) < nt)
         wbatch_.resize(static_cast<std::size_t>(nt));
+    }
     tbreaks_.resize(nt);
     gone_.resize(nt);
     fresh_at_.resize(nt);
