@@ -796,6 +796,8 @@ SEEPDEM_NOINLINE int gather_flat(GatherRun& g, ContactBatch& B) {
 // select): no branch to mispredict on the touches.  Returns kGatherFull (the batch is full, or
 // candidate g.e has another model: the batch runs first) or kGatherDone (no candidate left
 // below g.iend); a function of its own for the pointers in registers, as gather_rows.
+// Uniform: every ball's group has the wall model g.bk, and the balls one density (the batch's
+// mass_r3): no group, model or mass looked up.
 struct WallRun {
     // in
     const double* x, * v, * w, * r;
@@ -811,7 +813,7 @@ struct WallRun {
     bool missing;
 };
 
-template <int Hc>
+template <int Hc, bool Uniform>
 SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
     const double* const x = g.x, * const v = g.v, * const w = g.w, * const r = g.r;
     const std::int32_t* const grp = g.grp, * const pair = g.pair, * const wcb = g.wcb, * const wcw = g.wcw;
@@ -829,10 +831,10 @@ SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
         if (i >= iend) break;
         const int iw = wcw[e];
         const Wall& wl = walls[iw];
-        const int k = pair[grp[i] * ng + 0];
+        const int k = Uniform ? bk : pair[grp[i] * ng + 0];
         // a batch that is full, or another model's (a candidate of another model that does not
         // touch closes it too: rare, and harmless)
-        if (nlane == kContactBatch || (k >= 0 && k != bk && nlane > 0)) {
+        if (nlane == kContactBatch || (!Uniform && k >= 0 && k != bk && nlane > 0)) {
             status = kGatherFull;
             break;
         }
@@ -858,7 +860,7 @@ SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
         B.dx[q] = nrm.x; B.dy[q] = nrm.y; B.dz[q] = nrm.z;
         B.ov[q] = ov;
         B.r1[q] = ri;
-        B.m1[q] = m(i);
+        if (!Uniform) B.m1[q] = m(i);
         B.vx[q] = vi.x; B.vy[q] = vi.y; B.vz[q] = vi.z;
         B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
         const double h0 = he[0], h1 = he[1], h2 = he[2];
@@ -998,7 +1000,7 @@ void Engine::compute_forces_impl(bool advance) {
     // one density (mcoef r^3): the batched gather's Uniform instance, without the per-pair
     // lookups of group, model and mass coefficient (the groups of balls are 1 .. ng - 1,
     // group 0 being the walls', unless a ball is in it)
-    int uni = -1;
+    int uni = -1, wuni = -1;
     double mcoef = 0.0;
     if constexpr ((Mode == kKernelPlain || Mode == kKernelRolling) && !Bonds) {
         if (upd && contact_batch != 0 && uniform_gather && n > 0 && m_all.m == nullptr) {
@@ -1016,6 +1018,12 @@ void Engine::compute_forces_impl(bool advance) {
             else mcoef = m_all.coef[g0];
             for (int a = g0 + 1; a < ncoef && uni >= 0; ++a)
                 if (!(m_all.coef[a] == mcoef)) uni = -1;
+            // and one wall model for every group of balls (gather_walls' Uniform instance)
+            if (uni >= 0) {
+                wuni = pair[g0 * ng + 0];
+                for (int a = g0 + 1; a < ng && wuni >= 0; ++a)
+                    if (pair[a * ng + 0] != wuni) wuni = -1;
+            }
         }
     }
     // the arrays' pointers private to each thread: shared ones live in memory and are
@@ -1304,9 +1312,10 @@ void Engine::compute_forces_impl(bool advance) {
             // order, to the ball and to its wall's sums
             ContactBatch& W = wbatch_[t];
             WallRun wr{x, v, w, r, grp, pair, wcb, nl.wc_wall.data(), nl.wc_hist.data(), walls.data(), m, ng,
-                       H, e1, i0, e0, 0, -1, false};
+                       H, e1, i0, e0, 0, wuni, false};
             if (wbatched) {
-                W.mass_r3 = false;
+                W.mass_r3 = wuni >= 0;   // (Uniform: the kernel computes the masses)
+                W.mcoef = mcoef;
                 if (t == 0) ++wall_batch_passes;
             }
             std::int64_t wnext = i0 + kWallRows;   // (the rows done before the next take)
@@ -1349,7 +1358,10 @@ void Engine::compute_forces_impl(bool advance) {
             auto walls_upto = [&](const std::int64_t iend, const bool all) {
                 const auto tw = Clock::now();
                 wr.iend = iend;
-                while (gather_walls<Hc>(wr, W) == kGatherFull) run_walls();
+                if (wuni >= 0)
+                    while (gather_walls<Hc, true>(wr, W) == kGatherFull) run_walls();
+                else
+                    while (gather_walls<Hc, false>(wr, W) == kGatherFull) run_walls();
                 if (all && wr.nlane > 0) run_walls();
                 t_force_walls_thread[t] += seconds_since(tw);
             };

@@ -352,7 +352,8 @@ def _settle_and_state(m, ids, steps, min_contacts):
 def test_the_single_model_gather_gives_the_general_gathers_numbers(rolling):
     """A bed whose pairs of ball groups all have one contact model, and whose balls one density,
     is gathered by the batched pass's Uniform instance (no per-pair lookup of group, model and
-    mass: Engine::uniform_gather); the general instance must give the same bits, over a run
+    mass: Engine::uniform_gather; its walls' candidates likewise, gather_walls); the general
+    instance must give the same bits, over a run
     with touches, separations and slip, on two threads.  With a second density the pass takes
     the general instance (the masses differ per group) whether or not the Uniform one is
     allowed: the same bits again."""

@@ -238,7 +238,7 @@ struct BatchConsts {
 // and five) spent on a stiffness and a dashpot that the model does not have.
 template <class V, bool Roll, bool Bond, bool Mod, int Dash, bool R3, bool Wall>
 SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double dt) {
-    static_assert(!(Wall && (Bond || R3)), "a wall lane has no bond, and its masses are given");
+    static_assert(!(Wall && Bond), "a wall lane has no bond");
     const auto L = [p](const double* a) { return ldv<V>(a + p); };
     // --- geometry (ball_pair_geom; a wall's from ball_wall_geom: vrel = v1 - v_wall - (cr1 w1) x n) ---
     const V r1 = L(b.r1);
@@ -292,8 +292,9 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     const bool dn = Dash == 1 || (Dash == 2 && c.beta_n > 0.0);
     if constexpr (Dash >= 1) {
         V mc;
-        if constexpr (Wall) {
-            mc = L(b.m1);   // (evaluate_contact: m2 <= 0)
+        if constexpr (Wall) {   // (evaluate_contact: m2 <= 0)
+            if constexpr (R3) mc = c.mcoef * (r1 * r1 * r1);
+            else mc = L(b.m1);
         } else {
             V m1, m2;
             if constexpr (R3) {   // (ContactBatch::mass_r3: the product of Particles::Masses, the same masses)
@@ -472,7 +473,7 @@ template <bool Roll, bool Bond, bool Mod, int Dash, bool Wall>
 void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int width) {
     const BatchConsts c(pm, b.mcoef);
     // (R3, ContactBatch::mass_r3: an instance of its own, as a select on it made control flow
-    // that stopped the vectoriser; bonded and wall batches never have it)
+    // that stopped the vectoriser; bonded batches never have it)
     const auto run = [&](auto r3) {
         constexpr bool R3 = decltype(r3)::value;
         int p = 0;
@@ -486,7 +487,7 @@ void batch_loop(ContactBatch& b, int n, const ContactParams& pm, double dt, int 
 #endif
         for (; p < n; ++p) lanes<double, Roll, Bond, Mod, Dash, R3, Wall>(b, p, c, dt);
     };
-    if constexpr (!Bond && !Wall && Dash >= 1) {
+    if constexpr (!Bond && Dash >= 1) {
         if (b.mass_r3) {
             run(std::true_type{});
             return;

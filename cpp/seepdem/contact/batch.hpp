@@ -48,7 +48,8 @@ struct alignas(64) ContactBatch {
     double t2x[kContactBatch], t2y[kContactBatch], t2z[kContactBatch];
     // ball-wall lanes (wall_contact_batch): in, the overlap (dx, dy, dz then hold the unit normal
     // from the wall to the ball, vx, vy, vz the ball's velocity less the wall's, r2, m2 and the
-    // w2 unused); out, the normal stiffness and the elastic normal force (the servo's sums)
+    // w2 unused; m1 too with mass_r3); out, the normal stiffness and the elastic normal force
+    // (the servo's sums)
     double ov[kContactBatch], kn[kContactBatch], fne[kContactBatch];
     // book-keeping of the engine (not read by the kernel)
     std::int32_t i[kContactBatch], j[kContactBatch];
