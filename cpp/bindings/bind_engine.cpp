@@ -108,6 +108,16 @@ void bind_engine(nb::module_& m) {
                 "with contact_batch, the touching ball-wall contacts through the batched kernel too "
                 "(false: the scalar loop; the same numbers to round-off)")
         .def_ro("wall_batch_passes", &Engine::wall_batch_passes, "force passes that batched the wall contacts so far (wall_batch)")
+        .def_prop_rw(
+            "wall_rows", [](const Engine& e) { return e.wall_rows; },
+            [](Engine& e, std::int64_t k) {
+                if (k < 1 || k > (std::int64_t{1} << 30))
+                    throw std::invalid_argument("wall_rows = " + std::to_string(k) +
+                                                ": must be from 1 to 1073741824 (rows between two takes)");
+                e.wall_rows = k;
+            },
+            "with wall_batch, the batched pass takes the wall contacts of every wall_rows rows it has finished "
+            "(the same numbers to round-off: in a graded bed a later row may add to a ball after its walls)")
         .def_rw("ghost_copies", &Engine::ghost_copies,
                 "several threads: other blocks' balls read from packed copies (false: from the arrays; the same numbers)")
         .def_rw("block_merge", &Engine::block_merge,

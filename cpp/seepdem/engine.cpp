@@ -496,9 +496,6 @@ struct GatherRun {
 };
 constexpr int kGatherDone = 0, kGatherFull = 1, kGatherSwitch = 2, kGatherRoom = 3, kGatherChunk = 4;
 constexpr std::int64_t kGatherRoomMin = 1024;   // entries of room for separations a run starts with, at least
-// the batched force pass takes the ball-wall candidates of every kWallRows rows it has done
-// (gather_walls), while their balls are in the caches
-constexpr std::int64_t kWallRows = 256;
 
 // Lane q of B for the pair (i, j): the offset d = xi - xj, the radii, the relative velocity dv,
 // the spins, and the shear spring (and with Hc = 6 the rolling moment) from the pair's record
@@ -1306,7 +1303,7 @@ void Engine::compute_forces_impl(bool advance) {
             g.nforeign = ghosts ? static_cast<std::int64_t>(ghost_entry_[t].size()) : 0;
             // wbatched: the block's ball-wall candidates through the batched kernel
             // (wall_contact_batch), taken as the pass goes: each time the batches have finished
-            // kWallRows more rows, the candidates of those rows' balls go into batch W
+            // wall_rows more rows, the candidates of those rows' balls go into batch W
             // (gather_walls) while the balls' lines are still in the caches (taken after the
             // block, they came from its last level), and each batch is scattered in candidate
             // order, to the ball and to its wall's sums
@@ -1318,7 +1315,8 @@ void Engine::compute_forces_impl(bool advance) {
                 W.mcoef = mcoef;
                 if (t == 0) ++wall_batch_passes;
             }
-            std::int64_t wnext = i0 + kWallRows;   // (the rows done before the next take)
+            const std::int64_t wrows = std::max<std::int64_t>(1, wall_rows);
+            std::int64_t wnext = i0 + wrows;   // (the rows done before the next take)
             auto run_walls = [&]() {
                 wall_contact_batch<Mode == kKernelRolling>(W, wr.nlane, models[wr.bk], h, blanes);
                 // (the arrays in locals, as in run_batch)
@@ -1396,6 +1394,9 @@ void Engine::compute_forces_impl(bool advance) {
                     }
                     continue;
                 }
+                // the rows before the batch's last lane are done (their lanes scattered): the same
+                // rows for every gather (flat or row by row, Uniform or not: the same lanes)
+                const std::int64_t done = B.i[g.nlane - 1];
                 run_batch(g.nlane, g.bk, g.bbond);
                 g.nlane = 0;
                 if (st == kGatherSwitch) {   // the waiting lane opens the next batch
@@ -1405,12 +1406,9 @@ void Engine::compute_forces_impl(bool advance) {
                     g.bbond = g.nkb;
                 }
                 if (wbatched) {
-                    // the rows before the next lane are done: in a flat chunk, before the row of
-                    // its next touching entry (or the chunk's end); row by row, before g.i
-                    const std::int64_t done = flat && g.fc < g.fn ? fc.item[2 * g.fc] >> 32 : g.i;
                     if (done >= wnext) {
                         walls_upto(done, false);
-                        wnext = done + kWallRows;
+                        wnext = done + wrows;
                     }
                 }
             }

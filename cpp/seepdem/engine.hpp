@@ -96,6 +96,10 @@ public:
     // with contact_batch, the touching ball-wall candidates too (wall_contact_batch); false:
     // the scalar loop for them (the same numbers to round-off)
     bool wall_batch = true;
+    // the batched pass takes the ball-wall candidates of every wall_rows rows it has finished
+    // (gather_walls), while their balls are in the caches: the same numbers to round-off (a ball
+    // that a later row names, in a graded bed, may get its walls' forces before that pair's)
+    std::int64_t wall_rows = 256;
     std::int64_t wall_batch_passes = 0;   // force passes that batched the wall contacts (not saved: a counter of this process)
     // the most pairs a call of the batched kernel's lane arithmetic takes: 16 (AVX-512), 8
     // (AVX) or 1, at most batch_lanes_max() (contact/batch.hpp; the same numbers at any width)

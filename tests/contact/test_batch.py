@@ -324,14 +324,14 @@ def test_prefetching_the_neighbours_changes_no_value(batch):
         assert np.array_equal(a, b)
 
 
-def _jittered_bed(seed, ny):
-    """A 10 x ny x 5 lattice of balls 5 mm apart, jittered, of radii 2.1 and 2.8 mm, moving at
-    random: the generator, the count, positions, radii and velocities."""
+def _jittered_bed(seed, ny, radii=(0.0021, 0.0028)):
+    """A 10 x ny x 5 lattice of balls 5 mm apart, jittered, of radii 2.1 and 2.8 mm (or `radii`),
+    moving at random: the generator, the count, positions, radii and velocities."""
     rng = np.random.default_rng(seed)
     grid = np.stack(np.meshgrid(np.arange(10), np.arange(ny), np.arange(5), indexing="ij"), -1).reshape(-1, 3)
     n = len(grid)
     pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
-    r = np.where(rng.random(n) < 0.5, 0.0021, 0.0028)
+    r = np.where(rng.random(n) < 0.5, *radii)
     vel = rng.normal(0, 0.05, (n, 3))
     return rng, n, pos, r, vel
 
@@ -435,14 +435,18 @@ def test_ghost_copies_change_no_value(threads, rolling):
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
 @pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
-def test_the_flat_gather_changes_no_value(threads, rolling):
+@pytest.mark.parametrize("graded", [False, True], ids=["one-level", "two-levels"])
+def test_the_flat_gather_changes_no_value(threads, rolling, graded):
     """The batched pass of one contact model and one density gathers its lanes in two flat
     passes over chunks of entries (Engine::flat_gather): the same bits as the gather row by row,
     over a run with touches, separations, slip, sorts and rebuilds, on one thread and on several
     (other blocks' balls from the packed copies), with chunks of the default size and with
     chunks of three entries, which the longer rows outgrow (the chunk grown to the row for the
-    rest of the pass), and in the instance that prefetches the neighbours' lines."""
-    rng, n, pos, r, vel = _jittered_bed(13, 8)
+    rest of the pass), and in the instance that prefetches the neighbours' lines.  Graded: radii
+    1.2 and 3.4 mm, two levels of the grid, so that a later row names a ball (a pair of two sizes
+    is found by its smaller ball) after the pass has taken the ball's wall contacts (here between
+    every two batches, wall_rows = 1): the takes come after the same batches in either gather."""
+    rng, n, pos, r, vel = _jittered_bed(13, 8, (0.0012, 0.0034) if graded else (0.0021, 0.0028))
     w0 = rng.normal(0, 20.0, (n, 3))
     roll = {"rolling": RRLinear(0.2)} if rolling else {}
     model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4),
@@ -453,13 +457,14 @@ def test_the_flat_gather_changes_no_value(threads, rolling):
         m.sort_interval = 2
         m._engine.flat_gather = flat
         m._engine.flat_chunk = chunk
+        m._engine.wall_rows = 1   # (the wall contacts taken between every two batches)
         if prefetch:   # (the instance of the beds larger than the caches)
             m._engine.prefetch_from = 0
         ids = m.add_balls(pos, r, group="sand", velocity=vel)
         m.balls.angular_velocity = w0
         m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.044, 0.035])
         m.set_contact(model)
-        out = _settle_and_state(m, ids, 300, 300)
+        out = _settle_and_state(m, ids, 300, 150 if graded else 300)
         assert m._engine.builds > 3
         assert (m._engine.flat_passes >= 300) == flat and (m._engine.flat_passes == 0) != flat
         return out
@@ -478,6 +483,16 @@ def test_the_flat_chunk_is_bounded(chunk):
         m._engine.flat_chunk = chunk
     m._engine.flat_chunk = 2**20
     assert m._engine.flat_chunk == 2**20
+
+
+@pytest.mark.parametrize("rows", [0, -3, 2**30 + 1])
+def test_the_wall_rows_are_bounded(rows):
+    m = seepdem.Model()
+    assert m._engine.wall_rows == 256
+    with pytest.raises(ValueError, match=rf"wall_rows = {rows}: must be from 1 to 1073741824"):
+        m._engine.wall_rows = rows
+    m._engine.wall_rows = 1
+    assert m._engine.wall_rows == 1
 
 
 WIDTHS = [w for w in (1, 8, 16) if w <= seepdem._core.Engine.batch_lanes_max]
