@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <stdexcept>
+#include <string>
 #include <utility>
 
 namespace seepdem::bind {
@@ -27,6 +28,18 @@ Wall& wall_at(Engine& e, std::int64_t i) {
 }
 std::array<double, 3> arr(Vec3 v) { return {v.x, v.y, v.z}; }
 Vec3 vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
+
+// The setter of a count of the engine's, from lo to hi (the error names the key, the value,
+// the range and what it counts).
+template <std::int64_t Engine::*Field>
+auto bounded_count(const char* key, std::int64_t lo, std::int64_t hi, const char* what) {
+    return [=](Engine& e, std::int64_t k) {
+        if (k < lo || k > hi)
+            throw std::invalid_argument(std::string(key) + " = " + std::to_string(k) + ": must be from " +
+                                        std::to_string(lo) + " to " + std::to_string(hi) + " (" + what + ")");
+        e.*Field = k;
+    };
+}
 
 }  // namespace
 
@@ -110,12 +123,7 @@ void bind_engine(nb::module_& m) {
         .def_ro("wall_batch_passes", &Engine::wall_batch_passes, "force passes that batched the wall contacts so far (wall_batch)")
         .def_prop_rw(
             "wall_rows", [](const Engine& e) { return e.wall_rows; },
-            [](Engine& e, std::int64_t k) {
-                if (k < 1 || k > (std::int64_t{1} << 30))
-                    throw std::invalid_argument("wall_rows = " + std::to_string(k) +
-                                                ": must be from 1 to 1073741824 (rows between two takes)");
-                e.wall_rows = k;
-            },
+            bounded_count<&Engine::wall_rows>("wall_rows", 1, std::int64_t{1} << 30, "rows between two takes"),
             "with wall_batch, the batched pass takes the wall contacts of every wall_rows rows it has finished "
             "(the same numbers to round-off: in a graded bed a later row may add to a ball after its walls)")
         .def_rw("ghost_copies", &Engine::ghost_copies,
@@ -127,12 +135,7 @@ void bind_engine(nb::module_& m) {
                 "(false: row by row; the same numbers)")
         .def_prop_rw(
             "flat_chunk", [](const Engine& e) { return e.flat_chunk; },
-            [](Engine& e, std::int64_t k) {
-                if (k < 1 || k > (std::int64_t{1} << 20))
-                    throw std::invalid_argument("flat_chunk = " + std::to_string(k) +
-                                                ": must be from 1 to 1048576 (entries a chunk)");
-                e.flat_chunk = k;
-            },
+            bounded_count<&Engine::flat_chunk>("flat_chunk", 1, std::int64_t{1} << 20, "entries a chunk"),
             "entries a chunk of the flat gather takes, at most (and no more than a thread's block has); "
             "a row with more grows the chunk to its length for the rest of the pass")
         .def_ro("flat_passes", &Engine::flat_passes, "force passes that gathered flat so far (flat_gather)")
