@@ -112,14 +112,17 @@ void bind_engine(nb::module_& m) {
             "(the same numbers at every width; default the build's widest)")
         .def_prop_ro_static("batch_lanes_max", [](nb::handle) { return batch_lanes_max(); },
                             "the widest batch_lanes this build has")
+        .def_prop_ro_static("scalar_fma", [](nb::handle) { return scalar_fma(); },
+                            "the scalar kernels contract FMAs (a native build on an FMA CPU): the batched kernel "
+                            "then agrees with them to round-off; without, it gives their bits")
         .def_rw("prefetch_from", &Engine::prefetch_from,
                 "balls from which the force pass prefetches its neighbours' state (beds larger than the caches)")
         .def_rw("premake_from", &Engine::premake_from,
                 "first touches from which an advancing pass makes their records in place beforehand "
                 "(the peak memory of a new bed's first step; the same results either way)")
         .def_rw("wall_batch", &Engine::wall_batch,
-                "with contact_batch, the touching ball-wall contacts through the batched kernel too "
-                "(false: the scalar loop; the same numbers to round-off)")
+                "with contact_batch, the touching ball-wall contacts of an advancing pass of the plain or rrlinear "
+                "kernel through the batched kernel too (false: the scalar loop; the same numbers to round-off)")
         .def_ro("wall_batch_passes", &Engine::wall_batch_passes, "force passes that batched the wall contacts so far (wall_batch)")
         .def_prop_rw(
             "wall_rows", [](const Engine& e) { return e.wall_rows; },

@@ -830,7 +830,8 @@ SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
         const Wall& wl = walls[iw];
         const int k = Uniform ? bk : pair[grp[i] * ng + 0];
         // a batch that is full, or another model's (a candidate of another model that does not
-        // touch closes it too: rare, and harmless)
+        // touch closes it too: where the groups have wall models of their own, often, and the
+        // batches are the shorter for it; the same lanes)
         if (nlane == kContactBatch || (!Uniform && k >= 0 && k != bk && nlane > 0)) {
             status = kGatherFull;
             break;
@@ -852,7 +853,7 @@ SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
             touch = wall_contact(wl, xi, ri, 0.0, nrm, ov);
         }
         missing |= touch & (k < 0);
-        const Vec3 vi = load3(v, i) - wl.vel, wi = load3(w, i);
+        const Vec3 vi = load3(v, i), wi = load3(w, i);
         const int q = nlane;
         B.dx[q] = nrm.x; B.dy[q] = nrm.y; B.dz[q] = nrm.z;
         B.ov[q] = ov;
@@ -860,6 +861,7 @@ SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
         if (!Uniform) B.m1[q] = m(i);
         B.vx[q] = vi.x; B.vy[q] = vi.y; B.vz[q] = vi.z;
         B.w1x[q] = wi.x; B.w1y[q] = wi.y; B.w1z[q] = wi.z;
+        B.w2x[q] = wl.vel.x; B.w2y[q] = wl.vel.y; B.w2z[q] = wl.vel.z;
         const double h0 = he[0], h1 = he[1], h2 = he[2];
         B.hx[q] = h0; B.hy[q] = h1; B.hz[q] = h2;
         he[0] = touch ? h0 : 0.0; he[1] = touch ? h1 : 0.0; he[2] = touch ? h2 : 0.0;
@@ -878,6 +880,14 @@ SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
     g.bk = bk;
     g.missing = missing;
     return status;
+}
+
+bool scalar_fma() {
+#if defined(__FMA__)
+    return true;
+#else
+    return false;
+#endif
 }
 
 template <int Mode, bool Bonds>

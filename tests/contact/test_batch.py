@@ -324,14 +324,14 @@ def test_prefetching_the_neighbours_changes_no_value(batch):
         assert np.array_equal(a, b)
 
 
-def _jittered_bed(seed, ny, radii=(0.0021, 0.0028)):
-    """A 10 x ny x 5 lattice of balls 5 mm apart, jittered, of radii 2.1 and 2.8 mm (or `radii`),
-    moving at random: the generator, the count, positions, radii and velocities."""
+def _jittered_bed(seed, ny):
+    """A 10 x ny x 5 lattice of balls 5 mm apart, jittered, of radii 2.1 and 2.8 mm, moving at
+    random: the generator, the count, positions, radii and velocities."""
     rng = np.random.default_rng(seed)
     grid = np.stack(np.meshgrid(np.arange(10), np.arange(ny), np.arange(5), indexing="ij"), -1).reshape(-1, 3)
     n = len(grid)
     pos = (grid + 0.5) * 0.005 + rng.normal(0, 3e-4, (n, 3))
-    r = np.where(rng.random(n) < 0.5, *radii)
+    r = np.where(rng.random(n) < 0.5, 0.0021, 0.0028)
     vel = rng.normal(0, 0.05, (n, 3))
     return rng, n, pos, r, vel
 
@@ -435,18 +435,14 @@ def test_ghost_copies_change_no_value(threads, rolling):
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
 @pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
-@pytest.mark.parametrize("graded", [False, True], ids=["one-level", "two-levels"])
-def test_the_flat_gather_changes_no_value(threads, rolling, graded):
+def test_the_flat_gather_changes_no_value(threads, rolling):
     """The batched pass of one contact model and one density gathers its lanes in two flat
     passes over chunks of entries (Engine::flat_gather): the same bits as the gather row by row,
     over a run with touches, separations, slip, sorts and rebuilds, on one thread and on several
     (other blocks' balls from the packed copies), with chunks of the default size and with
     chunks of three entries, which the longer rows outgrow (the chunk grown to the row for the
-    rest of the pass), and in the instance that prefetches the neighbours' lines.  Graded: radii
-    1.2 and 3.4 mm, two levels of the grid, so that a later row names a ball (a pair of two sizes
-    is found by its smaller ball) after the pass has taken the ball's wall contacts (here between
-    every two batches, wall_rows = 1): the takes come after the same batches in either gather."""
-    rng, n, pos, r, vel = _jittered_bed(13, 8, (0.0012, 0.0034) if graded else (0.0021, 0.0028))
+    rest of the pass), and in the instance that prefetches the neighbours' lines."""
+    rng, n, pos, r, vel = _jittered_bed(13, 8)
     w0 = rng.normal(0, 20.0, (n, 3))
     roll = {"rolling": RRLinear(0.2)} if rolling else {}
     model = ContactModel(normal=Linear(kn=40.0, ks=20.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4),
@@ -457,14 +453,13 @@ def test_the_flat_gather_changes_no_value(threads, rolling, graded):
         m.sort_interval = 2
         m._engine.flat_gather = flat
         m._engine.flat_chunk = chunk
-        m._engine.wall_rows = 1   # (the wall contacts taken between every two batches)
         if prefetch:   # (the instance of the beds larger than the caches)
             m._engine.prefetch_from = 0
         ids = m.add_balls(pos, r, group="sand", velocity=vel)
         m.balls.angular_velocity = w0
         m.add_box_walls([-0.004, -0.004, -0.004], [0.054, 0.044, 0.035])
         m.set_contact(model)
-        out = _settle_and_state(m, ids, 300, 150 if graded else 300)
+        out = _settle_and_state(m, ids, 300, 300)
         assert m._engine.builds > 3
         assert (m._engine.flat_passes >= 300) == flat and (m._engine.flat_passes == 0) != flat
         return out
@@ -534,18 +529,26 @@ def test_the_batch_width_is_checked():
             m._engine.batch_lanes = bad
 
 
-# the walls' models: given springs with both dashpots, springs from the modulus with the normal
-# dashpot or none (the batched kernel's loops of a wall)
-WALL_MODELS = {"given-viscous": dict(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2)),
-               "modulus-normal": dict(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.2, 0.0)),
-               "modulus-none": dict(normal=Linear(emod=5e3, kratio=2.0))}
+# the walls' models: the batched kernel's six loops of a wall (springs given or from the
+# modulus; no dashpot, the normal one, both)
+WALL_MODELS = {
+    "given-none": dict(normal=Linear(kn=30.0, ks=15.0)),
+    "given-normal": dict(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.0)),
+    "given-both": dict(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2)),
+    "modulus-none": dict(normal=Linear(emod=5e3, kratio=2.0)),
+    "modulus-normal": dict(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.2, 0.0)),
+    "modulus-both": dict(normal=Linear(emod=5e3, kratio=2.0), damping=Viscous(0.2, 0.1)),
+}
 
 
-def walled_bed(wall_batch: bool, rolling: bool, wall: str, threads: int = 1, seed: int = 5):
-    """Balls of two densities, spinning and sliding in an off-origin cylinder (ends: rims) onto
-    a tilted floor with a round hole, under a servo lid: every kind of wall contact (a plane, a
-    plane's opening rim, a cylinder's side and rim), some slipping, with the wall model `wall`
-    (WALL_MODELS; rrlinear with `rolling`) and its own group's ball-ball model."""
+def walled_bed(wall_batch: bool, rolling: bool, wall: str, threads: int = 1, uniform: bool = False,
+               seed: int = 5):
+    """Balls spinning and sliding in an off-origin cylinder (ends: rims) onto a tilted floor with
+    a round hole, under a servo lid: every kind of wall contact (a plane, a plane's opening rim,
+    a cylinder's side and rim), some slipping, with the wall model `wall` (WALL_MODELS; rrlinear
+    with `rolling`).  Two groups of two densities, each with its own friction on the walls; or,
+    `uniform`, one group of one density (the batched pass's Uniform instances: no group, model
+    or mass looked up)."""
     rng = np.random.default_rng(seed)
     m = seepdem.Model(threads=threads)
     m._engine.wall_batch = wall_batch
@@ -554,38 +557,51 @@ def walled_bed(wall_batch: bool, rolling: bool, wall: str, threads: int = 1, see
     ang, rad = rng.uniform(0, 2 * np.pi, n), 0.018 * np.sqrt(rng.random(n))
     pos = c0 + np.stack([rad * np.cos(ang), rad * np.sin(ang), rng.uniform(0.002, 0.05, n)], -1)
     r = rng.uniform(0.0015, 0.0025, n)
-    heavy = rng.random(n) < 0.5
-    ids = np.concatenate([m.add_balls(pos[heavy], r[heavy], density=2600.0, group="heavy", velocity=rng.normal(0, 0.05, (heavy.sum(), 3))),
-                          m.add_balls(pos[~heavy], r[~heavy], density=1500.0, group="light", velocity=rng.normal(0, 0.05, ((~heavy).sum(), 3)))])
+    vel = rng.normal(0, 0.05, (n, 3))
+    roll = {"rolling": RRLinear(0.2)} if rolling else {}
+    m.set_contact(ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3), **roll))
+    if uniform:
+        ids = m.add_balls(pos, r, density=2600.0, group="sand", velocity=vel)
+        m.set_contact(ContactModel(tangential=LinearSpring(0.3), **WALL_MODELS[wall], **roll), between=("sand", "wall"))
+    else:
+        heavy = rng.random(n) < 0.5
+        ids = np.empty(n, dtype=np.int64)
+        ids[heavy] = m.add_balls(pos[heavy], r[heavy], density=2600.0, group="heavy", velocity=vel[heavy])
+        ids[~heavy] = m.add_balls(pos[~heavy], r[~heavy], density=1500.0, group="light", velocity=vel[~heavy])
+        m.set_contact(ContactModel(tangential=LinearSpring(0.4), **WALL_MODELS[wall], **roll), between=("heavy", "wall"))
+        m.set_contact(ContactModel(tangential=LinearSpring(0.2), **WALL_MODELS[wall], **roll), between=("light", "wall"))
     m.balls.angular_velocity = rng.normal(0, 30.0, (n, 3))
     m.add_cylinder_wall("cylinder", c0, 0.02, zmax=0.045)
     m.add_wall("floor", c0, [0.05, 0.03, 1.0], hole_radius=0.004, hole_center=c0 + [0.008, 0.0, -0.0004])
     lid = m.add_wall("lid", c0 + [0, 0, 0.055], [0, 0, -1])
     lid.servo(20.0, area=np.pi * 0.02 ** 2, max_velocity=0.05)
-    roll = {"rolling": RRLinear(0.2)} if rolling else {}
-    m.set_contact(ContactModel(normal=Linear(kn=30.0, ks=15.0), damping=Viscous(0.3, 0.2), tangential=LinearSpring(0.3), **roll))
-    m.set_contact(ContactModel(tangential=LinearSpring(0.4), **WALL_MODELS[wall], **roll), between=("heavy", "wall"))
-    m.set_contact(ContactModel(tangential=LinearSpring(0.2), **WALL_MODELS[wall], **roll), between=("light", "wall"))
     m.gravity = (0, 0, -9.81)
     m.dt = 0.2 * m.critical_timestep()
     return m, ids
 
 
+@pytest.mark.parametrize("uniform", [False, True], ids=["groups", "uniform"])
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("rolling", [False, True], ids=["linear", "rrlinear"])
 @pytest.mark.parametrize("wall", list(WALL_MODELS))
-def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall, threads):
+def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall, threads, uniform):
     """The touching ball-wall contacts through the batched kernel (wall_batch), taken as the
     pass goes, against the scalar loop after the pass: the balls' forces and moments, the
     walls' force, moment, stiffness and count (the servo's sums) to round-off after a step;
-    after a run with touches, slip and a moving servo lid, the same motion, walls and springs."""
-    a, ids = walled_bed(False, rolling, wall, threads)
-    b, _ = walled_bed(True, rolling, wall, threads)
+    after a run with touches, slip and a moving servo lid, the same motion, walls and springs.
+    Where the scalar loop contracts no FMA (a portable build), the same bits: the lanes do its
+    IEEE operations in its order (in this bed of one grid level a ball's additions keep their
+    order too)."""
+    a, ids = walled_bed(False, rolling, wall, threads, uniform)
+    b, _ = walled_bed(True, rolling, wall, threads, uniform)
+    exact = not seepdem._core.Engine.scalar_fma
 
     def walls(m):
         return {k: (w.force, w.moment, w.stiffness, w.num_contacts, w.velocity) for k, w in m.walls.items()}
 
     def check(tol_f, tol_x):
+        if exact:
+            tol_f = tol_x = 0.0
         ka, kb = a.index_of(ids), b.index_of(ids)
         for arr in ("force", "torque", "position", "velocity", "angular_velocity"):
             va, vb = getattr(a.balls, arr)[ka], getattr(b.balls, arr)[kb]
@@ -600,6 +616,7 @@ def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall, threads):
     a.cycle(1)
     b.cycle(1)
     assert a._engine.wall_batch_passes == 0 and b._engine.wall_batch_passes == 1
+    assert (b._engine.flat_passes > 0) == uniform   # (the Uniform gathers: one model, one density)
     wa = check(1e-12, 1e-15)
     assert all(wa[k][3] > 0 for k in ("cylinder", "floor"))
     seen, slipped = set(), False
@@ -616,7 +633,43 @@ def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall, threads):
         sa, sb = key(ca), key(cb)
         assert sa.keys() == sb.keys()
         scale = max(np.abs(np.asarray(list(sa.values()))).max(), 1e-30)
-        assert max(np.abs(np.subtract(sa[k], sb[k])).max() for k in sa) <= 1e-9 * scale
+        assert max(np.abs(np.subtract(sa[k], sb[k])).max() for k in sa) <= (0.0 if exact else 1e-9) * scale
     assert seen == {-1, -2, -3}    # every wall carried balls
     assert slipped                 # some wall contact slid at its Coulomb limit
     assert wa["lid"][4][2] != 0.0  # the servo moved the lid
+
+
+def test_the_walls_are_taken_after_the_same_batches_in_every_gather():
+    """A dense graded bed (radii 0.8 and 2.5 mm: two levels of the grid, so that a later row
+    adds to a ball after the pass has taken its walls, a pair of two sizes being found by its
+    smaller ball), with the walls taken between every two batches (wall_rows = 1): the flat
+    gather (chunks of the default size and of three entries, the prefetching instance) gives the
+    bits of the gather row by row, on one and two threads, since the takes come after the same
+    batches.  Taken only at the end of the pass (wall_rows = 2^30) the bits differ: the test sees
+    where the takes fall."""
+    def run(threads, flat=True, chunk=1024, prefetch=False, rows=1):
+        rng = np.random.default_rng(2)
+        m = seepdem.Model(threads=threads)
+        m._engine.flat_gather = flat
+        m._engine.flat_chunk = chunk
+        m._engine.wall_rows = rows
+        if prefetch:
+            m._engine.prefetch_from = 0
+        n = 3000
+        ids = m.add_balls(rng.uniform(0.0, 0.03, (n, 3)), np.where(rng.random(n) < 0.7, 0.0008, 0.0025), group="sand")
+        m.add_box_walls([-0.001] * 3, [0.031] * 3)
+        m.set_contact(ContactModel(normal=Linear(kn=400.0, ks=200.0), damping=Viscous(0.3, 0.1), tangential=LinearSpring(0.4)))
+        m.gravity = (0, 0, -9.81)
+        m.dt = 0.2 * m.critical_timestep()
+        m.cycle(60)
+        assert (m._engine.flat_passes > 0) == flat
+        k = m.index_of(ids)
+        return [m.balls.position[k], m.balls.velocity[k], m.balls.force[k], m.balls.torque[k]]
+
+    for threads in (1, 2):
+        rows = run(threads, flat=False)
+        for chunk, prefetch in ((1024, False), (3, False), (1024, True)):
+            for a, b in zip(run(threads, True, chunk, prefetch), rows):
+                np.testing.assert_array_equal(a, b)
+        at_end = run(threads, rows=2**30)
+        assert any(not np.array_equal(a, b) for a, b in zip(at_end, rows))

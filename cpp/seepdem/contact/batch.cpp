@@ -240,7 +240,7 @@ template <class V, bool Roll, bool Bond, bool Mod, int Dash, bool R3, bool Wall>
 SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double dt) {
     static_assert(!(Wall && Bond), "a wall lane has no bond");
     const auto L = [p](const double* a) { return ldv<V>(a + p); };
-    // --- geometry (ball_pair_geom; a wall's from ball_wall_geom: vrel = v1 - v_wall - (cr1 w1) x n) ---
+    // --- geometry (ball_pair_geom; a wall's as ball_wall_geom: vrel = v1 - cr1 (w1 x n) - v_wall) ---
     const V r1 = L(b.r1);
     V r2, nx, ny, nz, ov, cr2, ax, ay, az, w2x, w2y, w2z;
     const V w1x = L(b.w1x), w1y = L(b.w1y), w1z = L(b.w1z);
@@ -256,18 +256,22 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
         ov = r1 + r2 - dist;
     }
     const V cr1 = r1 - 0.5 * ov;
-    if constexpr (Wall) {
-        ax = cr1 * w1x; ay = cr1 * w1y; az = cr1 * w1z;
+    V vrx, vry, vrz;
+    if constexpr (Wall) {   // (vx: the ball's velocity, w2: the wall's)
+        const V qx = w1y * nz - w1z * ny, qy = w1z * nx - w1x * nz, qz = w1x * ny - w1y * nx;
+        vrx = (L(b.vx) - cr1 * qx) - L(b.w2x);
+        vry = (L(b.vy) - cr1 * qy) - L(b.w2y);
+        vrz = (L(b.vz) - cr1 * qz) - L(b.w2z);
     } else {
         cr2 = r2 - 0.5 * ov;
         w2x = L(b.w2x); w2y = L(b.w2y); w2z = L(b.w2z);
         ax = cr1 * w1x + cr2 * w2x;
         ay = cr1 * w1y + cr2 * w2y;
         az = cr1 * w1z + cr2 * w2z;
+        vrx = L(b.vx) - (ay * nz - az * ny);
+        vry = L(b.vy) - (az * nx - ax * nz);
+        vrz = L(b.vz) - (ax * ny - ay * nx);
     }
-    const V vrx = L(b.vx) - (ay * nz - az * ny);
-    const V vry = L(b.vy) - (az * nx - ax * nz);
-    const V vrz = L(b.vz) - (ax * ny - ay * nx);
     // --- normal spring and dashpots ---
     const V vn = vrx * nx + vry * ny + vrz * nz;
     const V vtx = vrx - vn * nx, vty = vry - vn * ny, vtz = vrz - vn * nz;
@@ -343,9 +347,9 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     // --- force on ball 1 and the moments of the shear force ---
     const V cx = ny * fsz - nz * fsy, cy = nz * fsx - nx * fsz, cz = nx * fsy - ny * fsx;
     V t1x = -cr1 * cx, t1y = -cr1 * cy, t1z = -cr1 * cz;
-    V t2x, t2y, t2z;   // (a wall's lever arm is zero)
-    if constexpr (Wall) {
-        t2x = splat<V>(0.0); t2y = splat<V>(0.0); t2z = splat<V>(0.0);
+    V t2x, t2y, t2z;
+    if constexpr (Wall) {   // (a wall's lever arm is zero: -0 cx, as evaluate_contact's -cr2 (n x fs))
+        t2x = -0.0 * cx; t2y = -0.0 * cy; t2z = -0.0 * cz;
     } else {
         t2x = -cr2 * cx; t2y = -cr2 * cy; t2z = -cr2 * cz;
     }

@@ -22,7 +22,7 @@
 
 namespace seepdem {
 
-constexpr int kContactBatch = 32;   // pairs per batch (~10 kB of local arrays per thread)
+constexpr int kContactBatch = 32;   // pairs per batch (~11 kB of local arrays; two a thread, the pairs' and the walls')
 
 struct alignas(64) ContactBatch {
     // in: per pair (lane)
@@ -47,9 +47,9 @@ struct alignas(64) ContactBatch {
     double t1x[kContactBatch], t1y[kContactBatch], t1z[kContactBatch];
     double t2x[kContactBatch], t2y[kContactBatch], t2z[kContactBatch];
     // ball-wall lanes (wall_contact_batch): in, the overlap (dx, dy, dz then hold the unit normal
-    // from the wall to the ball, vx, vy, vz the ball's velocity less the wall's, r2, m2 and the
-    // w2 unused; m1 too with mass_r3); out, the normal stiffness and the elastic normal force
-    // (the servo's sums)
+    // from the wall to the ball, vx, vy, vz the ball's velocity, w2x, w2y, w2z the wall's; r2 and
+    // m2 unused, m1 too with mass_r3); out, the normal stiffness and the elastic normal force
+    // (the servo's sums).  The book-keeping's j is then the wall, rec the candidate's history.
     double ov[kContactBatch], kn[kContactBatch], fne[kContactBatch];
     // book-keeping of the engine (not read by the kernel)
     std::int32_t i[kContactBatch], j[kContactBatch];
@@ -82,6 +82,11 @@ struct alignas(64) ContactBatch {
 // of eight), 8 (AVX: two of four) or 1 (one pair a call, in a loop the compiler vectorises).
 // Every width gives the same numbers (the same IEEE operations lane by lane).
 int batch_lanes_max();
+
+// Whether the core's scalar kernels (evaluate_contact and the others outside batch.cpp) were
+// compiled with FMA instructions, which the compiler contracts products and sums into: then the
+// batched kernel agrees with them to round-off; without, it gives their bits.
+bool scalar_fma();
 
 // Evaluate lanes [0, n) of b, pairs that all touch and all have the contact model p, advancing
 // the springs by dt, at most `lanes` pairs a call (16, 8 or 1, capped at batch_lanes_max()).
