@@ -1312,11 +1312,13 @@ void Engine::compute_forces_impl(bool advance) {
             g.gentry = ghosts ? ghost_entry_[t].data() : nullptr;
             g.nforeign = ghosts ? static_cast<std::int64_t>(ghost_entry_[t].size()) : 0;
             // wbatched: the block's ball-wall candidates through the batched kernel
-            // (wall_contact_batch), taken as the pass goes: each time the batches have finished
-            // wall_rows more rows, the candidates of those rows' balls go into batch W
-            // (gather_walls) while the balls' lines are still in the caches (taken after the
-            // block, they came from its last level), and each batch is scattered in candidate
-            // order, to the ball and to its wall's sums
+            // (wall_contact_batch), taken as the pass goes: the gather stops after every
+            // wall_rows rows of the block (g.i1), the lanes so far run, and the candidates of
+            // those rows' balls go into batch W (gather_walls) while the balls' lines are still in
+            // the caches (taken after the block, they came from its last level); each batch is
+            // scattered in candidate order, to the ball and to its wall's sums.  The takes fall
+            // at the same rows for every gather and every batching of the lanes (flat or row by
+            // row, one model or several): the same additions in the same order.
             ContactBatch& W = wbatch_[t];
             WallRun wr{x, v, w, r, grp, pair, wcb, nl.wc_wall.data(), nl.wc_hist.data(), walls.data(), m, ng,
                        H, e1, i0, e0, 0, wuni, false};
@@ -1326,7 +1328,7 @@ void Engine::compute_forces_impl(bool advance) {
                 if (t == 0) ++wall_batch_passes;
             }
             const std::int64_t wrows = std::max<std::int64_t>(1, wall_rows);
-            std::int64_t wnext = i0 + wrows;   // (the rows done before the next take)
+            if (wbatched) g.i1 = std::min(i1, i0 + wrows);
             auto run_walls = [&]() {
                 wall_contact_batch<Mode == kKernelRolling>(W, wr.nlane, models[wr.bk], h, blanes);
                 // (the arrays in locals, as in run_batch)
@@ -1385,7 +1387,15 @@ void Engine::compute_forces_impl(bool advance) {
                                                    : gather_rows<Hc, false, false, true, false>(g, B))
                                        : (prefetch ? gather_rows<Hc, Bonds, true, false, false>(g, B)
                                                    : gather_rows<Hc, Bonds, false, false, false>(g, B)));
-                if (st == kGatherDone) break;
+                if (st == kGatherDone) {
+                    if (g.i1 >= i1) break;
+                    // a take: the lanes so far, then the walls of the balls before row g.i1
+                    if (g.nlane > 0) run_batch(g.nlane, g.bk, g.bbond);
+                    g.nlane = 0;
+                    walls_upto(g.i1, false);
+                    g.i1 = std::min(i1, g.i1 + wrows);
+                    continue;
+                }
                 if (st == kGatherChunk) {   // a row longer than the chunk: room for it
                     size_chunk(std::max<std::int64_t>(std::min(2 * g.fcap, block_entries),
                                                       static_cast<std::int64_t>(rs[g.i + 1]) - rs[g.i]));
@@ -1404,9 +1414,6 @@ void Engine::compute_forces_impl(bool advance) {
                     }
                     continue;
                 }
-                // the rows before the batch's last lane are done (their lanes scattered): the same
-                // rows for every gather (flat or row by row, Uniform or not: the same lanes)
-                const std::int64_t done = B.i[g.nlane - 1];
                 run_batch(g.nlane, g.bk, g.bbond);
                 g.nlane = 0;
                 if (st == kGatherSwitch) {   // the waiting lane opens the next batch
@@ -1414,12 +1421,6 @@ void Engine::compute_forces_impl(bool advance) {
                     g.nlane = 1;
                     g.bk = g.nk;
                     g.bbond = g.nkb;
-                }
-                if (wbatched) {
-                    if (done >= wnext) {
-                        walls_upto(done, false);
-                        wnext = done + wrows;
-                    }
                 }
             }
             missing_model = missing_model || g.missing_model;

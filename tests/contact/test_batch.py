@@ -639,14 +639,14 @@ def test_batched_wall_contacts_match_the_scalar_loop(rolling, wall, threads, uni
     assert wa["lid"][4][2] != 0.0  # the servo moved the lid
 
 
-def test_the_walls_are_taken_after_the_same_batches_in_every_gather():
+def test_the_walls_are_taken_at_the_same_rows_in_every_gather():
     """A dense graded bed (radii 0.8 and 2.5 mm: two levels of the grid, so that a later row
     adds to a ball after the pass has taken its walls, a pair of two sizes being found by its
-    smaller ball), with the walls taken between every two batches (wall_rows = 1): the flat
-    gather (chunks of the default size and of three entries, the prefetching instance) gives the
-    bits of the gather row by row, on one and two threads, since the takes come after the same
-    batches.  Taken only at the end of the pass (wall_rows = 2^30) the bits differ: the test sees
-    where the takes fall."""
+    smaller ball), with the walls taken after every row (wall_rows = 1): the flat gather (chunks
+    of the default size and of three entries, the prefetching instance) gives the bits of the
+    gather row by row, on one and two threads, since the takes fall at the same rows.  Taken only
+    at the end of the pass (wall_rows = 2^30) the bits differ: the test sees where the takes
+    fall (takes placed by the flat gather's next touching entry failed it)."""
     def run(threads, flat=True, chunk=1024, prefetch=False, rows=1):
         rng = np.random.default_rng(2)
         m = seepdem.Model(threads=threads)
