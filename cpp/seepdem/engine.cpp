@@ -1317,8 +1317,8 @@ void Engine::compute_forces_impl(bool advance) {
             // those rows' balls go into batch W (gather_walls) while the balls' lines are still in
             // the caches (taken after the block, they came from its last level); each batch is
             // scattered in candidate order, to the ball and to its wall's sums.  The takes fall
-            // at the same rows for every gather and every batching of the lanes (flat or row by
-            // row, one model or several): the same additions in the same order.
+            // at the same rows for every gather (flat or row by row, Uniform or not), wherever
+            // its batches close: the same additions in the same order.
             ContactBatch& W = wbatch_[t];
             WallRun wr{x, v, w, r, grp, pair, wcb, nl.wc_wall.data(), nl.wc_hist.data(), walls.data(), m, ng,
                        H, e1, i0, e0, 0, wuni, false};
