@@ -842,16 +842,7 @@ SEEPDEM_NOINLINE int gather_walls(WallRun& g, ContactBatch& B) {
         const Vec3 xi = load3(x, i);
         Vec3 nrm{0.0, 0.0, 0.0};
         double ov = 0.0;
-        bool touch;
-        if (wl.kind == WallKind::Plane && wl.hole == HoleKind::None && !(ri < wl.screen)) {
-            // (plane_contact without its branch)
-            const double dn = dot(xi - wl.pos, wl.normal);
-            touch = !(dn >= ri) & !(dn <= -ri);
-            nrm = wl.normal;
-            ov = ri - dn;
-        } else {
-            touch = wall_contact(wl, xi, ri, 0.0, nrm, ov);
-        }
+        const bool touch = wall_contact(wl, xi, ri, 0.0, nrm, ov);   // (a plane's test without a branch)
         missing |= touch & (k < 0);
         const Vec3 vi = load3(v, i), wi = load3(w, i);
         const int q = nlane;

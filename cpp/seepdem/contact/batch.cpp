@@ -242,7 +242,7 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     const auto L = [p](const double* a) { return ldv<V>(a + p); };
     // --- geometry (ball_pair_geom; a wall's as ball_wall_geom: vrel = v1 - cr1 (w1 x n) - v_wall) ---
     const V r1 = L(b.r1);
-    V r2, nx, ny, nz, ov, cr2, ax, ay, az, w2x, w2y, w2z;
+    V r2, nx, ny, nz, ov, cr2, w2x, w2y, w2z;
     const V w1x = L(b.w1x), w1y = L(b.w1y), w1z = L(b.w1z);
     if constexpr (Wall) {
         nx = L(b.dx); ny = L(b.dy); nz = L(b.dz);
@@ -265,9 +265,9 @@ SEEPDEM_INLINE void lanes(ContactBatch& b, int p, const BatchConsts& c, double d
     } else {
         cr2 = r2 - 0.5 * ov;
         w2x = L(b.w2x); w2y = L(b.w2y); w2z = L(b.w2z);
-        ax = cr1 * w1x + cr2 * w2x;
-        ay = cr1 * w1y + cr2 * w2y;
-        az = cr1 * w1z + cr2 * w2z;
+        const V ax = cr1 * w1x + cr2 * w2x;
+        const V ay = cr1 * w1y + cr2 * w2y;
+        const V az = cr1 * w1z + cr2 * w2z;
         vrx = L(b.vx) - (ay * nz - az * ny);
         vry = L(b.vy) - (az * nx - ax * nz);
         vrz = L(b.vz) - (ax * ny - ay * nx);

@@ -131,11 +131,13 @@ SEEPDEM_HD double wall_length_scale(const Wall& w, Vec3 x) {
 }
 
 // The contact with an infinite plane at signed distance dn (along its normal) of the ball's centre.
+// n and overlap are written whether or not it touches (a caller reads them only if it does), and
+// the test has no branch: the force pass's wall gather takes the result as a number (a lane that
+// counts or not, gather_walls), with nothing to mispredict.
 SEEPDEM_INLINE bool plane_contact(const Wall& w, double dn, double r, double reach, Vec3& n, double& overlap) {
-    if (dn >= r + reach || dn <= -r) return false;
     n = w.normal;
     overlap = r - dn;
-    return true;
+    return !(dn >= r + reach) & !(dn <= -r);
 }
 
 SEEPDEM_HD bool wall_contact_any(const Wall& w, Vec3 x, double r, double reach, Vec3& n, double& overlap) {
