@@ -41,8 +41,10 @@ the transients of the neighbour builds and of one spatial sort (made after the t
 run sorts every 20 builds, past the timed window).  Beds of several sizes are run interleaved
 (``--repeat`` rounds of all sizes), so that a loaded machine slows them alike.  Printed per
 run: particle-steps per second, ball-ball contacts and neighbour pairs per particle, engine
-bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N;
-and the cost ratio (time per particle-step, medians over all runs) of the largest bed to the
+bytes per particle by part (``Model.memory_bytes`` / the engine's ``memory``), VmHWM / N,
+the MiB the process held in transparent huge pages after the timed steps (the engine's arrays
+of 4 MB or more ask for them, cpp/seepdem/memory.hpp: ``SEEPDEM_HUGE_PAGES=0`` in the
+environment runs without); and the cost ratio (time per particle-step, medians over all runs) of the largest bed to the
 smallest, with the time of a particle-step by part (neighbour builds, the force pass with its
 walls and barrier waits, the law of motion, the rest) and each part's ratio.  A small bed's
 timed window is a fraction of a second, so in every round a bed runs in as many fresh
@@ -175,6 +177,17 @@ def vm_status() -> dict:
     return out
 
 
+def huge_page_bytes() -> int:
+    """The process's memory in transparent huge pages now (AnonHugePages; 0 where unknown)."""
+    try:
+        for line in Path("/proc/self/smaps_rollup").read_text().splitlines():
+            if line.startswith("AnonHugePages:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
 def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -> dict:
     start = vm_status().get("VmRSS", 0)   # the interpreter with numpy and seepdem, before the bed
     tile_pos, tile_r, info = make_tile(cache, threads)
@@ -197,6 +210,7 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
     m.cycle(nsteps)
     wall = time.perf_counter() - t1
     s1 = m.stats()
+    huge = huge_page_bytes()
     e = m._engine
     mem = {k: v / n for k, v in e.memory.items()}
     engine_bytes = m.memory_bytes()   # (the run's, before the sort below)
@@ -218,7 +232,8 @@ def run_one(n_target: int, threads: int, nwarm: int, nsteps: int, cache: Path) -
             "bytes_per_particle": engine_bytes / n, "memory_per_particle": mem,
             "vm_hwm_per_particle": vm.get("VmHWM", 0) / n, "vm_rss_per_particle": vm.get("VmRSS", 0) / n,
             "vm_hwm_bytes": vm.get("VmHWM", 0), "vm_start_bytes": start,
-            "vm_hwm_above_start_per_particle": (vm.get("VmHWM", 0) - start) / n, "tile": info}
+            "vm_hwm_above_start_per_particle": (vm.get("VmHWM", 0) - start) / n,
+            "huge_page_bytes": huge, "huge_pages_asked": seepdem._core.huge_pages(), "tile": info}
 
 
 def report(r: dict, threads: int) -> None:
@@ -228,7 +243,8 @@ def report(r: dict, threads: int) -> None:
     parts = " ".join(f"{k} {v:.1f}" for k, v in r["memory_per_particle"].items() if v > 0.05)
     print(f"{r['n']:9d} {'x'.join(map(str, r['tiles'])):>8s} {r['particle_steps_per_s']:10.3e} "
           f"{r['contacts_per_particle']:10.2f} {r['pairs_per_particle']:8.2f} {r['builds']:6d} "
-          f"{r['bytes_per_particle']:8.1f} {r['vm_hwm_per_particle']:7.1f}  {parts}", flush=True)
+          f"{r['bytes_per_particle']:8.1f} {r['vm_hwm_per_particle']:7.1f} {r.get('huge_page_bytes', 0) / 2**20:7.0f}  "
+          f"{parts}", flush=True)
 
 
 def main(argv=None) -> int:
@@ -261,7 +277,7 @@ def main(argv=None) -> int:
     print(f"seepdem {seepdem.__version__}, {a.threads} thread(s), OpenMP {seepdem._core.has_openmp}, "
           f"grading {SIZES[0] * 500:g}..{SIZES[-1] * 500:g} mm radii, porosity {POROSITY}, gravity {GRAVITY:g} m/s^2")
     print(f"{'N':>9s} {'tiles':>8s} {'p-steps/s':>10s} {'contacts/p':>10s} {'pairs/p':>8s} {'builds':>6s} "
-          f"{'bytes/p':>8s} {'HWM/p':>7s}  by part (bytes/p)")
+          f"{'bytes/p':>8s} {'HWM/p':>7s} {'hugeMiB':>7s}  by part (bytes/p)")
     runs = []
     thread_counts = [a.threads, 1] if a.scaling else [a.threads]
     for _ in range(a.repeat):

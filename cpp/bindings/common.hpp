@@ -19,8 +19,8 @@ nb::object owned_array(std::vector<T>&& v, std::initializer_list<size_t> shape) 
 }
 
 // A zero-copy numpy view of a std::vector owned by `owner` (kept alive by the view).
-template <class T>
-nb::object view(std::vector<T>& v, std::initializer_list<size_t> shape, nb::handle owner) {
+template <class T, class A>
+nb::object view(std::vector<T, A>& v, std::initializer_list<size_t> shape, nb::handle owner) {
     return nb::cast(nb::ndarray<nb::numpy, T>(v.data(), shape, owner), nb::rv_policy::reference);
 }
 

@@ -1,12 +1,13 @@
-// A growable array of a trivially copyable type in one block from malloc, which grows and
-// shrinks by realloc: the contact history of a large bed (NeighborList::hist).
+// A growable array of a trivially copyable type in one block (memory.hpp's big_alloc), which
+// grows and shrinks in place where it can: the contact history of a large bed
+// (NeighborList::hist).
 //
 // Why not std::vector: a vector changes its capacity by allocating a second block, copying and
-// freeing the first, so that for a moment both are resident.  glibc serves a block of 32 MB or
-// more by mmap, and its realloc of such a block remaps the pages (mremap): growing moves no
-// bytes, and shrinking gives the tail back to the OS in place.  On the 2,000,000-ball
-// bench_scale bed the history is 50-90 MB, and its shrink after a build (a vector's copy) was
-// the peak of the run's resident memory.
+// freeing the first, so that for a moment both are resident.  A block of 4 MB or more is a
+// mapping of its own, which big_realloc remaps (mremap): growing moves no bytes, and shrinking
+// gives the tail back to the OS in place.  On the 2,000,000-ball bench_scale bed the history is
+// 50-90 MB, and its shrink after a build (a vector's copy) was the peak of the run's resident
+// memory.
 //
 // The interface is the part of std::vector that the engine uses; resize() zero-fills what it
 // adds (as a vector's value-initialisation does: all bits zero is 0.0).
@@ -18,6 +19,8 @@
 #include <new>
 #include <type_traits>
 #include <utility>
+
+#include "memory.hpp"
 
 namespace seepdem {
 
@@ -45,7 +48,7 @@ public:
         Buffer(std::move(o)).swap(*this);
         return *this;
     }
-    ~Buffer() { std::free(p_); }
+    ~Buffer() { big_free(p_, cap_ * sizeof(T)); }
 
     std::size_t size() const { return n_; }
     std::size_t capacity() const { return cap_; }
@@ -89,14 +92,12 @@ public:
 private:
     void set_capacity(std::size_t c) {
         if (c == 0) {
-            std::free(p_);
+            big_free(p_, cap_ * sizeof(T));
             p_ = nullptr;
             cap_ = 0;
             return;
         }
-        void* q = std::realloc(p_, c * sizeof(T));
-        if (q == nullptr) throw std::bad_alloc();
-        p_ = static_cast<T*>(q);
+        p_ = static_cast<T*>(big_realloc(p_, cap_ * sizeof(T), c * sizeof(T)));
         cap_ = c;
     }
 

@@ -31,6 +31,11 @@ if _WE_BIND and _START_CPUS:
         os.sched_setaffinity(0, _START_CPUS)
     except OSError:  # pragma: no cover - a restricted cpuset
         pass
+# Arrays of 4 MB or more ask the kernel for transparent huge pages (cpp/seepdem/memory.hpp): on a
+# bed of millions of balls the force pass's reads of the neighbours' state otherwise miss the
+# TLB.  SEEPDEM_HUGE_PAGES=0 leaves every array in the kernel's default pages.
+if os.environ.get("SEEPDEM_HUGE_PAGES", "1") == "0":
+    _core.set_huge_pages(False)
 from .contact import (  # noqa: E402
     EPSD, SJKR, ContactBond, ContactModel, Hertz, Linear, LinearContact, LinearSpring, Material, Mindlin,
     ParallelBond, RRLinear, Tsuji, TwistSpring, Viscous, damping_ratio, mix)

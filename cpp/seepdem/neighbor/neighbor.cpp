@@ -21,8 +21,8 @@ struct Grid {
     double h;
     double rmax;   // the level's largest radius
     std::int64_t n[3];
-    std::vector<std::int32_t> cell_start;   // ncell + 1 (at most 8 cells a ball: 32-bit)
-    std::vector<std::int32_t> items;        // particle indices, by cell
+    BigVector<std::int32_t> cell_start;   // ncell + 1 (at most 8 cells a ball: 32-bit)
+    BigVector<std::int32_t> items;        // particle indices, by cell
 
     std::int64_t coord(double x, int a) const {
         auto c = static_cast<std::int64_t>(std::floor((x - lo[a]) / h));
@@ -230,9 +230,9 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     const double* r = p.radius.data();
     ++builds;
 
-    std::vector<std::int32_t> old_start, old_nbr, old_wc_ball, old_wc_wall;
+    BigVector<std::int32_t> old_start, old_nbr, old_wc_ball, old_wc_wall;
     Buffer<double> old_hist;
-    std::vector<double> old_wc_hist;
+    BigVector<double> old_wc_hist;
     old_start.swap(row_start);
     old_nbr.swap(nbr);
     old_hist.swap(hist);
@@ -326,7 +326,8 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
 
     // --- search: each thread builds the rows of one contiguous block of particles ---------
     const int nt = std::max(1, nthreads);
-    std::vector<std::vector<std::int32_t>> loc_nbr(nt), loc_wcb(nt), loc_wcw(nt);
+    std::vector<BigVector<std::int32_t>> loc_nbr(nt);
+    std::vector<std::vector<std::int32_t>> loc_wcb(nt), loc_wcw(nt);
     const int nwall = static_cast<int>(walls.size());
     const double sk = skin;
     std::vector<std::int64_t> loc_near(nt, 0);
@@ -408,7 +409,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     for (int t = 0; t < nt; ++t) {
         const std::int64_t i0 = n * t / nt;
         std::copy(loc_nbr[t].begin(), loc_nbr[t].end(), nbr.begin() + row_start[i0]);
-        std::vector<std::int32_t>().swap(loc_nbr[t]);
+        BigVector<std::int32_t>().swap(loc_nbr[t]);
         wc_ball.insert(wc_ball.end(), loc_wcb[t].begin(), loc_wcb[t].end());
         wc_wall.insert(wc_wall.end(), loc_wcw[t].begin(), loc_wcw[t].end());
     }
@@ -470,7 +471,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             if (!done && stride > bond_slot && h[bond_slot] == 1.0) lost_bonds.push_back({a, b});
         }
     }
-    std::vector<std::int32_t>().swap(old_nbr);
+    BigVector<std::int32_t>().swap(old_nbr);
     std::size_t next = 0;
     if (in_place) {
         hist.swap(old_hist);

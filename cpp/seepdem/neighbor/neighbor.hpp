@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "../buffer.hpp"
+#include "../memory.hpp"
 #include "../particles/particles.hpp"
 #include "../walls/walls.hpp"
 
@@ -38,8 +39,8 @@ namespace seepdem {
 class NeighborList {
 public:
     // ball-ball half list (CSR) and its history
-    std::vector<std::int32_t> row_start;   // N + 1 (at most 2^31 - 1 entries: build() checks)
-    std::vector<std::int32_t> nbr;         // j per entry (30 bits); sign bit: owns a record; bit 30: a parallel bond
+    BigVector<std::int32_t> row_start;   // N + 1 (at most 2^31 - 1 entries: build() checks)
+    BigVector<std::int32_t> nbr;         // j per entry (30 bits); sign bit: owns a record; bit 30: a parallel bond
     Buffer<double> hist;                   // stride doubles per record, in entry order (grows and shrinks by realloc)
     static constexpr std::int32_t kRecord = std::int32_t(-2147483647 - 1);   // the sign bit
     static constexpr std::int32_t kBond = std::int32_t(1) << 30;            // set by Engine::attach_bonds
@@ -47,12 +48,12 @@ public:
     static bool owns_record(std::int32_t v) { return v < 0; }
     static bool has_bond(std::int32_t v) { return (v & kBond) != 0; }
     // ball-wall candidates and their history (sorted by ball, then wall)
-    std::vector<std::int32_t> wc_ball, wc_wall;
-    std::vector<double> wc_hist;
+    BigVector<std::int32_t> wc_ball, wc_wall;
+    BigVector<double> wc_hist;
     // reference positions for the rebuild criterion
     // (N, 3) positions at the last build, in single precision (12 bytes a ball instead of
     // 24); ref_error bounds the rounding, and the rebuild test adds it to the displacement
-    std::vector<float> pos_at_build;
+    BigVector<float> pos_at_build;
     double ref_error = 0.0;
 
     int stride = 3;                        // history doubles per contact

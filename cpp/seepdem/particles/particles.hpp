@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "../common.hpp"
+#include "../memory.hpp"
 
 namespace seepdem {
 
@@ -19,21 +20,21 @@ enum FixBits : std::uint8_t {
 };
 
 struct Particles {
-    std::vector<double> pos, vel, omega;      // [m], [m/s], [rad/s]        (N, 3)
-    std::vector<double> force, torque;        // unbalanced force [N] / moment [N m] (N, 3)
-    std::vector<double> applied_force;        // user/fluid force added every step [N] (N, 3);
+    BigVector<double> pos, vel, omega;      // [m], [m/s], [rad/s]        (N, 3)
+    BigVector<double> force, torque;        // unbalanced force [N] / moment [N m] (N, 3)
+    BigVector<double> applied_force;        // user/fluid force added every step [N] (N, 3);
                                               // empty until enabled (saves 24 bytes a ball)
-    std::vector<double> radius;               // [m]                         (N)
+    BigVector<double> radius;               // [m]                         (N)
     // Masses: a ball's mass is mass_coef[group] r^3 (mass_coef = 4/3 pi density) while every
     // ball of a group has one density, and `mass` is empty (8 bytes a ball saved); once two
     // densities meet in a group, `mass` holds every ball's mass [kg] (N).  Read them through
     // masses() / mass_of(): the same formula either way, so switching changes nothing.
-    std::vector<double> mass;
+    BigVector<double> mass;
     std::vector<double> mass_coef;            // per group [kg/m^3]; NaN: no density yet
     bool masses_stored = false;
-    std::vector<std::int64_t> id;             // stable identity             (N)
-    std::vector<std::int32_t> group;          // material/statistics group   (N)
-    std::vector<std::uint8_t> fixed;          // FixBits (N); empty until a ball is fixed
+    BigVector<std::int64_t> id;             // stable identity             (N)
+    BigVector<std::int32_t> group;          // material/statistics group   (N)
+    BigVector<std::uint8_t> fixed;          // FixBits (N); empty until a ball is fixed
     bool fixed_enabled = false;
 
     std::int64_t size() const { return static_cast<std::int64_t>(radius.size()); }
@@ -111,13 +112,13 @@ struct Particles {
 
 private:
     template <class T>
-    static void permute1(std::vector<T>& a, const std::vector<std::int64_t>& order) {
-        std::vector<T> b(order.size());
+    static void permute1(BigVector<T>& a, const std::vector<std::int64_t>& order) {
+        BigVector<T> b(order.size());
         for (std::size_t k = 0; k < order.size(); ++k) b[k] = a[order[k]];
         a.swap(b);
     }
-    static void permute3(std::vector<double>& a, const std::vector<std::int64_t>& order) {
-        std::vector<double> b(3 * order.size());
+    static void permute3(BigVector<double>& a, const std::vector<std::int64_t>& order) {
+        BigVector<double> b(3 * order.size());
         for (std::size_t k = 0; k < order.size(); ++k)
             for (int c = 0; c < 3; ++c) b[3 * k + c] = a[3 * order[k] + c];
         a.swap(b);
