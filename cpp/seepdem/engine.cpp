@@ -33,7 +33,10 @@ using Clock = std::chrono::steady_clock;
 // bed (Zen 5) this gave 20-30 % more particle-steps/s (16 entries ahead; 8 and 32: less; the
 // radius and group: another 10-17 %), on the 20,000-ball beds (which live in the L2/L3
 // caches) nothing measurable either way.  It changes no value.  From Engine::prefetch_from balls
-// (100,000 by default).
+// (100,000 by default).  The instances for one model and one density (Uniform, and the flat
+// gather) read no group, and do not ask for it: on the 2M bed (in huge pages, windows
+// alternated in one process) the force pass's median went from 30.8 to 29.8 ns a ball-step,
+// 4 windows of 6 faster.
 constexpr std::int64_t kPrefetchAhead = 16;
 
 // Give the pages of freed memory back to the OS after a step that freed about `bytes` (a
@@ -62,12 +65,14 @@ SEEPDEM_INLINE void add3_packed(double* a, std::int64_t i, double x, double y, d
 #endif
 }
 
+// (Group: and its group, which the instances for one model and one density do not read)
+template <bool Group = true>
 SEEPDEM_INLINE void prefetch_ball(std::int64_t j, const double* x, const double* r, const std::int32_t* g,
                                   const double* v, const double* w, const double* f, const double* t) {
 #if defined(__GNUC__)
     const std::int64_t k = 3 * j;
     __builtin_prefetch(r + j);
-    __builtin_prefetch(g + j);
+    if (Group) __builtin_prefetch(g + j);
     __builtin_prefetch(x + k);
     __builtin_prefetch(v + k);
     __builtin_prefetch(w + k);
@@ -558,7 +563,7 @@ SEEPDEM_NOINLINE int gather_rows(GatherRun& g, ContactBatch& B) {
         const int gi = Uniform ? 0 : grp[i];
         for (; e < ee; ++e) {
             if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
-                prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, g.F, g.T);
+                prefetch_ball<!Uniform>(NeighborList::other(nb[e + kPrefetchAhead]), x, r, grp, v, w, g.F, g.T);
             // (the scalar loop's entry_head, written out: through one shared inline helper,
             // returning the entry's values as a struct, the gather ran 3.5 instructions a
             // ball-step more, cachegrind goaf_settled)
@@ -735,7 +740,7 @@ SEEPDEM_NOINLINE int gather_flat(GatherRun& g, ContactBatch& B) {
         const auto test = [&](const std::int64_t e, const double* const gp, auto gt) {
             constexpr bool G = decltype(gt)::value;   // (a chunk with packed copies: lghost written)
             if (Prefetch && e + kPrefetchAhead < e_end)   // a bed larger than the caches
-                prefetch_ball(NeighborList::other(nb[e + kPrefetchAhead]), x, r, g.grp, v, w, g.F, g.T);
+                prefetch_ball<false>(NeighborList::other(nb[e + kPrefetchAhead]), x, r, g.grp, v, w, g.F, g.T);
             std::int32_t* const mk = mark + (e - ea);
             row += *mk;   // the rows that ended before this entry
             *mk = 0;
