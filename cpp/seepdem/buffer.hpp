@@ -83,7 +83,7 @@ public:
         for (std::size_t k = 0; k < n; ++k) p_[k] = v;
         n_ = n;
     }
-    // capacity down to max(c, size()) where it is larger, in place (realloc)
+    // capacity down to max(c, size()) where it is larger, in place (big_realloc)
     void shrink_to(std::size_t c) {
         if (c < n_) c = n_;
         if (c < cap_) set_capacity(c);

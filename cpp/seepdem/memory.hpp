@@ -8,14 +8,15 @@
 //
 // How: a block of kHugeFrom bytes or more is a mapping of its own (Linux: mmap, starting on a
 // 2 MB boundary; freed by munmap, so its pages go back to the OS at once), and it asks
-// madvise(MADV_HUGEPAGE) for the 2 MB ranges that lie wholly inside it before they are first
-// touched.  (From malloc, a block under glibc's mmap threshold, which rises to 32 MB, comes from
+// madvise(MADV_HUGEPAGE) for its pages before they are first touched; a growth remaps it
+// (mremap: in place, or its pages moved to a new mapping on a 2 MB boundary, no bytes copied).  (From malloc, a block under glibc's mmap threshold, which rises to 32 MB, comes from
 // the heap, often in pages touched before: those stay 4 kB.)  The kernel gives huge pages where
 // /sys/kernel/mm/transparent_hugepage/enabled is "madvise", as here, or "always"; elsewhere, or
 // where it refuses, the advice is a hint that does nothing.  The block's last, partial 2 MB
 // stays in 4 kB pages, so an array occupies no more memory than before, except that a vector's
 // capacity beyond its size is resident in whole 2 MB pages once any of it is touched.  It
-// changes no value.  huge_pages (on by default) switches the advice for the blocks that follow.
+// changes no value.  huge_pages (on by default) switches the advice for the blocks made, and the
+// pages grown, from then on.
 // Other systems: malloc, realloc and free.
 #pragma once
 
@@ -47,13 +48,14 @@ inline std::size_t page_bytes() {
 }
 inline std::size_t mapped_bytes(std::size_t bytes) { return (bytes + page_bytes() - 1) & ~(page_bytes() - 1); }
 
-// the advice for the whole 2 MB pages of the block [p, p + bytes)
+// The advice for the mapping p of `bytes`, all of it: the kernel puts huge pages only on the
+// 2 MB ranges wholly inside it, so its partial last 2 MB stays in 4 kB pages either way.  (An
+// advice for the whole 2 MB ranges alone would split the mapping in two, an advised part and the
+// rest, and mremap cannot grow a range across two mappings: EFAULT.)
 inline void advise(void* p, std::size_t bytes) {
 #if defined(MADV_HUGEPAGE)
     if (!huge_pages.load(std::memory_order_relaxed)) return;
-    const std::uintptr_t a = (reinterpret_cast<std::uintptr_t>(p) + kHugePage - 1) & ~(kHugePage - 1);
-    const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(kHugePage - 1);
-    if (b > a) (void)madvise(reinterpret_cast<void*>(a), b - a, MADV_HUGEPAGE);
+    (void)madvise(p, mapped_bytes(bytes), MADV_HUGEPAGE);
 #else
     (void)p;
     (void)bytes;
@@ -104,8 +106,18 @@ inline void* big_realloc(void* p, std::size_t old, std::size_t bytes) {
     if (p == nullptr) return big_alloc(bytes);
 #if defined(__linux__)
     if (old >= kHugeFrom && bytes >= kHugeFrom) {
-        void* q = mremap(p, memory_detail::mapped_bytes(old), memory_detail::mapped_bytes(bytes), MREMAP_MAYMOVE);
-        if (q == MAP_FAILED) throw std::bad_alloc();
+        const std::size_t from = memory_detail::mapped_bytes(old), to = memory_detail::mapped_bytes(bytes);
+        // in place (a shrink always; a growth where the addresses after it are free), else its
+        // pages moved, without a copy, to a new mapping on a 2 MB boundary
+        void* q = mremap(p, from, to, 0);
+        if (q == MAP_FAILED) {
+            void* dst = memory_detail::map(bytes);
+            q = mremap(p, from, to, MREMAP_MAYMOVE | MREMAP_FIXED, dst);
+            if (q == MAP_FAILED) {
+                memory_detail::unmap(dst, bytes);
+                throw std::bad_alloc();
+            }
+        }
         if (bytes > old) memory_detail::advise(q, bytes);   // (the pages it grew by are not yet touched)
         return q;
     }

@@ -41,7 +41,7 @@ public:
     // ball-ball half list (CSR) and its history
     BigVector<std::int32_t> row_start;   // N + 1 (at most 2^31 - 1 entries: build() checks)
     BigVector<std::int32_t> nbr;         // j per entry (30 bits); sign bit: owns a record; bit 30: a parallel bond
-    Buffer<double> hist;                   // stride doubles per record, in entry order (grows and shrinks by realloc)
+    Buffer<double> hist;                   // stride doubles per record, in entry order (grows and shrinks in place: buffer.hpp)
     static constexpr std::int32_t kRecord = std::int32_t(-2147483647 - 1);   // the sign bit
     static constexpr std::int32_t kBond = std::int32_t(1) << 30;            // set by Engine::attach_bonds
     static std::int32_t other(std::int32_t v) { return v & 0x3fffffff; }    // j of an entry
