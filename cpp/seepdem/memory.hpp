@@ -15,8 +15,9 @@
 // where it refuses, the advice is a hint that does nothing.  The block's last, partial 2 MB
 // stays in 4 kB pages, so an array occupies no more memory than before, except that a vector's
 // capacity beyond its size is resident in whole 2 MB pages once any of it is touched.  It
-// changes no value.  huge_pages (on by default) switches the advice for the blocks made, and the
-// pages grown, from then on.
+// changes no value.  huge_pages (on by default) decides the advice of the blocks made from then
+// on; a block that grows keeps its advice, and with the switch on the whole grown block is
+// advised.
 // Other systems: malloc, realloc and free.
 #pragma once
 
@@ -107,18 +108,19 @@ inline void* big_realloc(void* p, std::size_t old, std::size_t bytes) {
 #if defined(__linux__)
     if (old >= kHugeFrom && bytes >= kHugeFrom) {
         const std::size_t from = memory_detail::mapped_bytes(old), to = memory_detail::mapped_bytes(bytes);
-        // in place (a shrink always; a growth where the addresses after it are free), else its
-        // pages moved, without a copy, to a new mapping on a 2 MB boundary
+        // in place (a shrink as a rule; a growth where the addresses after it are free), else
+        // its pages moved, without a copy, to a new mapping on a 2 MB boundary
         void* q = mremap(p, from, to, 0);
         if (q == MAP_FAILED) {
             void* dst = memory_detail::map(bytes);
             q = mremap(p, from, to, MREMAP_MAYMOVE | MREMAP_FIXED, dst);
-            if (q == MAP_FAILED) {
-                memory_detail::unmap(dst, bytes);
-                throw std::bad_alloc();
-            }
+            // (on a failure p is as it was; dst is left: the kernel may have unmapped it already,
+            // and another thread may have mapped something there since.  Its pages were never
+            // touched, so it holds address space only.)
+            if (q == MAP_FAILED) throw std::bad_alloc();
         }
-        if (bytes > old) memory_detail::advise(q, bytes);   // (the pages it grew by are not yet touched)
+        // (with the switch on, all of the mapping: it stays one mapping with one advice)
+        if (bytes > old) memory_detail::advise(q, bytes);
         return q;
     }
     if (old < kHugeFrom && bytes < kHugeFrom) {

@@ -75,8 +75,10 @@ def test_a_large_bed_asks_for_huge_pages_and_only_when_told(restore_switch):
         m.balls.velocity[:] = 1e-3
         maps = [mapping_at(a.__array_interface__["data"][0]) for a in (m.balls.position, m.balls.velocity)]
         for a, mp in zip((m.balls.position, m.balls.velocity), maps):
-            assert a.__array_interface__["data"][0] % (2 << 20) == 0
+            start = a.__array_interface__["data"][0]
+            assert start % (2 << 20) == 0
             assert ("hg" in mp["VmFlags"]) is on, mp
+            assert mp["start"] <= start and start + a.nbytes <= mp["end"], mp   # one mapping holds it all
         runs[on] = (np.array(m.balls.position), np.array(m.balls.velocity))
         del m
     np.testing.assert_array_equal(runs[True][0], runs[False][0])
@@ -108,19 +110,26 @@ def test_the_history_grows_past_4_mb_with_and_without_huge_pages(restore_switch,
     # it grows (mremap).  With the advice on, the block must stay one mapping that can grow (an
     # advice for part of it made two, and mremap cannot grow across them: bad_alloc, which
     # ended the process).  The runs with and without must agree to the bit.
+    # The third run turns the switch on at step 400 (a block made without the advice grows
+    # with it), the fourth off (an advised block grows without).
     out = {}
-    for on in (True, False):
-        _core.set_huge_pages(on)
+    for case, (first, then) in {"on": (True, True), "off": (False, False), "turned on": (False, True),
+                                "turned off": (True, False)}.items():
+        _core.set_huge_pages(first)
         m = compressed_lattice(threads)
-        m.cycle(440)
+        m.cycle(400)
+        _core.set_huge_pages(then)
+        m.cycle(40)
         mb = []
-        for _ in range(5):
+        for _ in range(6):
             m.cycle(20)
             mb.append(24 * m._engine.num_history_records / 2**20)
-        out[on] = (mb, np.array(m.balls.position), np.array(m.balls.velocity))
+        out[case] = (mb, np.array(m.balls.position), np.array(m.balls.velocity))
         del m
-    mb = out[True][0]
-    assert mb[0] > 4.0 and all(b > a for a, b in zip(mb, mb[1:])), mb   # past 4 MB, growing
-    assert out[True][0] == out[False][0]
-    np.testing.assert_array_equal(out[True][1], out[False][1])
-    np.testing.assert_array_equal(out[True][2], out[False][2])
+    mb = out["on"][0]
+    grown = [b > a for a, b in zip(mb, mb[1:]) if a > 4.0]
+    assert len(grown) >= 3 and all(grown), mb   # past 4 MB, growing at every check
+    for case in ("off", "turned on", "turned off"):
+        assert out[case][0] == out["on"][0], case
+        np.testing.assert_array_equal(out[case][1], out["on"][1])
+        np.testing.assert_array_equal(out[case][2], out["on"][2])
