@@ -1534,36 +1534,38 @@ void Engine::compute_forces_impl(bool advance) {
         }
         // ball-wall candidates of the balls of this block, unless the batched pass took them as
         // it went (walls_upto)
-        const auto twc = Clock::now();
-        if (!wbatched) for (std::int64_t e = e0; e < e1; ++e) {
-            const std::int64_t i = wcb[e];
-            const int iw = nl.wc_wall[e];
-            const Wall& wl = walls[iw];
-            double* he = nl.wc_hist.data() + e * H;
-            const double ri = r[i];
-            Vec3 nrm;
-            double ov;
-            if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
-                if (upd) clear_history(he, Hc ? Hc : H);
-                continue;
+        if (!wbatched) {
+            const auto twc = Clock::now();
+            for (std::int64_t e = e0; e < e1; ++e) {
+                const std::int64_t i = wcb[e];
+                const int iw = nl.wc_wall[e];
+                const Wall& wl = walls[iw];
+                double* he = nl.wc_hist.data() + e * H;
+                const double ri = r[i];
+                Vec3 nrm;
+                double ov;
+                if (!wall_contact(wl, load3(x, i), ri, 0.0, nrm, ov)) {
+                    if (upd) clear_history(he, Hc ? Hc : H);
+                    continue;
+                }
+                const int k = pair[grp[i] * ng + 0];
+                if (k < 0) {
+                    missing_model = true;
+                    continue;
+                }
+                // (the length scale is for a re-evaluation's slip test only, at_limit)
+                const ContactGeom g = ball_wall_geom(nrm, ov, ri, m(i), load3(v, i), load3(w, i), wl.vel,
+                                                     upd ? 0.0 : wall_length_scale(wl, load3(x, i)));
+                const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
+                add3(F, i, c.f);
+                add3(T, i, c.t1);
+                WallSums ws;
+                ws.load(wb + iw * 9);
+                ws.add(wl.pos, wl.normal, load3(x, i), g.n, g.cr1, c.f, c.t2, c.kn, c.fn_el);
+                ws.store(wb + iw * 9);
             }
-            const int k = pair[grp[i] * ng + 0];
-            if (k < 0) {
-                missing_model = true;
-                continue;
-            }
-            // (the length scale is for a re-evaluation's slip test only, at_limit)
-            const ContactGeom g = ball_wall_geom(nrm, ov, ri, m(i), load3(v, i), load3(w, i), wl.vel,
-                                                 upd ? 0.0 : wall_length_scale(wl, load3(x, i)));
-            const ContactResult c = evaluate_contact<Mode>(models[k], g, he, h, upd);
-            add3(F, i, c.f);
-            add3(T, i, c.t1);
-            WallSums ws;
-            ws.load(wb + iw * 9);
-            ws.add(wl.pos, wl.normal, load3(x, i), g.n, g.cr1, c.f, c.t2, c.kn, c.fn_el);
-            ws.store(wb + iw * 9);
+            t_force_walls_thread[t] += seconds_since(twc);
         }
-        if (!wbatched) t_force_walls_thread[t] += seconds_since(twc);
         // (the block merge's span: this block's records and their change, known to the others
         // after the barrier)
         if (pmerge)

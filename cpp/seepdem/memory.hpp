@@ -9,8 +9,9 @@
 // How: a block of kHugeFrom bytes or more is a mapping of its own (Linux: mmap, starting on a
 // 2 MB boundary; freed by munmap, so its pages go back to the OS at once), and it asks
 // madvise(MADV_HUGEPAGE) for its pages before they are first touched; a growth remaps it
-// (mremap: in place, or its pages moved to a new mapping on a 2 MB boundary, no bytes copied).  (From malloc, a block under glibc's mmap threshold, which rises to 32 MB, comes from
-// the heap, often in pages touched before: those stay 4 kB.)  The kernel gives huge pages where
+// (mremap: in place, or its pages moved to a new mapping on a 2 MB boundary, no bytes copied).
+// (From malloc, a block under glibc's mmap threshold, which rises to 32 MB, comes from the heap,
+// often in pages touched before: those stay 4 kB.)  The kernel gives huge pages where
 // /sys/kernel/mm/transparent_hugepage/enabled is "madvise", as here, or "always"; elsewhere, or
 // where it refuses, the advice is a hint that does nothing.  The block's last, partial 2 MB
 // stays in 4 kB pages, so an array occupies no more memory than before, except that a vector's
@@ -123,21 +124,17 @@ inline void* big_realloc(void* p, std::size_t old, std::size_t bytes) {
         if (bytes > old) memory_detail::advise(q, bytes);
         return q;
     }
-    if (old < kHugeFrom && bytes < kHugeFrom) {
-        void* q = std::realloc(p, bytes == 0 ? 1 : bytes);
-        if (q == nullptr) throw std::bad_alloc();
+    if (old >= kHugeFrom || bytes >= kHugeFrom) {   // across the threshold: a copy
+        void* q = big_alloc(bytes);
+        std::memcpy(q, p, old < bytes ? old : bytes);
+        big_free(p, old);
         return q;
     }
-    void* q = big_alloc(bytes);
-    std::memcpy(q, p, old < bytes ? old : bytes);
-    big_free(p, old);
-    return q;
-#else
+#endif
     (void)old;
     void* q = std::realloc(p, bytes == 0 ? 1 : bytes);
     if (q == nullptr) throw std::bad_alloc();
     return q;
-#endif
 }
 
 // std::allocator's interface over big_alloc
