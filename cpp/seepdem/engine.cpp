@@ -937,7 +937,7 @@ void Engine::compute_forces_impl(bool advance) {
     std::int32_t* fcell = fl ? fluid.ball_cell.data() : nullptr;
     const FluidField& ff = fluid;
 
-    foreign_.resize(nt);
+    if (static_cast<int>(pass_.size()) != nt) pass_.resize(static_cast<std::size_t>(nt));
     wait_by_thread_.assign(static_cast<std::size_t>(nt), 0.0);
     // (each thread adds its time on the wall candidates to its own slot)
     if (t_force_walls_thread.size() < static_cast<std::size_t>(nt)) t_force_walls_thread.resize(nt, 0.0);
@@ -946,10 +946,6 @@ void Engine::compute_forces_impl(bool advance) {
         cbatch_.resize(static_cast<std::size_t>(nt));
         wbatch_.resize(static_cast<std::size_t>(nt));
     }
-    tbreaks_.resize(nt);
-    gone_.resize(nt);
-    fresh_at_.resize(nt);
-    fresh_hist_.resize(nt);
     if (static_cast<int>(flat_.size()) < nt) flat_.resize(static_cast<std::size_t>(nt));
     const std::size_t wstride = (static_cast<std::size_t>(nw) * 9 + 15) / 8 * 8;   // (+ a line apart)
     wbuf_.assign(static_cast<std::size_t>(nt) * wstride, 0.0);
@@ -984,9 +980,6 @@ void Engine::compute_forces_impl(bool advance) {
     const bool pmerge = upd && nseg > 0 && block_merge;
     if (pmerge) {
         merge_span_.resize(nt);
-        merge_runs_.resize(nt);
-        merge_stage_.resize(nt);
-        merge_stage_at_.resize(nt);
     }
     if (ghosts) {
         ghost_ball_.resize(nt);
@@ -1039,11 +1032,12 @@ void Engine::compute_forces_impl(bool advance) {
     {
         const int t = thread_id();
         const Particles::Masses m = m_all;   // (private, as the pointers above)
-        auto& owed = foreign_[t];
-        auto& broke = tbreaks_[t];
-        auto& gone = gone_[t];
-        auto& fresh_at = fresh_at_[t];
-        auto& fresh_h = fresh_hist_[t];
+        PassLists& mine = pass_[t];
+        auto& owed = mine.owed;
+        auto& broke = mine.breaks;
+        auto& gone = mine.gone;
+        auto& fresh_at = mine.fresh_at;
+        auto& fresh_h = mine.fresh_hist;
         owed.clear();
         broke.clear();
         gone.clear();
@@ -1593,7 +1587,7 @@ void Engine::compute_forces_impl(bool advance) {
         // forces (the weights came first); its own list owes only the others' balls
         for (int q = 0; q < nt; ++q)
             if (q != t)
-                for (const Foreign& o : foreign_[q])
+                for (const Foreign& o : pass_[q].owed)
                     if (o.k >= i0 && o.k < i1) {
                         for (int c = 0; c < 3; ++c) {
                             F[3 * o.k + c] += o.f[c];
@@ -1610,7 +1604,7 @@ void Engine::compute_forces_impl(bool advance) {
             {
                 for (int q = 0; q < nt; ++q) {
                     merge_change += merge_span_[q][2];
-                    merge_any = merge_any || !gone_[q].empty() || !fresh_at_[q].empty();
+                    merge_any = merge_any || !pass_[q].gone.empty() || !pass_[q].fresh_at.empty();
                 }
                 if (merge_change > 0) nl.resize_records(nl.num_records() + merge_change);
             }   // (a barrier: the history has its room)
@@ -1620,10 +1614,10 @@ void Engine::compute_forces_impl(bool advance) {
             // records as merge_records; the blocks' ends through a stage, after a barrier)
             std::int64_t shift = 0;
             for (int q = 0; q < t; ++q) shift += merge_span_[q][2];
-            nl.merge_block(merge_span_[t][0], merge_span_[t][1], shift, gone, fresh_at, fresh_h, merge_runs_[t],
-                           merge_stage_[t], merge_stage_at_[t]);
+            nl.merge_block(merge_span_[t][0], merge_span_[t][1], shift, gone, fresh_at, fresh_h, mine.merge_runs,
+                           mine.merge_stage, mine.merge_stage_at);
 #pragma omp barrier
-            nl.merge_block_finish(merge_stage_[t], merge_stage_at_[t]);
+            nl.merge_block_finish(mine.merge_stage, mine.merge_stage_at);
         }
     }
     for (int iw = 0; iw < nw; ++iw) {
@@ -1641,21 +1635,29 @@ void Engine::compute_forces_impl(bool advance) {
     if (pmerge) {
         if (merge_change < 0) nl.resize_records(nl.num_records() + merge_change);
     } else if (upd) {
-        nl.merge_records(gone_.data(), fresh_at_.data(), fresh_hist_.data(), nt);
+        pieces_gone_.clear();
+        pieces_fresh_.clear();
+        pieces_hist_.clear();
+        for (const PassLists& p : pass_) {
+            pieces_gone_.push_back(&p.gone);
+            pieces_fresh_.push_back(&p.fresh_at);
+            pieces_hist_.push_back(&p.fresh_hist);
+        }
+        nl.merge_records(pieces_gone_.data(), pieces_fresh_.data(), pieces_hist_.data(), nt);
     }
     // keep the per-thread buffers' memory in proportion to their use
-    for (auto& f : foreign_)
+    // (+ 4096: the room for separations, kGatherRoomMin and more, stays from pass to pass)
+    for (PassLists& p : pass_) {
+        OwedList& f = p.owed;
         if (f.buf.size() > 4 * f.n + 1024) {
             f.buf.resize(f.n);
             f.buf.shrink_to_fit();
         }
-    // (+ 4096: the room for separations, kGatherRoomMin and more, stays from pass to pass)
-    for (auto* lists : {&gone_, &fresh_at_})
-        for (auto& f : *lists)
-            if (f.capacity() > 4 * f.size() + 4096) std::vector<std::int64_t>(f).swap(f);
-    for (auto& f : fresh_hist_)
-        if (f.capacity() > 4 * f.size() + 4096) std::vector<double>(f).swap(f);
-    for (const auto& b : tbreaks_) breaks.insert(breaks.end(), b.begin(), b.end());
+        for (auto* l : {&p.gone, &p.fresh_at})
+            if (l->capacity() > 4 * l->size() + 4096) std::vector<std::int64_t>(*l).swap(*l);
+        if (p.fresh_hist.capacity() > 4 * p.fresh_hist.size() + 4096) std::vector<double>(p.fresh_hist).swap(p.fresh_hist);
+    }
+    for (const PassLists& p : pass_) breaks.insert(breaks.end(), p.breaks.begin(), p.breaks.end());
     if (nbroke > 0) bonds.compact(bkeep);   // broken parallel bonds leave the list (in order: deterministic)
     if (!upd) fresh_pending_ = npend;
     forces_valid_ = true;
@@ -2192,17 +2194,14 @@ std::vector<double> Engine::fluid_forces() {
 std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     auto cap = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
     std::size_t foreign = 0;
-    for (const auto& f : foreign_) foreign += cap(f.buf);
-    for (const auto& f : gone_) foreign += cap(f);
-    for (const auto& f : fresh_at_) foreign += cap(f);
-    for (const auto& f : fresh_hist_) foreign += cap(f);
+    for (const PassLists& p : pass_)
+        foreign += cap(p.owed.buf) + cap(p.breaks) + cap(p.gone) + cap(p.fresh_at) + cap(p.fresh_hist) +
+                   cap(p.merge_runs) + cap(p.merge_stage_at) + cap(p.merge_stage);
+    foreign += cap(pass_) + cap(pieces_gone_) + cap(pieces_fresh_) + cap(pieces_hist_);
     for (const auto* lists : {&ghost_ball_, &ghost_slot_, &ghost_entry_})
         for (const auto& f : *lists) foreign += cap(f);
     for (const auto& f : ghost_copy_) foreign += cap(f);
     foreign += cap(ghost_bounds_) + cap(block_start_) + cap(merge_span_);
-    for (const auto& f : merge_runs_) foreign += cap(f);
-    for (const auto& f : merge_stage_at_) foreign += cap(f);
-    for (const auto& f : merge_stage_) foreign += cap(f);
     foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(wbatch_) + cap(gacc_) + cap(flat_);
     for (const auto& f : flat_) foreign += f.bytes();
     return {

@@ -285,14 +285,29 @@ private:
         const Foreign* begin() const { return buf.data(); }
         const Foreign* end() const { return buf.data() + n; }
     };
-    std::vector<OwedList> foreign_;
+    // What one thread of the force pass writes as it goes, each thread's on cache lines of its
+    // own (alignas).  Kept side by side as plain vectors, two threads' list heads shared a
+    // line, and each thread wrote its owed list's count after every batch: with the vCPUs on
+    // two dies that line crossed between them at every batch (goaf_settled at 2 threads 8 %
+    // slower).
+    struct alignas(64) PassLists {
+        OwedList owed;                      // what it owes the other blocks' balls
+        std::vector<BondBreak> breaks;      // merged in thread order
+        // in entry order: the records of pairs that separated in the pass, and the first
+        // touches (their place among the records, and the history they left); merged into the
+        // list after the pass (NeighborList::merge_records, or merge_block by block)
+        std::vector<std::int64_t> gone, fresh_at;
+        std::vector<double> fresh_hist;
+        // merge_block's scratch: the runs, and the records that land in a neighbour's range
+        std::vector<NeighborList::MergeRun> merge_runs;
+        std::vector<std::int64_t> merge_stage_at;
+        std::vector<double> merge_stage;
+    };
+    std::vector<PassLists> pass_;
+    // the pieces of the threads' lists for merge_records (pointers into pass_, set before the call)
+    std::vector<const std::vector<std::int64_t>*> pieces_gone_, pieces_fresh_;
+    std::vector<const std::vector<double>*> pieces_hist_;
     std::vector<double> wait_by_thread_;    // this pass's wait at the blocks' barrier, by thread
-    std::vector<std::vector<BondBreak>> tbreaks_;   // per thread, merged in thread order
-    // per thread, in entry order: the records of pairs that separated in the pass, and the
-    // first touches (their place among the records, and the history they left); merged into
-    // the list after the pass (NeighborList::merge_records)
-    std::vector<std::vector<std::int64_t>> gone_, fresh_at_;
-    std::vector<std::vector<double>> fresh_hist_;
     std::vector<std::int64_t> rec_count_;   // records per segment of the balls (several threads)
     std::vector<std::int64_t> bond_count_;  // flagged (bonded) entries per segment
     std::vector<std::int64_t> seg_work_;    // the work estimate of each segment (segment_work)
@@ -307,11 +322,8 @@ private:
     std::vector<std::vector<std::int32_t>> ghost_entry_;   // per thread: its foreign entries (entry order)
     std::vector<std::vector<double>> ghost_copy_;
     std::vector<std::int64_t> ghost_bounds_;
-    // the merge by block: per thread its records (first, count) and their change, and scratch
+    // the merge by block: per thread its records (first, count) and their change
     std::vector<std::array<std::int64_t, 3>> merge_span_;
-    std::vector<std::vector<NeighborList::MergeRun>> merge_runs_;
-    std::vector<std::vector<std::int64_t>> merge_stage_at_;
-    std::vector<std::vector<double>> merge_stage_;
     std::int64_t ghost_builds_ = -1;
     bool bond_flags_ = false;               // some neighbour entry carries NeighborList::kBond
     std::vector<double> gacc_;              // gravity + body acceleration per group (group_accel)

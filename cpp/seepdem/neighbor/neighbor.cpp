@@ -57,18 +57,18 @@ namespace {
 
 // A list given in consecutive pieces, read front to back.
 struct PieceCursor {
-    const std::vector<std::int64_t>* p;
+    const std::vector<std::int64_t>* const* p;
     int n;
     int t = 0;
     std::size_t k = 0;
     bool done() {
-        while (t < n && k >= p[t].size()) {
+        while (t < n && k >= p[t]->size()) {
             ++t;
             k = 0;
         }
         return t >= n;
     }
-    std::int64_t get() const { return p[t][k]; }   // (after done() is false)
+    std::int64_t get() const { return (*p[t])[k]; }   // (after done() is false)
     void next() { ++k; }
 };
 
@@ -101,13 +101,14 @@ void collect_runs(PieceCursor g, PieceCursor f, std::int64_t lo, std::int64_t hi
 
 }  // namespace
 
-void NeighborList::merge_records(const std::vector<std::int64_t>* gone, const std::vector<std::int64_t>* fresh_at,
-                                 const std::vector<double>* fresh_values, int pieces) {
+void NeighborList::merge_records(const std::vector<std::int64_t>* const* gone,
+                                 const std::vector<std::int64_t>* const* fresh_at,
+                                 const std::vector<double>* const* fresh_values, int pieces) {
     const std::size_t S = static_cast<std::size_t>(stride);
     std::size_t ng = 0, nf = 0;
     for (int t = 0; t < pieces; ++t) {
-        ng += gone[t].size();
-        nf += fresh_at[t].size();
+        ng += gone[t]->size();
+        nf += fresh_at[t]->size();
     }
     if (ng == 0 && nf == 0) return;
     const std::size_t nold = hist.size() / S;
@@ -132,9 +133,10 @@ void NeighborList::merge_records(const std::vector<std::int64_t>* gone, const st
     PieceCursor g{gone, pieces};
     std::size_t gi = 0, k = 0;
     for (int t = 0; t < pieces; ++t) {
-        const double* vals = fresh_values[t].data();
-        for (std::size_t q = 0; q < fresh_at[t].size(); ++q, ++k) {
-            const std::int64_t place = fresh_at[t][q];
+        const double* vals = fresh_values[t]->data();
+        const std::vector<std::int64_t>& at_t = *fresh_at[t];
+        for (std::size_t q = 0; q < at_t.size(); ++q, ++k) {
+            const std::int64_t place = at_t[q];
             while (!g.done() && g.get() < place) {
                 g.next();
                 ++gi;
@@ -171,7 +173,8 @@ void NeighborList::merge_block(std::int64_t rec_begin, std::int64_t count, std::
     stage.clear();
     stage_at.clear();
     double* h = hist.data();
-    collect_runs(PieceCursor{&gone, 1}, PieceCursor{&fresh_at, 1}, lo, hi, shift, runs);
+    const std::vector<std::int64_t>* const pg = &gone, * const pf = &fresh_at;
+    collect_runs(PieceCursor{&pg, 1}, PieceCursor{&pf, 1}, lo, hi, shift, runs);
     // first what lands outside the old range (read before anything is written)
     const auto keep = [&](std::int64_t src, std::int64_t dst) {
         stage.insert(stage.end(), h + static_cast<std::size_t>(src) * S, h + static_cast<std::size_t>(src + 1) * S);
@@ -338,7 +341,11 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         t = omp_get_thread_num();
 #endif
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
-        auto& my = loc_nbr[t];
+        // (the rows, and the wall candidates, in vectors of the thread's own, handed over at the
+        // end: pushed through loc_nbr[t], two threads wrote their vectors' heads in one cache line
+        // at every entry)
+        BigVector<std::int32_t> my;
+        std::vector<std::int32_t> my_wcb, my_wcw;
         my.reserve(static_cast<std::size_t>((i1 - i0) * 8));
         std::int64_t near = 0;
         for (std::int64_t i = i0; i < i1; ++i) {
@@ -380,12 +387,15 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
             double ov;
             for (int w = 0; w < nwall; ++w) {
                 if (wall_contact(walls[w], xv, ri, sk, nn, ov)) {
-                    loc_wcb[t].push_back(static_cast<std::int32_t>(i));
-                    loc_wcw[t].push_back(w);
+                    my_wcb.push_back(static_cast<std::int32_t>(i));
+                    my_wcw.push_back(w);
                 }
             }
         }
         loc_near[t] = near;
+        loc_nbr[t].swap(my);
+        loc_wcb[t].swap(my_wcb);
+        loc_wcw[t].swap(my_wcw);
     }
     // the grids are done: their memory goes back before the rows are concatenated (the
     // build's peak: old list and history, the rows twice)

@@ -89,11 +89,13 @@ public:
     // consecutive parts (the force pass's per-thread lists, in thread order; piece t of
     // fresh_values holds the values of piece t of fresh_at), read in place: no concatenated
     // copy (at a first step every contact is fresh, and a copy would raise the peak memory).
-    void merge_records(const std::vector<std::int64_t>* gone, const std::vector<std::int64_t>* fresh_at,
-                       const std::vector<double>* fresh_values, int pieces);
+    void merge_records(const std::vector<std::int64_t>* const* gone, const std::vector<std::int64_t>* const* fresh_at,
+                       const std::vector<double>* const* fresh_values, int pieces);
     void merge_records(const std::vector<std::int64_t>& gone, const std::vector<std::int64_t>& fresh_at,
                        const std::vector<double>& fresh_values) {
-        merge_records(&gone, &fresh_at, &fresh_values, 1);
+        const std::vector<std::int64_t>* g = &gone, * f = &fresh_at;
+        const std::vector<double>* v = &fresh_values;
+        merge_records(&g, &f, &v, 1);
     }
     // merge_records by block, for the threads of a pass that each merge the records of their
     // own block (the same result): records [rec_begin, rec_begin + count) of the old history,
