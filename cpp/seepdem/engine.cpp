@@ -1101,10 +1101,13 @@ void Engine::compute_forces_impl(bool advance) {
             if (stale) {
 #pragma omp barrier
                 // this block's foreign entries: the balls they name (sorted, once each: the
-                // slots of the packed copy) and, in entry order, the slot of each
+                // slots of the packed copy) and, in entry order, the slot of each (pushed into
+                // vectors of the thread's own, the members' room lent and handed back: the
+                // threads' members' heads share a cache line)
                 auto& gb = ghost_ball_[t];
-                auto& gs = ghost_slot_[t];
-                auto& ge = ghost_entry_[t];
+                std::vector<std::int32_t> gs, ge;
+                gs.swap(ghost_slot_[t]);
+                ge.swap(ghost_entry_[t]);
                 gs.clear();
                 ge.clear();
                 for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) {
@@ -1118,6 +1121,8 @@ void Engine::compute_forces_impl(bool advance) {
                 std::sort(gb.begin(), gb.end());
                 gb.erase(std::unique(gb.begin(), gb.end()), gb.end());
                 for (auto& q : gs) q = static_cast<std::int32_t>(std::lower_bound(gb.begin(), gb.end(), q) - gb.begin());
+                ghost_slot_[t].swap(gs);
+                ghost_entry_[t].swap(ge);
                 ghost_copy_[t].resize(9 * gb.size());
                 if (t == 0) {
                     ghost_bounds_ = block_start_;
@@ -1195,6 +1200,7 @@ void Engine::compute_forces_impl(bool advance) {
             broke.push_back({now, ids[i], ids[j], mode, cp.x, cp.y, cp.z});
         };
         const std::int64_t e_end = rs[i1];              // the block's entries end
+        double walls_s = 0.0;   // the time on the wall candidates (into its slot once, after the pass)
         const std::int64_t rec_lo = rec;                // the block's records begin
         const bool prefetch = n >= prefetch_from;
         bool batched = false;
@@ -1363,7 +1369,7 @@ void Engine::compute_forces_impl(bool advance) {
                 else
                     while (gather_walls<Hc, false>(wr, W) == kGatherFull) run_walls();
                 if (all && wr.nlane > 0) run_walls();
-                t_force_walls_thread[t] += seconds_since(tw);
+                walls_s += seconds_since(tw);
             };
             for (;;) {
                 const int st =
@@ -1558,8 +1564,9 @@ void Engine::compute_forces_impl(bool advance) {
                 ws.add(wl.pos, wl.normal, load3(x, i), g.n, g.cr1, c.f, c.t2, c.kn, c.fn_el);
                 ws.store(wb + iw * 9);
             }
-            t_force_walls_thread[t] += seconds_since(twc);
+            walls_s += seconds_since(twc);
         }
+        t_force_walls_thread[t] += walls_s;
         // (the block merge's span: this block's records and their change, known to the others
         // after the barrier)
         if (pmerge)
@@ -1656,6 +1663,7 @@ void Engine::compute_forces_impl(bool advance) {
         for (auto* l : {&p.gone, &p.fresh_at})
             if (l->capacity() > 4 * l->size() + 4096) std::vector<std::int64_t>(*l).swap(*l);
         if (p.fresh_hist.capacity() > 4 * p.fresh_hist.size() + 4096) std::vector<double>(p.fresh_hist).swap(p.fresh_hist);
+        if (p.breaks.capacity() > 4 * p.breaks.size() + 4096) std::vector<BondBreak>(p.breaks).swap(p.breaks);
     }
     for (const PassLists& p : pass_) breaks.insert(breaks.end(), p.breaks.begin(), p.breaks.end());
     if (nbroke > 0) bonds.compact(bkeep);   // broken parallel bonds leave the list (in order: deterministic)
