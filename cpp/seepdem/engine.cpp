@@ -1653,13 +1653,13 @@ void Engine::compute_forces_impl(bool advance) {
         nl.merge_records(pieces_gone_.data(), pieces_fresh_.data(), pieces_hist_.data(), nt);
     }
     // keep the per-thread buffers' memory in proportion to their use
-    // (+ 4096: the room for separations, kGatherRoomMin and more, stays from pass to pass)
     for (PassLists& p : pass_) {
         OwedList& f = p.owed;
         if (f.buf.size() > 4 * f.n + 1024) {
             f.buf.resize(f.n);
             f.buf.shrink_to_fit();
         }
+        // (+ 4096: the room for separations, kGatherRoomMin and more, stays from pass to pass)
         for (auto* l : {&p.gone, &p.fresh_at})
             if (l->capacity() > 4 * l->size() + 4096) std::vector<std::int64_t>(*l).swap(*l);
         if (p.fresh_hist.capacity() > 4 * p.fresh_hist.size() + 4096) std::vector<double>(p.fresh_hist).swap(p.fresh_hist);

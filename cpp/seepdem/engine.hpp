@@ -288,8 +288,8 @@ private:
     // What one thread of the force pass writes as it goes, each thread's on cache lines of its
     // own (alignas).  Kept side by side as plain vectors, two threads' list heads shared a
     // line, and each thread wrote its owed list's count after every batch: with the vCPUs on
-    // two dies that line crossed between them at every batch (a goaf_settled step at 2 threads
-    // took 8 % more time).
+    // two dies that line crossed between them at every batch (with the lists apart, a
+    // goaf_settled step at 2 threads took 8 % less time; no difference with the vCPUs together).
     struct alignas(64) PassLists {
         OwedList owed;                      // what it owes the other blocks' balls
         std::vector<BondBreak> breaks;      // merged in thread order
