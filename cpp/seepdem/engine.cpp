@@ -13,6 +13,7 @@
 #include "contact/batch.hpp"
 #include "coupling/fluid_kernel.hpp"
 #include "integrate/leapfrog.hpp"
+#include "threads.hpp"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -893,7 +894,7 @@ void Engine::compute_forces_impl(bool advance) {
     constexpr int Hc = Mode == kKernelPlain ? 3 : (Mode == kKernelRolling ? 6 : 0);
     auto t0 = Clock::now();
     const std::int64_t n = balls.size();
-    const int nt = std::max(1, nthreads);
+    const int nt = team_size(nthreads);
     const int nw = static_cast<int>(walls.size());
     double* F = balls.force.data();
     double* T = balls.torque.data();
@@ -1027,10 +1028,12 @@ void Engine::compute_forces_impl(bool advance) {
     std::int64_t npend = 0;   // a re-evaluation's first touches (see fresh_pending_)
     std::int64_t merge_change = 0;   // (pmerge) the pass's records gained less those lost
     bool merge_any = false;          // (pmerge) some block has separations or first touches
+    int team = nt;                   // the team the region ran with (check_team)
 #pragma omp parallel num_threads(nt) reduction(|| : missing_model) reduction(+ : nbroke, npend) \
     firstprivate(F, T, x, v, w, r, grp, rs, nb, hist, models, pair, bstate, bkeep)
     {
         const int t = thread_id();
+        if (t == 0) team = team_now();
         const Particles::Masses m = m_all;   // (private, as the pointers above)
         PassLists& mine = pass_[t];
         auto& owed = mine.owed;
@@ -1627,6 +1630,7 @@ void Engine::compute_forces_impl(bool advance) {
             nl.merge_block_finish(mine.merge_stage, mine.merge_stage_at);
         }
     }
+    check_team(team, nt, "force pass");
     for (int iw = 0; iw < nw; ++iw) {
         Wall& wl = walls[iw];
         double a[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
@@ -1780,7 +1784,7 @@ void Engine::compute_forces_dispatch(bool advance) {
 
 void Engine::cycle(std::int64_t nsteps) {
     ensure_forces();
-    const int nt = std::max(1, nthreads);
+    const int nt = team_size(nthreads);
     const double h = dt;
     double skin = nl.skin;
     for (std::int64_t s = 0; s < nsteps; ++s) {
@@ -1802,9 +1806,11 @@ void Engine::cycle(std::int64_t nsteps) {
         // computed, and the positions it and the ghost copies read next, stay in its caches
         // (any split gives the same numbers).
         const bool own = nt > 1 && block_start_.size() == static_cast<std::size_t>(nt) + 1 && block_start_[nt] == n;
+        int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt) reduction(max : maxd2)
         {
             const int t = thread_id();
+            if (t == 0) team = team_now();
             const std::int64_t a = own ? block_start_[t] : n * t / nt, b = own ? block_start_[t + 1] : n * (t + 1) / nt;
             if (fx == nullptr) {   // the common case: blocks of balls through the vectorised update
                 for (std::int64_t i = a; i < b; i += kLeapfrogBlock) {
@@ -1821,6 +1827,7 @@ void Engine::cycle(std::int64_t nsteps) {
                 }
             }
         }
+        check_team(team, nt, "law of motion");
         // the forces were used up and set to the weights: the step's force pass adds onto them
         // without a fill of its own (sorting, rebuilding and deleting balls carry them along)
         forces_preloaded_ = true;
@@ -2128,7 +2135,7 @@ std::int64_t Engine::bond_pairs(const std::vector<std::uint8_t>& selected, doubl
 Engine::SanityScan Engine::sanity_scan(double dt, const Vec3* lo, const Vec3* hi) const {
     const std::int64_t n = balls.size();
     // (a thread for every 4096 balls at most: a small model is not worth the start of a team)
-    const int nt = static_cast<int>(std::clamp<std::int64_t>(n / 4096 + 1, 1, std::max(1, nthreads)));
+    const int nt = team_size(static_cast<int>(std::clamp<std::int64_t>(n / 4096 + 1, 1, std::max(1, nthreads))));
     std::vector<SanityScan> part(static_cast<std::size_t>(nt));   // each thread's, combined in thread order
     const double* x = balls.pos.data();
     const double* v = balls.vel.data();
@@ -2140,9 +2147,11 @@ Engine::SanityScan Engine::sanity_scan(double dt, const Vec3* lo, const Vec3* hi
         blo = *lo - size;
         bhi = *hi + size;
     }
+    int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
         const int t = thread_id();
+        if (t == 0) team = team_now();
         SanityScan s;
         bool any_fast = false;
         for (std::int64_t i = n * t / nt; i < n * (t + 1) / nt; ++i) {
@@ -2166,6 +2175,7 @@ Engine::SanityScan Engine::sanity_scan(double dt, const Vec3* lo, const Vec3* hi
         }
         part[static_cast<std::size_t>(t)] = s;
     }
+    check_team(team, nt, "sanity scan");
     // in thread order (the blocks in ball order): the first ball of each kind, and the largest
     // fraction at its first ball
     SanityScan out;

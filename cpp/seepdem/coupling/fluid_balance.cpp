@@ -5,6 +5,8 @@
 
 #include <algorithm>
 
+#include "../threads.hpp"
+
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -16,9 +18,10 @@ Vec3 fluid_force_total(FluidField& f, std::int64_t n, const double* x, const dou
     *inside_volume = 0.0;
     if (!f.enabled || n == 0) return {0.0, 0.0, 0.0};
     if (f.closure == kClosureMomentum) fluid_cell_volumes(f, n, x, r);
-    const int nt = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(nthreads, n)));
+    const int nt = team_size(static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(nthreads, n))));
     std::vector<double> part(4 * static_cast<std::size_t>(nt), 0.0);
     const FluidField& ff = f;
+    int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
 #ifdef _OPENMP
@@ -26,6 +29,7 @@ Vec3 fluid_force_total(FluidField& f, std::int64_t n, const double* x, const dou
 #else
         const int t = 0;
 #endif
+        if (t == 0) team = team_now();
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         Vec3 s{0.0, 0.0, 0.0};
         double vol = 0.0;
@@ -38,6 +42,7 @@ Vec3 fluid_force_total(FluidField& f, std::int64_t n, const double* x, const dou
         double* p = part.data() + 4 * static_cast<std::size_t>(t);
         p[0] = s.x; p[1] = s.y; p[2] = s.z; p[3] = vol;
     }
+    check_team(team, nt, "fluid force sum");
     Vec3 total{0.0, 0.0, 0.0};
     for (int t = 0; t < nt; ++t) {
         const double* p = part.data() + 4 * static_cast<std::size_t>(t);

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "../threads.hpp"
+
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -137,14 +139,16 @@ void reduce_partials(const std::vector<double>& part, int nt, std::size_t len, d
 
 DepositSums deposit_spheres(const DepositGrid& g, int method, std::int64_t nballs, const double* x, const double* r,
                             int nthreads) {
-    const int nt = std::max(1, static_cast<int>(std::min<std::int64_t>(nthreads, std::max<std::int64_t>(nballs, 1))));
+    const int nt = team_size(static_cast<int>(std::min<std::int64_t>(nthreads, std::max<std::int64_t>(nballs, 1))));
     const std::size_t nc = static_cast<std::size_t>(g.cells());
     const std::size_t len = 3 * nc;     // vol, w2, w3 per thread
     std::vector<double> part(static_cast<std::size_t>(nt) * len, 0.0);
     std::vector<double> tot(static_cast<std::size_t>(nt), 0.0), ins(static_cast<std::size_t>(nt), 0.0);
+    int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
         const int t = thread_index();
+        if (t == 0) team = team_now();
         const std::int64_t i0 = nballs * t / nt, i1 = nballs * (t + 1) / nt;
         double* base = part.data() + static_cast<std::size_t>(t) * len;
         Partial p{base, base + nc, base + 2 * nc};
@@ -169,6 +173,7 @@ DepositSums deposit_spheres(const DepositGrid& g, int method, std::int64_t nball
         tot[t] = total;
         ins[t] = inside;
     }
+    check_team(team, nt, "porosity deposit");
     DepositSums out;
     std::vector<double> sum(len);
     reduce_partials(part, nt, len, sum.data());
@@ -212,18 +217,21 @@ inline double lens_of_pair(const DepositGrid& g, const double* x, const double* 
 
 template <class PairAt>
 double lenses(const DepositGrid& g, std::int64_t nitems, std::vector<double>* cell_lens, int nthreads, PairAt body) {
-    const int nt = std::max(1, static_cast<int>(std::min<std::int64_t>(nthreads, std::max<std::int64_t>(nitems, 1))));
+    const int nt = team_size(static_cast<int>(std::min<std::int64_t>(nthreads, std::max<std::int64_t>(nitems, 1))));
     const std::size_t nc = cell_lens != nullptr ? static_cast<std::size_t>(g.cells()) : 0;
     std::vector<double> part(static_cast<std::size_t>(nt) * nc, 0.0), tot(static_cast<std::size_t>(nt), 0.0);
+    int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
         const int t = thread_index();
+        if (t == 0) team = team_now();
         const std::int64_t k0 = nitems * t / nt, k1 = nitems * (t + 1) / nt;
         double* cells = cell_lens != nullptr ? part.data() + static_cast<std::size_t>(t) * nc : nullptr;
         double s = 0.0;
         for (std::int64_t k = k0; k < k1; ++k) s += body(k, cells);
         tot[t] = s;
     }
+    check_team(team, nt, "porosity lenses");
     if (cell_lens != nullptr) {
         cell_lens->assign(nc, 0.0);
         reduce_partials(part, nt, nc, cell_lens->data());

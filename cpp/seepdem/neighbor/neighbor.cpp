@@ -8,6 +8,8 @@
 #include <string>
 #include <type_traits>
 
+#include "../threads.hpp"
+
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -328,18 +330,20 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     }
 
     // --- search: each thread builds the rows of one contiguous block of particles ---------
-    const int nt = std::max(1, nthreads);
+    const int nt = team_size(nthreads);
     std::vector<BigVector<std::int32_t>> loc_nbr(nt);
     std::vector<std::vector<std::int32_t>> loc_wcb(nt), loc_wcw(nt);
     const int nwall = static_cast<int>(walls.size());
     const double sk = skin;
     std::vector<std::int64_t> loc_near(nt, 0);
+    int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
         int t = 0;
 #ifdef _OPENMP
         t = omp_get_thread_num();
 #endif
+        if (t == 0) team = team_now();
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         // (the rows, and the wall candidates, in vectors of the thread's own, handed over at the
         // end: pushed through loc_nbr[t], two threads wrote their vectors' heads in one cache line
@@ -397,6 +401,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
         loc_wcb[t].swap(my_wcb);
         loc_wcw[t].swap(my_wcw);
     }
+    check_team(team, nt, "neighbour build");
     // the grids are done: their memory goes back before the rows are concatenated (the
     // build's peak: old list and history, the rows twice)
     std::vector<Grid>().swap(grids);
