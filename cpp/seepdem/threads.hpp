@@ -1,12 +1,14 @@
 // The OpenMP teams of the core's parallel regions.
 //
-// Every region of the core splits its work into one block per thread by thread number
-// (balls n t / nt .. n (t + 1) / nt, or the force pass's blocks), so it must run with the team
-// it asked for: the block of a thread that OpenMP does not start is left undone.  OpenMP gives
-// fewer threads than num_threads asks for where dynamic adjustment is on (OMP_DYNAMIC=true:
-// libgomp then sizes the team by the machine's load), past the thread limit (OMP_THREAD_LIMIT)
-// and inside an active region that cannot nest.  So every region asks team_size for its
-// count first, and checks after it that it got that team (check_team).
+// Every region of the core that splits its work into one block per thread by thread number
+// (balls n t / nt .. n (t + 1) / nt, or the force pass's blocks; not the work-shared loops) must
+// run with the team it asked for: the block of a thread that OpenMP does not start is left
+// undone.  OpenMP gives fewer threads than num_threads asks for where dynamic adjustment is on
+// (OMP_DYNAMIC=true: libgomp then gives the processors, at most OMP_NUM_THREADS, less the
+// load average), past the thread limit (OMP_THREAD_LIMIT) and inside an active region that
+// cannot nest.  So each such region asks team_size for its count first, and checks after it
+// that it got that team (check_team: an error, for instance for a region nested under a thread
+// limit).  The threads a model reports (Model.threads) stay those asked for.
 #pragma once
 
 #include <algorithm>
@@ -20,8 +22,8 @@
 namespace seepdem {
 
 // The team for `requested` threads (at least 1) that a region started from here gets: dynamic
-// adjustment turned off for the calling thread, at most the thread limit, and 1 where the region
-// could not nest.
+// adjustment turned off for the calling thread (it stays off for that thread's later OpenMP
+// regions, the core's or not), at most the thread limit, and 1 where the region could not nest.
 inline int team_size(int requested) {
     int nt = std::max(1, requested);
 #ifdef _OPENMP

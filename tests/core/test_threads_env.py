@@ -54,7 +54,8 @@ def run(threads, **env):
 
 def test_dynamic_adjustment_does_not_shrink_the_team():
     f2, x2, p2 = run(2)
-    fd, xd, pd = run(2, OMP_DYNAMIC="true")
+    # (OMP_NUM_THREADS=1 caps libgomp's dynamic team at 1 on any machine; the model asks for 2)
+    fd, xd, pd = run(2, OMP_DYNAMIC="true", OMP_NUM_THREADS="1")
     # the same team, so the same bits
     assert np.array_equal(f2, fd)
     assert np.array_equal(x2, xd)
