@@ -14,10 +14,6 @@
 #include "coupling/fluid_kernel.hpp"
 #include "integrate/leapfrog.hpp"
 #include "threads.hpp"
-
-#ifdef _OPENMP
-#include <omp.h>
-#endif
 #if defined(__GLIBC__)
 #include <malloc.h>
 #endif
@@ -88,13 +84,6 @@ double seconds_since(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-int thread_id() {
-#ifdef _OPENMP
-    return omp_get_thread_num();
-#else
-    return 0;
-#endif
-}
 
 // The force pass's estimate of the work of a run of balls, in units of a neighbour entry whose
 // pair is apart: a ball's own work about one and a half, a touching pair's (a record: its
@@ -984,8 +973,6 @@ void Engine::compute_forces_impl(bool advance) {
     }
     if (ghosts) {
         ghost_ball_.resize(nt);
-        ghost_slot_.resize(nt);
-        ghost_entry_.resize(nt);
         ghost_copy_.resize(nt);
     }
     rec_count_.assign(static_cast<std::size_t>(nseg), 0);
@@ -1104,13 +1091,10 @@ void Engine::compute_forces_impl(bool advance) {
             if (stale) {
 #pragma omp barrier
                 // this block's foreign entries: the balls they name (sorted, once each: the
-                // slots of the packed copy) and, in entry order, the slot of each (pushed into
-                // vectors of the thread's own, the members' room lent and handed back: the
-                // threads' members' heads share a cache line)
+                // slots of the packed copy) and, in entry order, the slot of each
                 auto& gb = ghost_ball_[t];
-                std::vector<std::int32_t> gs, ge;
-                gs.swap(ghost_slot_[t]);
-                ge.swap(ghost_entry_[t]);
+                auto& gs = mine.ghost_slot;
+                auto& ge = mine.ghost_entry;
                 gs.clear();
                 ge.clear();
                 for (std::int64_t e = rs[i0]; e < rs[i1]; ++e) {
@@ -1124,8 +1108,6 @@ void Engine::compute_forces_impl(bool advance) {
                 std::sort(gb.begin(), gb.end());
                 gb.erase(std::unique(gb.begin(), gb.end()), gb.end());
                 for (auto& q : gs) q = static_cast<std::int32_t>(std::lower_bound(gb.begin(), gb.end(), q) - gb.begin());
-                ghost_slot_[t].swap(gs);
-                ghost_entry_[t].swap(ge);
                 ghost_copy_[t].resize(9 * gb.size());
                 if (t == 0) {
                     ghost_bounds_ = block_start_;
@@ -1285,7 +1267,7 @@ void Engine::compute_forces_impl(bool advance) {
             B.mass_r3 = uni >= 0;   // (Uniform: the kernel computes the masses)
             B.mcoef = mcoef;
             GatherRun g{x, v, w, r, grp, rs, pair, nb, hist, models, bstate, F, T, m, uni, ng, i1, e_end,
-                        i0, i1, ghosts ? ghost_copy_[t].data() : nullptr, ghosts ? ghost_slot_[t].data() : nullptr, 0,
+                        i0, i1, ghosts ? ghost_copy_[t].data() : nullptr, ghosts ? mine.ghost_slot.data() : nullptr, 0,
                         gone.data(), static_cast<std::int64_t>(gone.size()),
                         i0, rs[i0], rec, bq, static_cast<std::int64_t>(gone.size()), 0, uni, false, false, 0, -1, false};
             // the flat gather's chunk (gather_flat): room for flat_chunk entries, or a longer
@@ -1308,8 +1290,8 @@ void Engine::compute_forces_impl(bool advance) {
             }
             g.fn = g.fc = 0;
             g.fgchunk = false;
-            g.gentry = ghosts ? ghost_entry_[t].data() : nullptr;
-            g.nforeign = ghosts ? static_cast<std::int64_t>(ghost_entry_[t].size()) : 0;
+            g.gentry = ghosts ? mine.ghost_entry.data() : nullptr;
+            g.nforeign = ghosts ? static_cast<std::int64_t>(mine.ghost_entry.size()) : 0;
             // wbatched: the block's ball-wall candidates through the batched kernel
             // (wall_contact_batch), taken as the pass goes: the gather stops after every
             // wall_rows rows of the block (g.i1), the lanes so far run, and the candidates of
@@ -2214,10 +2196,10 @@ std::vector<std::pair<std::string, std::size_t>> Engine::memory() const {
     std::size_t foreign = 0;
     for (const PassLists& p : pass_)
         foreign += cap(p.owed.buf) + cap(p.breaks) + cap(p.gone) + cap(p.fresh_at) + cap(p.fresh_hist) +
-                   cap(p.merge_runs) + cap(p.merge_stage_at) + cap(p.merge_stage);
+                   cap(p.merge_runs) + cap(p.merge_stage_at) + cap(p.merge_stage) + cap(p.ghost_entry) +
+                   cap(p.ghost_slot);
     foreign += cap(pass_) + cap(pieces_gone_) + cap(pieces_fresh_) + cap(pieces_hist_);
-    for (const auto* lists : {&ghost_ball_, &ghost_slot_, &ghost_entry_})
-        for (const auto& f : *lists) foreign += cap(f);
+    for (const auto& f : ghost_ball_) foreign += cap(f);
     for (const auto& f : ghost_copy_) foreign += cap(f);
     foreign += cap(ghost_bounds_) + cap(block_start_) + cap(merge_span_);
     foreign += cap(rec_count_) + cap(bond_count_) + cap(seg_work_) + cap(cbatch_) + cap(wbatch_) + cap(gacc_) + cap(flat_);

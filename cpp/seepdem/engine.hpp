@@ -302,6 +302,9 @@ private:
         std::vector<NeighborList::MergeRun> merge_runs;
         std::vector<std::int64_t> merge_stage_at;
         std::vector<double> merge_stage;
+        // (ghosts, remade after a build) its foreign entries in entry order, and the slot of each
+        // in its packed copy
+        std::vector<std::int32_t> ghost_entry, ghost_slot;
     };
     std::vector<PassLists> pass_;
     // the pieces of the threads' lists for merge_records (pointers into pass_, set before the call)
@@ -316,10 +319,9 @@ private:
     // velocities of another block's balls where their owner writes them (with the vCPUs on two
     // dies every such cache line costs hundreds of ns, both ways, every step), but from a copy
     // the owner packs at the start of the pass.  Per thread: the other blocks' balls its entries
-    // name (sorted), the slot of each of its foreign entries in entry order, and the packed
-    // copy (x, v, w: 9 doubles a slot); the list and blocks they were made for.
-    std::vector<std::vector<std::int32_t>> ghost_ball_, ghost_slot_;
-    std::vector<std::vector<std::int32_t>> ghost_entry_;   // per thread: its foreign entries (entry order)
+    // name (sorted) and the packed copy (x, v, w: 9 doubles a slot; its foreign entries and
+    // their slots are in PassLists); the list and blocks they were made for.
+    std::vector<std::vector<std::int32_t>> ghost_ball_;
     std::vector<std::vector<double>> ghost_copy_;
     std::vector<std::int64_t> ghost_bounds_;
     // the merge by block: per thread its records (first, count) and their change

@@ -36,6 +36,15 @@ inline int team_size(int requested) {
     return nt;
 }
 
+// The number of this thread in its team (0 outside a region, or without OpenMP).
+inline int thread_id() {
+#ifdef _OPENMP
+    return omp_get_thread_num();
+#else
+    return 0;
+#endif
+}
+
 // The number of threads of the team running this (1 outside a region, or without OpenMP).
 inline int team_now() {
 #ifdef _OPENMP

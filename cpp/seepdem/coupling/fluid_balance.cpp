@@ -7,10 +7,6 @@
 
 #include "../threads.hpp"
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 namespace seepdem {
 
 Vec3 fluid_force_total(FluidField& f, std::int64_t n, const double* x, const double* v, const double* r,
@@ -24,11 +20,7 @@ Vec3 fluid_force_total(FluidField& f, std::int64_t n, const double* x, const dou
     int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
-#ifdef _OPENMP
-        const int t = omp_get_thread_num();
-#else
-        const int t = 0;
-#endif
+        const int t = thread_id();
         if (t == 0) team = team_now();
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         Vec3 s{0.0, 0.0, 0.0};

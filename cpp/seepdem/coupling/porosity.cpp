@@ -7,21 +7,9 @@
 
 #include "../threads.hpp"
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 namespace seepdem {
 
 namespace {
-
-int thread_index() {
-#ifdef _OPENMP
-    return omp_get_thread_num();
-#else
-    return 0;
-#endif
-}
 
 // Index of the cell holding x along one axis, clamped to [0, n - 1]: (number of faces <= x) - 1,
 // as numpy's searchsorted(edges, x, side="right") - 1 (geometry._plane_index).
@@ -147,7 +135,7 @@ DepositSums deposit_spheres(const DepositGrid& g, int method, std::int64_t nball
     int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
-        const int t = thread_index();
+        const int t = thread_id();
         if (t == 0) team = team_now();
         const std::int64_t i0 = nballs * t / nt, i1 = nballs * (t + 1) / nt;
         double* base = part.data() + static_cast<std::size_t>(t) * len;
@@ -223,7 +211,7 @@ double lenses(const DepositGrid& g, std::int64_t nitems, std::vector<double>* ce
     int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
-        const int t = thread_index();
+        const int t = thread_id();
         if (t == 0) team = team_now();
         const std::int64_t k0 = nitems * t / nt, k1 = nitems * (t + 1) / nt;
         double* cells = cell_lens != nullptr ? part.data() + static_cast<std::size_t>(t) * nc : nullptr;

@@ -10,10 +10,6 @@
 
 #include "../threads.hpp"
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 namespace seepdem {
 
 namespace {
@@ -339,10 +335,7 @@ void NeighborList::build(const Particles& p, std::vector<Wall>& walls, int nthre
     int team = nt;   // (check_team)
 #pragma omp parallel num_threads(nt)
     {
-        int t = 0;
-#ifdef _OPENMP
-        t = omp_get_thread_num();
-#endif
+        const int t = thread_id();
         if (t == 0) team = team_now();
         const std::int64_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
         // (the rows, and the wall candidates, in vectors of the thread's own, handed over at the
